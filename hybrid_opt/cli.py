@@ -1,0 +1,239 @@
+"""The ``hybrid-opt`` command line: ``check``, ``solve`` and ``bench``.
+
+Exit codes (MODEL.md): 0 a certified path (or, for ``check``, valid input); 3 no certified
+path (infeasible or failed; files are still written); 2 bad input or usage; 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from hybrid_opt.errors import HybridOptError, InputError
+
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED = 0, 1, 2, 3
+
+
+def _fmt(v, nd=3) -> str:
+    return np.array2string(
+        np.asarray(v, dtype=float),
+        precision=nd,
+        separator=", ",
+        suppress_small=True,
+        max_line_width=200,
+    )
+
+
+def _report_endpoint(problem, end) -> list[str]:
+    chk = end.at_delta
+    margin = chk.stroke_margin[0]
+    k = int(np.argmin(margin))
+    lines = [
+        f"{end.name} {_fmt(end.pose, 4)} (mm, rad) at delta {_fmt(problem.delta, 3)}:",
+        f"  legs (mm): {_fmt(chk.legs[0], 2)}",
+        f"  stroke margin (mm): min {margin[k]:.3f} (leg {k + 1}); "
+        f"required {problem.margin_stroke:g}",
+        f"  det_hex_ratio {chk.det_hex_ratio[0]:.4f} (margin {problem.margin_hex:g}), "
+        f"det_tri_ratio {chk.det_tri_ratio[0]:.4f} (margin {problem.margin_tri:g})",
+    ]
+    if chk.all_ok:
+        lines.append("  singularity-free at this delta: yes")
+    else:
+        why = "; ".join(v.describe().split(" at u")[0] for v in chk.violations())
+        lines.append(f"  singularity-free at this delta: NO ({why})")
+        if end.feasible:
+            fd = end.feasible_deltas
+            lines.append(f"  singularity-free for {len(fd)} scanned Deltas (e.g. {_fmt(fd[0])})")
+        else:
+            lines.append(
+                "  singularity-free for no admissible Delta: " + "; ".join(end.reasons[:3])
+            )
+    return lines
+
+
+def cmd_check(args) -> int:
+    from hybrid_opt.certify import certify
+    from hybrid_opt.planners.endpoints import check_endpoints
+    from hybrid_opt.planners.nominal import nominal_path
+    from hybrid_opt.problem import load_problem
+
+    problem = load_problem(args.problem)
+    print(
+        f"problem {problem.name} ({problem.source}), robot {problem.robot.name}, "
+        f"{problem.samples} samples"
+    )
+    feas = check_endpoints(problem)
+    for end in (feas.start, feas.goal):
+        print("\n".join(_report_endpoint(problem, end)))
+    path = nominal_path(problem)
+    cert, _ = certify(problem, path)
+    head = (
+        f"nominal path (septic, constant delta {_fmt(problem.delta)}, "
+        f"{cert.n_checked} dense points):"
+    )
+    if cert.certified:
+        print(
+            f"{head} singularity-free; worst {cert.worst['measure']} at u = {cert.worst['u']:.3f}"
+        )
+    else:
+        print(f"{head} NOT singularity-free:")
+        for v in cert.violations:
+            print(f"  {v.describe()}")
+    if feas.proven_infeasible:
+        print(f"proven infeasible: {feas.reason}")
+    return EXIT_OK
+
+
+def _planners():
+    from hybrid_opt.planners.nominal import plan_nominal
+
+    table = {"nominal": plan_nominal}
+    try:
+        from hybrid_opt.planners.greedy import plan_greedy
+
+        table["greedy"] = plan_greedy
+    except ImportError:  # pragma: no cover - during development only
+        pass
+    try:
+        from hybrid_opt.planners.optimal import plan_optimal
+
+        table["optimal"] = plan_optimal
+    except ImportError:  # pragma: no cover - during development only
+        pass
+    return table
+
+
+def _table(results: dict[str, dict]) -> str:
+    rows = [
+        ("certified", lambda m: "yes" if m["certified"] else "NO"),
+        ("status", lambda m: m["status"]),
+        ("min stroke margin (mm)", lambda m: f"{m['min_stroke_margin']:.3f}"),
+        ("min det_hex_ratio", lambda m: f"{m['min_det_hex_ratio']:.4f}"),
+        ("min det_tri_ratio", lambda m: f"{m['min_det_tri_ratio']:.4f}"),
+        ("max offset (mm)", lambda m: f"{m['max_offset']:.3f}"),
+        ("max delta step", lambda m: f"{m['max_delta_step']:.4f}"),
+        ("max leg step (mm)", lambda m: f"{max(m['max_leg_step']):.3f}"),
+        ("solve time (s)", lambda m: f"{m['solve_time_s']:.3f}"),
+        (
+            "duration (s)",
+            lambda m: "-" if m.get("duration_s") is None else f"{m['duration_s']:.3f}",
+        ),
+        (
+            "naive duration (s)",
+            lambda m: "-" if m.get("duration_naive_s") is None else f"{m['duration_naive_s']:.3f}",
+        ),
+        (
+            "lower bound (s)",
+            lambda m: (
+                "-"
+                if m.get("duration_lower_bound_s") is None
+                else f"{m['duration_lower_bound_s']:.3f}"
+            ),
+        ),
+    ]
+    methods = list(results)
+    w0 = max(len(r[0]) for r in rows)
+    lines = [" " * w0 + "".join(f"  {m:>12}" for m in methods)]
+    for name, fn in rows:
+        lines.append(f"{name:<{w0}}" + "".join(f"  {fn(results[m]):>12}" for m in methods))
+    return "\n".join(lines)
+
+
+def cmd_solve(args) -> int:
+    from hybrid_opt.output import write_path_csv, write_summary
+    from hybrid_opt.problem import load_problem
+
+    problem = load_problem(args.problem)
+    planners = _planners()
+    methods = list(planners) if args.method == "all" else [args.method]
+    if args.method not in planners and args.method != "all":
+        raise InputError(f"--method {args.method}: not available in this build")
+    out = Path(args.out) if args.out else Path("out") / problem.name
+    results, metrics = {}, {}
+    for m in methods:
+        res = planners[m](problem)
+        results[m] = res
+        metrics[m] = res.metrics(problem)
+    extras = {}
+    timing_available = importlib.util.find_spec("hybrid_opt.timing") is not None
+    if not args.no_timing and timing_available:
+        from hybrid_opt.timing import profile_results
+
+        extras = profile_results(problem, results, metrics)
+    for res in results.values():
+        write_path_csv(out, problem, res.path)
+    for _name, writer in extras.items():
+        writer(out)
+    write_summary(out, problem.name, metrics)
+    if not args.no_plots and not args.no_timing and timing_available:
+        from hybrid_opt.plotting import plot_results
+
+        plot_results(out, problem, results, metrics)
+    print(f"problem {problem.name}: results in {out}")
+    print(_table(metrics))
+    for m, res in results.items():
+        if not res.certified:
+            print(f"{m}: {res.status}: {res.reason}")
+    decisive = "optimal" if args.method == "all" and "optimal" in results else methods[-1]
+    return EXIT_OK if results[decisive].certified else EXIT_NOT_CERTIFIED
+
+
+def cmd_bench(args) -> int:
+    from hybrid_opt.bench import run_bench
+
+    return run_bench(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="hybrid-opt",
+        description="Singularity-free, time-optimal path planning for a hexapod carrying a tripod.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    c = sub.add_parser(
+        "check", help="validate a problem and report its start, goal and nominal path"
+    )
+    c.add_argument("problem", help="problem YAML file")
+    c.set_defaults(func=cmd_check)
+    s = sub.add_parser("solve", help="plan, certify and time a path")
+    s.add_argument("problem", help="problem YAML file")
+    s.add_argument("--method", default="all", choices=["nominal", "greedy", "optimal", "all"])
+    s.add_argument("--out", help="output directory (default out/<problem name>)")
+    s.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    s.add_argument("--no-timing", action="store_true", help="skip TOPP-RA profiles (and plots)")
+    s.set_defaults(func=cmd_solve)
+    b = sub.add_parser("bench", help="benchmarks (speed targets of the issues)")
+    b.add_argument(
+        "which", nargs="?", default="kinematics", choices=["kinematics", "optimal", "timing", "all"]
+    )
+    b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
+    b.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"hybrid-opt: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except HybridOptError as exc:
+        print(f"hybrid-opt: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_NOT_CERTIFIED
+    except Exception:  # an internal error: a bug to report, so show where it happened
+        traceback.print_exc()
+        print(
+            "hybrid-opt: internal error (please report it with the problem file)", file=sys.stderr
+        )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

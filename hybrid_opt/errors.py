@@ -1,0 +1,52 @@
+"""One exception hierarchy; each message says what is wrong and what to do about it."""
+
+from __future__ import annotations
+
+
+class HybridOptError(Exception):
+    """Base class of every error hybrid_opt raises on purpose."""
+
+    exit_code = 1
+
+
+class InputError(HybridOptError, ValueError):
+    """Bad input: a problem or robot file, an argument or an array of the wrong shape.
+
+    The CLI prints the message on one line and exits with code 2.
+    """
+
+    exit_code = 2
+
+
+class ProblemFileError(InputError):
+    """A problem or robot file that does not follow MODEL.md.
+
+    Parameters
+    ----------
+    path : str
+        The file.
+    field : str
+        Dotted name of the offending field (``margins.det_hex_ratio``), or ``""`` for the
+        file as a whole.
+    message : str
+        What is wrong with it.
+    """
+
+    def __init__(self, path: str, field: str, message: str):
+        self.path = str(path)
+        self.field = field
+        self.message = message
+        where = f"{self.path}: {field}: " if field else f"{self.path}: "
+        super().__init__(where + message)
+
+
+class PlanningError(HybridOptError):
+    """A planner could not run (not: could not find a path, which is a result)."""
+
+
+class TimingError(HybridOptError):
+    """Time-parameterisation (TOPP-RA) failed or produced a profile that broke a limit."""
+
+
+class KinematicsError(HybridOptError):
+    """Forward kinematics did not converge from the given initial guess."""

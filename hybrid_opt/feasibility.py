@@ -1,0 +1,233 @@
+"""The singularity-free condition (paper eq. 14 with margins) on batches of poses.
+
+A pose split by Delta is *singularity-free* for a problem when every leg is within its stroke
+limits less the stroke margin, ``det_hex_ratio >= margin_hex`` and
+``det_tri_ratio >= margin_tri``. :func:`check_poses` evaluates the condition and says, for
+each broken pose, which leg or measure breaks it and by how much.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybrid_opt.kinematics.numeric import check_deltas
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken part of the singularity-free condition over a run of u.
+
+    Attributes
+    ----------
+    measure : str
+        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"`` or ``"det_tri_ratio"``.
+    leg : int or None
+        Leg 1..9 for a stroke violation.
+    u_from, u_to : float
+        The run of u where it is broken (the worst of the run at ``u_worst``).
+    u_worst : float
+    value, limit : float
+        The worst value (mm for legs, dimensionless for ratios) and the limit it breaks.
+    """
+
+    measure: str
+    leg: int | None
+    u_from: float
+    u_to: float
+    u_worst: float
+    value: float
+    limit: float
+
+    def describe(self) -> str:
+        """A one-line account, e.g. ``leg 6 above its stroke limit (326.9 > 326.11 mm) ...``."""
+        span = (
+            f"at u = {self.u_from:.3f}"
+            if self.u_from == self.u_to
+            else f"for u in [{self.u_from:.3f}, {self.u_to:.3f}]"
+        )
+        if self.measure == "stroke_max":
+            what = f"leg {self.leg} above its stroke limit ({self.value:.3f} > {self.limit:.3f} mm)"
+        elif self.measure == "stroke_min":
+            what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
+        else:
+            what = f"{self.measure} below its margin ({self.value:.4f} < {self.limit:.4f})"
+        return f"{what} {span} (worst at u = {self.u_worst:.3f})"
+
+    def to_dict(self) -> dict:
+        return {
+            "measure": self.measure,
+            "leg": self.leg,
+            "u_from": self.u_from,
+            "u_to": self.u_to,
+            "u_worst": self.u_worst,
+            "value": self.value,
+            "limit": self.limit,
+        }
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """The singularity-free condition evaluated on N poses.
+
+    Attributes
+    ----------
+    legs : np.ndarray, shape (N, 9)
+        Leg lengths, mm.
+    det_hex_ratio, det_tri_ratio : np.ndarray, shape (N,)
+    stroke_margin : np.ndarray, shape (N, 9)
+        Distance of each leg to its nearer limit, mm (negative outside).
+    ok : np.ndarray of bool, shape (N,)
+        True where the pose is singularity-free with the problem's margins.
+    """
+
+    legs: np.ndarray
+    det_hex_ratio: np.ndarray
+    det_tri_ratio: np.ndarray
+    stroke_margin: np.ndarray
+    ok: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    margin_hex: float
+    margin_tri: float
+
+    @property
+    def all_ok(self) -> bool:
+        return bool(np.all(self.ok))
+
+    def violations(self, u: np.ndarray | None = None) -> list[Violation]:
+        """Every broken part of the condition, grouped into runs of consecutive u."""
+        n = self.legs.shape[0]
+        u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
+        out: list[Violation] = []
+        tests = []
+        for k in range(9):
+            tests.append(
+                (
+                    "stroke_max",
+                    k + 1,
+                    self.legs[:, k],
+                    self.hi[k],
+                    self.legs[:, k] > self.hi[k],
+                    np.argmax,
+                )
+            )
+            tests.append(
+                (
+                    "stroke_min",
+                    k + 1,
+                    self.legs[:, k],
+                    self.lo[k],
+                    self.legs[:, k] < self.lo[k],
+                    np.argmin,
+                )
+            )
+        tests.append(
+            (
+                "det_hex_ratio",
+                None,
+                self.det_hex_ratio,
+                self.margin_hex,
+                self.det_hex_ratio < self.margin_hex,
+                np.argmin,
+            )
+        )
+        tests.append(
+            (
+                "det_tri_ratio",
+                None,
+                self.det_tri_ratio,
+                self.margin_tri,
+                self.det_tri_ratio < self.margin_tri,
+                np.argmin,
+            )
+        )
+        for measure, leg, values, limit, bad, pick in tests:
+            if not bad.any():
+                continue
+            idx = np.flatnonzero(bad)
+            runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
+            for run in runs:
+                w = run[pick(values[run])]
+                out.append(
+                    Violation(
+                        measure,
+                        leg,
+                        float(u[run[0]]),
+                        float(u[run[-1]]),
+                        float(u[w]),
+                        float(values[w]),
+                        float(limit),
+                    )
+                )
+        out.sort(key=lambda v: (v.u_from, v.measure, v.leg or 0))
+        return out
+
+    def worst(self, u: np.ndarray | None = None) -> dict:
+        """The smallest normalised margin and where it is (u, measure, leg)."""
+        n = self.legs.shape[0]
+        u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
+        half = 0.5 * (self.hi - self.lo)
+        stroke_n = self.stroke_margin_to_limits() / half
+        k = np.unravel_index(np.argmin(stroke_n), stroke_n.shape)
+        cand = [
+            ("stroke", int(k[1]) + 1, float(stroke_n[k]), int(k[0])),
+            (
+                "det_hex_ratio",
+                None,
+                float(np.min(self.det_hex_ratio - self.margin_hex)),
+                int(np.argmin(self.det_hex_ratio)),
+            ),
+            (
+                "det_tri_ratio",
+                None,
+                float(np.min(self.det_tri_ratio - self.margin_tri)),
+                int(np.argmin(self.det_tri_ratio)),
+            ),
+        ]
+        measure, leg, value, i = min(cand, key=lambda c: c[2])
+        return {"u": float(u[i]), "measure": measure, "leg": leg, "normalised_margin": value}
+
+    def stroke_margin_to_limits(self) -> np.ndarray:
+        """Distance of each leg to its limits *less the stroke margin*, mm (N, 9)."""
+        return np.minimum(self.legs - self.lo, self.hi - self.legs)
+
+
+def check_poses(problem, poses: np.ndarray, delta) -> PoseCheck:
+    """Evaluate the singularity-free condition of a problem on poses (N, 6) split by delta.
+
+    Parameters
+    ----------
+    problem : Problem
+    poses : np.ndarray, shape (N, 6)
+        mm, rad.
+    delta : float or np.ndarray, shape (N,) or (N, 3)
+    """
+    robot = problem.robot
+    poses = np.atleast_2d(np.asarray(poses, dtype=float))
+    deltas = check_deltas(delta, poses.shape[0])
+    ev = robot.evaluate(poses, deltas)
+    lo = robot.leg_min + problem.margin_stroke
+    hi = robot.leg_max - problem.margin_stroke
+    legs = ev["legs"]
+    rh, rt = ev["det_hex_ratio"], ev["det_tri_ratio"]
+    ok = (
+        np.all(legs >= lo, axis=1)
+        & np.all(legs <= hi, axis=1)
+        & (rh >= problem.margin_hex)
+        & (rt >= problem.margin_tri)
+        & (rh > 0)
+        & (rt > 0)
+    )
+    return PoseCheck(
+        legs=legs,
+        det_hex_ratio=rh,
+        det_tri_ratio=rt,
+        stroke_margin=robot.stroke_margins(legs),
+        ok=ok,
+        lo=lo,
+        hi=hi,
+        margin_hex=problem.margin_hex,
+        margin_tri=problem.margin_tri,
+    )

@@ -1,0 +1,41 @@
+"""CasADi forms of :mod:`hybrid_opt.kinematics.model`, for the optimal planner.
+
+The expressions are built by the same functions as the numpy ones, with CasADi ``SX``
+scalars in place of arrays.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from hybrid_opt.kinematics.model import Geometry, Ops, inverse_kinematics
+
+CASADI_OPS = Ops(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, column=ca.DM)
+
+
+def kinematics_expressions(geo: Geometry, pose: ca.SX, delta: ca.SX):
+    """Symbolic legs (9x1), ``det H`` and ``det J_T`` of a pose (6x1 SX) and delta (3x1 SX)."""
+    kin = inverse_kinematics(
+        CASADI_OPS, geo, tuple(pose[k] for k in range(6)), tuple(delta[k] for k in range(3))
+    )
+    legs = ca.vertcat(kin.hex_legs, kin.tri_legs)
+    h = ca.vertcat(*[row.T for row in kin.hex_rows])
+    j = ca.horzcat(*kin.tri_columns)
+    return legs, ca.det(h), ca.det(j)
+
+
+def kinematics_function(geo: Geometry, det_hex_home: float, det_tri_home: float) -> ca.Function:
+    """A CasADi function ``(pose[6], delta[3]) -> (legs[9], det_hex_ratio, det_tri_ratio)``.
+
+    Units: mm and rad in, mm out; the ratios are dimensionless.
+    """
+    pose = ca.SX.sym("pose", 6)
+    delta = ca.SX.sym("delta", 3)
+    legs, dh, dt = kinematics_expressions(geo, pose, delta)
+    return ca.Function(
+        "hybrid_ik",
+        [pose, delta],
+        [legs, dh / det_hex_home, dt / det_tri_home],
+        ["pose", "delta"],
+        ["legs", "det_hex_ratio", "det_tri_ratio"],
+    )

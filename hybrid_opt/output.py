@@ -1,0 +1,100 @@
+"""Writing results: ``summary.json`` and the CSV files of MODEL.md, each written atomically.
+
+Column units: u dimensionless in [0, 1]; x, y, z and l1..l9 in mm; alpha, beta, gamma in
+rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+PATH_COLUMNS = (
+    ["u", "x", "y", "z", "alpha", "beta", "gamma", "delta_z", "delta_alpha", "delta_beta"]
+    + [f"l{i}" for i in range(1, 10)]
+    + ["det_hex_ratio", "det_tri_ratio"]
+)
+PROFILE_COLUMNS = (
+    ["t", "u"]
+    + [f"l{i}" for i in range(1, 10)]
+    + [f"v{i}" for i in range(1, 10)]
+    + [f"a{i}" for i in range(1, 10)]
+)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write a file so that it is either complete or absent (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def csv_text(columns: list[str], rows: np.ndarray) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in np.asarray(rows, dtype=float):
+        w.writerow([repr(float(x)) for x in row])
+    return buf.getvalue()
+
+
+def path_rows(problem, path) -> np.ndarray:
+    """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21)."""
+    ev = problem.robot.evaluate(path.poses, path.deltas)
+    return np.column_stack(
+        [
+            path.u,
+            path.poses,
+            path.deltas,
+            ev["legs"],
+            ev["det_hex_ratio"],
+            ev["det_tri_ratio"],
+        ]
+    )
+
+
+def write_path_csv(directory: Path, problem, path) -> Path:
+    target = Path(directory) / f"{path.method}_path.csv"
+    write_atomic(target, csv_text(PATH_COLUMNS, path_rows(problem, path)))
+    return target
+
+
+def read_path_csv(file: Path) -> dict[str, np.ndarray]:
+    """Read a ``*_path.csv`` back: a dict of columns (for tests and replays)."""
+    data = np.genfromtxt(file, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def write_summary(directory: Path, problem_name: str, results: dict[str, dict]) -> Path:
+    target = Path(directory) / "summary.json"
+    body = {"problem": problem_name, "results": results}
+    write_atomic(target, json.dumps(_jsonable(body), indent=2) + "\n")
+    return target

@@ -1,0 +1,134 @@
+"""The hybrid robot: geometry, limits and its vectorised kinematics (MODEL.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from hybrid_opt.kinematics.model import Geometry
+from hybrid_opt.kinematics.numeric import check_deltas, check_poses, evaluate_batch, split_batch
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A 6-UPU hexapod carrying a 3-leg tripod; nine linear actuators.
+
+    Attributes
+    ----------
+    name : str
+    geometry : Geometry
+        Joint positions and heights, mm.
+    leg_min, leg_max : np.ndarray, shape (9,)
+        Stroke limits of legs 1..9, mm (1-6 hexapod, 7-9 tripod).
+    v_max : np.ndarray, shape (9,)
+        Actuator speed limits, mm/s.
+    a_max : np.ndarray, shape (9,)
+        Actuator acceleration limits, mm/s^2.
+    """
+
+    name: str
+    geometry: Geometry
+    leg_min: np.ndarray
+    leg_max: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    _home: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self):
+        home = evaluate_batch(self.geometry, np.zeros((1, 6)), np.zeros((1, 3)))
+        self._home.update(
+            legs=home["legs"][0],
+            det_hex=float(home["det_hex"][0]),
+            det_tri=float(home["det_tri"][0]),
+        )
+
+    # --- home -----------------------------------------------------------------------------
+
+    @property
+    def home_legs(self) -> np.ndarray:
+        """Leg lengths at home, shape (9,), mm."""
+        return self._home["legs"].copy()
+
+    @property
+    def det_hex_home(self) -> float:
+        """``det H`` at home (mm^3); the normaliser of ``det_hex_ratio``."""
+        return self._home["det_hex"]
+
+    @property
+    def det_tri_home(self) -> float:
+        """``det J_T`` at home (mm^2); the normaliser of ``det_tri_ratio``."""
+        return self._home["det_tri"]
+
+    # --- batched kinematics ---------------------------------------------------------------
+
+    def evaluate(self, poses, delta=0.5) -> dict[str, np.ndarray]:
+        """Legs and both ratios at once.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6)
+            End-effector poses relative to home, mm and rad.
+        delta : float or array_like, shape (N,) or (N, 3)
+
+        Returns
+        -------
+        dict
+            ``legs`` (N, 9) mm, ``det_hex_ratio`` (N,), ``det_tri_ratio`` (N,).
+        """
+        p = check_poses(poses)
+        d = check_deltas(delta, p.shape[0])
+        out = evaluate_batch(self.geometry, p, d, "det")
+        return {
+            "legs": out["legs"],
+            "det_hex_ratio": out["det_hex"] / self.det_hex_home,
+            "det_tri_ratio": out["det_tri"] / self.det_tri_home,
+        }
+
+    def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
+        """The nine leg lengths, shape (N, 9), mm."""
+        p = check_poses(poses)
+        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "")["legs"]
+
+    def hexapod_matrix(self, poses, delta=0.5) -> np.ndarray:
+        """H of paper eq. 11, shape (N, 6, 6): column i = ``[s_i ; (R_A a_i) x s_i]``."""
+        p = check_poses(poses)
+        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "H")["H"]
+
+    def tripod_jacobian(self, poses, delta=0.5) -> np.ndarray:
+        """``J_T = d(l7, l8, l9) / d(z_T, alpha_T, beta_T)``, shape (N, 3, 3), analytic."""
+        p = check_poses(poses)
+        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "J")["J"]
+
+    def det_hex_ratio(self, poses, delta=0.5) -> np.ndarray:
+        """``det H(X) / det H(home)``, shape (N,), dimensionless and signed."""
+        return self.evaluate(poses, delta)["det_hex_ratio"]
+
+    def det_tri_ratio(self, poses, delta=0.5) -> np.ndarray:
+        """``det J_T(X) / det J_T(home)``, shape (N,), dimensionless and signed."""
+        return self.evaluate(poses, delta)["det_tri_ratio"]
+
+    def stroke_margins(self, legs: np.ndarray) -> np.ndarray:
+        """Distance of each leg to its nearer stroke limit, shape (N, 9), mm (< 0: outside)."""
+        legs = np.asarray(legs, dtype=float)
+        return np.minimum(legs - self.leg_min, self.leg_max - legs)
+
+    def split(self, poses, delta=0.5) -> dict[str, np.ndarray]:
+        """Platform A pose and tripod coordinates.
+
+        Returns
+        -------
+        dict
+            ``p_a`` (N, 3) mm, ``r_a`` (N, 3, 3), ``q_tri`` (N, 3) = (z_T mm, alpha_T rad,
+            beta_T rad).
+        """
+        p = check_poses(poses)
+        return split_batch(self.geometry, p, check_deltas(delta, p.shape[0]))
+
+    @cached_property
+    def casadi_function(self):
+        """CasADi ``(pose[6], delta[3]) -> (legs[9], det_hex_ratio, det_tri_ratio)``."""
+        from hybrid_opt.kinematics.symbolic import kinematics_function
+
+        return kinematics_function(self.geometry, self.det_hex_home, self.det_tri_home)
