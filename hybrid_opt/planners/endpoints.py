@@ -150,6 +150,6 @@ def check_endpoints(problem, per_freedom: bool = False) -> Feasibility:
         if not end.feasible:
             reasons.append(
                 f"the {end.name} is singularity-free for no admissible Delta: "
-                + ", ".join(end.reasons[:3])
+                + ", ".join(end.reasons[:6])
             )
     return Feasibility(start=s, goal=g, proven_infeasible=bool(reasons), reason="; ".join(reasons))

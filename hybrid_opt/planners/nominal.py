@@ -11,8 +11,11 @@ from hybrid_opt.path import nominal_poses, sample_u
 from hybrid_opt.planners.endpoints import check_endpoints
 
 
-def nominal_path(problem, samples: int | None = None) -> PlannedPath:
-    """The septic path (paper eqs. 15-17) at the problem's samples, constant Delta."""
+def nominal_path(problem, samples: int | None = None, method: str = "nominal") -> PlannedPath:
+    """The septic path (paper eqs. 15-17) at the problem's samples, constant Delta.
+
+    ``method`` names the path (a planner that proves a problem infeasible returns it).
+    """
     u = sample_u(samples or problem.samples)
     delta = np.asarray(problem.delta, dtype=float)
 
@@ -21,7 +24,7 @@ def nominal_path(problem, samples: int | None = None) -> PlannedPath:
         return nominal_poses(problem.start, problem.goal, uu), np.tile(delta, (len(uu), 1))
 
     poses, deltas = curve(u)
-    return PlannedPath("nominal", u, poses, deltas, curve)
+    return PlannedPath(method, u, poses, deltas, curve)
 
 
 def plan_nominal(problem) -> PlanResult:

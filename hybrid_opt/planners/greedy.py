@@ -1,0 +1,202 @@
+"""The paper's greedy planner: the serial split-factor search and the detour via points.
+
+The planner walks the septic path sample by sample. At each sample it keeps the previous
+sample's Delta if the pose is singularity-free with it; otherwise (**serial method**) it takes
+the admissible Delta nearest the previous one that repairs the pose; if none does
+(**detour method**), it moves the position to a via pose, trying offsets of growing size
+``step, 2 step, ... <= detour.max_offset`` along +x, -x, +y, -y, +z, -z at each size (the
+paper's x, then y, then z), each with the serial search. Orientation stays nominal.
+
+Between samples the path is defined by linear interpolation of Delta and of the position
+offset; every accepted sample is checked together with its segment from the previous sample
+at the certification's density, so the certificate of the whole path is a re-check, not a
+formality. Delta is scalar (the paper's). Where a sample cannot be repaired, the result is a
+failure that names u and the reason.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hybrid_opt.certify import DENSE_FACTOR, PlannedPath, PlanResult, certify
+from hybrid_opt.feasibility import check_poses
+from hybrid_opt.path import nominal_poses, sample_u
+from hybrid_opt.planners.endpoints import check_endpoints
+from hybrid_opt.planners.nominal import nominal_path
+
+#: resolution of the serial search of Delta within delta_bounds
+DELTA_STEPS = 201
+
+
+def piecewise_linear_path(problem, method: str, u, offsets, deltas) -> PlannedPath:
+    """A path whose offsets (N, 3) mm and Deltas (N, 3) are linear between samples u (N,)."""
+    u = np.asarray(u, dtype=float)
+    offsets = np.asarray(offsets, dtype=float)
+    deltas = np.asarray(deltas, dtype=float)
+
+    def curve(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses = nominal_poses(problem.start, problem.goal, uu)
+        off = np.column_stack([np.interp(uu, u, offsets[:, k]) for k in range(3)])
+        poses[:, :3] += off
+        dl = np.column_stack([np.interp(uu, u, deltas[:, k]) for k in range(3)])
+        return poses, dl
+
+    poses, dl = curve(u)
+    return PlannedPath(method, u, poses, dl, curve)
+
+
+def detour_offsets(max_offset: float, step: float) -> np.ndarray:
+    """Via-point offsets in the paper's order, shape (M, 3), mm: size grows, x then y then z."""
+    sizes = np.arange(1, int(np.floor(max_offset / step + 1e-9)) + 1) * step
+    dirs = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    if len(sizes) == 0:
+        return np.zeros((0, 3))
+    return (sizes[:, None, None] * dirs[None, :, :]).reshape(-1, 3)
+
+
+class _Walker:
+    """State of the greedy walk: the accepted samples so far."""
+
+    def __init__(self, problem, u: np.ndarray):
+        self.problem = problem
+        self.u = u
+        self.nominal = nominal_poses(problem.start, problem.goal, u)
+        lo, hi = problem.delta_bounds
+        self.grid = np.linspace(lo, hi, DELTA_STEPS)
+        self.offsets = np.zeros((len(u), 3))
+        self.deltas = np.zeros(len(u))
+        self.sub = np.linspace(0.0, 1.0, DENSE_FACTOR + 1)[1:]  # segment points, end included
+        self.serial_samples: list[float] = []
+        self.detour_samples: list[float] = []
+
+    def _try(self, k: int, offset: np.ndarray, deltas: np.ndarray) -> float | None:
+        """The first Delta of ``deltas`` (ordered by preference) that makes sample k and its
+        segment from sample k-1 singularity-free with ``offset``; None if none does."""
+        pb = self.problem
+        pose = self.nominal[k].copy()
+        pose[:3] += offset
+        chk = check_poses(pb, np.repeat(pose[None], len(deltas), axis=0), deltas)
+        good = deltas[chk.ok]
+        if len(good) == 0:
+            return None
+        if k == 0:
+            return float(good[0])
+        # segment check: linear interpolation from sample k-1, at the certification density
+        u0, u1 = self.u[k - 1], self.u[k]
+        uu = u0 + (u1 - u0) * self.sub
+        base = nominal_poses(pb.start, pb.goal, uu)
+        off = self.offsets[k - 1][None] + self.sub[:, None] * (offset - self.offsets[k - 1])[None]
+        base[:, :3] += off
+        m = len(self.sub)
+        poses = np.tile(base, (len(good), 1))
+        seg_d = self.deltas[k - 1] + self.sub[None, :] * (good[:, None] - self.deltas[k - 1])
+        seg = check_poses(pb, poses, seg_d.ravel())
+        ok = seg.ok.reshape(len(good), m).all(axis=1)
+        return float(good[np.argmax(ok)]) if ok.any() else None
+
+    def ordered(self, around: float) -> np.ndarray:
+        """The Delta grid (and ``around`` itself) ordered by distance from ``around``."""
+        cand = np.concatenate([[around], self.grid])
+        return cand[np.argsort(np.abs(cand - around), kind="stable")]
+
+    def step(self, k: int, prev_delta: float) -> tuple[np.ndarray, float] | None:
+        zero = np.zeros(3)
+        # keep the previous Delta, then the serial method (nearest admissible Delta)
+        d = self._try(k, zero, np.array([prev_delta]))
+        if d is not None:
+            return zero, d
+        d = self._try(k, zero, self.ordered(prev_delta))
+        if d is not None:
+            self.serial_samples.append(float(self.u[k]))
+            return zero, d
+        # detour: the previous via offset first (a detour in progress), then growing offsets
+        cands = [self.offsets[k - 1]] if k > 0 and np.any(self.offsets[k - 1]) else []
+        cands += list(detour_offsets(self.problem.max_offset, self.problem.detour_step))
+        for off in cands:
+            d = self._try(k, off, self.ordered(prev_delta))
+            if d is not None:
+                self.detour_samples.append(float(self.u[k]))
+                return np.asarray(off, dtype=float), d
+        return None
+
+    def failure_reason(self, k: int, prev_delta: float) -> str:
+        pb = self.problem
+        poses = np.repeat(self.nominal[k][None], len(self.grid), axis=0)
+        chk = check_poses(pb, poses, self.grid)
+        head = (
+            f"at u = {self.u[k]:.3f} neither the serial method (Delta in "
+            f"[{pb.delta_bounds[0]:g}, {pb.delta_bounds[1]:g}]) nor a detour up to "
+            f"{pb.max_offset:g} mm repairs the path"
+        )
+        if chk.ok.any():
+            d = self.grid[chk.ok][np.argmin(np.abs(self.grid[chk.ok] - prev_delta))]
+            off = self.offsets[k - 1]
+            return (
+                f"{head}: the pose itself is singularity-free (e.g. Delta = {d:.3f}), but every "
+                f"segment from the previous via pose (offset {np.round(off, 2).tolist()} mm, "
+                f"Delta = {prev_delta:.3f}) breaks the condition between samples; the greedy "
+                "method does not revise earlier samples"
+            )
+        best = int(np.argmax(chk.stroke_margin_to_limits().min(axis=1)))
+        single = check_poses(pb, self.nominal[k][None], [self.grid[best]])
+        why = "; ".join(v.describe().split(" at u")[0] for v in single.violations())
+        return f"{head}: with the best Delta = {self.grid[best]:.3f} the pose breaks: {why}"
+
+
+def plan_greedy(problem) -> PlanResult:
+    """Run the paper's greedy planner; the result is certified only by the dense re-check."""
+    t0 = time.perf_counter()
+    feas = check_endpoints(problem)
+    if feas.proven_infeasible:
+        path = nominal_path(problem, method="greedy")
+        cert, _ = certify(problem, path)
+        return PlanResult(
+            "greedy",
+            "infeasible",
+            "proven infeasible: " + feas.reason,
+            path,
+            cert,
+            time.perf_counter() - t0,
+        )
+    u = sample_u(problem.samples)
+    walker = _Walker(problem, u)
+    prev = float(np.mean(problem.delta))
+    failed_at = None
+    for k in range(len(u)):
+        found = walker.step(k, prev)
+        if found is None:
+            failed_at = k
+            break
+        walker.offsets[k], walker.deltas[k] = found
+        prev = found[1]
+    if failed_at is not None:
+        # the best the planner had: accepted samples, then the last Delta on the nominal path
+        walker.deltas[failed_at:] = prev
+    deltas = np.repeat(walker.deltas[:, None], 3, axis=1)
+    path = piecewise_linear_path(problem, "greedy", u, walker.offsets, deltas)
+    cert, _ = certify(problem, path)
+    elapsed = time.perf_counter() - t0
+    info = {
+        "serial_repairs": len(walker.serial_samples),
+        "detour_samples": len(walker.detour_samples),
+        "first_repair_u": walker.serial_samples[0] if walker.serial_samples else None,
+        "first_detour_u": walker.detour_samples[0] if walker.detour_samples else None,
+    }
+    if failed_at is not None:
+        return PlanResult(
+            "greedy", "failed", walker.failure_reason(failed_at, prev), path, cert, elapsed, info
+        )
+    if not cert.certified:
+        return PlanResult(
+            "greedy",
+            "not_certified",
+            "dense re-check failed: " + cert.reason(),
+            path,
+            cert,
+            elapsed,
+            info,
+        )
+    return PlanResult("greedy", "certified", "", path, cert, elapsed, info)

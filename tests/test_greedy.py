@@ -1,0 +1,106 @@
+"""The paper's greedy planner on the problem suite, re-checked independently."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from suite import SUITE, recheck_csv, solve
+
+import hybrid_opt as ho
+from conftest import PROBLEMS
+from hybrid_opt.feasibility import check_poses
+from hybrid_opt.planners.greedy import detour_offsets, plan_greedy
+
+
+@pytest.mark.parametrize("name", sorted(SUITE))
+@pytest.mark.parametrize("method", ["nominal", "greedy"])
+def test_suite_outcomes(tmp_path, name, method):
+    expected = SUITE[name][method]
+    rc, summary, csv = solve(tmp_path, name, method)
+    assert summary["status"] == expected, summary["reason"]
+    assert rc == (0 if expected == "certified" else 3)
+    assert summary["certified"] is (expected == "certified")
+    if expected != "certified":
+        assert summary["reason"]
+        return
+    problem = ho.load_problem(PROBLEMS / name)
+    chk = recheck_csv(problem, csv)
+    assert chk["min_stroke"] >= problem.margin_stroke - 1e-9
+    assert chk["min_hex"] >= problem.margin_hex and chk["min_tri"] >= problem.margin_tri
+    assert chk["max_offset"] <= problem.max_offset + 1e-9
+    lo, hi = problem.delta_bounds
+    assert np.all((chk["deltas"] >= lo) & (chk["deltas"] <= hi))
+    # the summary reports what the re-check finds (its grid is the same density)
+    assert summary["min_stroke_margin"] == pytest.approx(chk["min_stroke"], abs=1e-9)
+    assert summary["min_det_hex_ratio"] == pytest.approx(chk["min_hex"], abs=1e-9)
+    assert summary["max_offset"] == pytest.approx(chk["max_offset"], abs=1e-9)
+
+
+def test_paper_needs_the_serial_method(paper):
+    res = plan_greedy(paper)
+    assert res.certified
+    assert res.info["serial_repairs"] > 0 and res.info["detour_samples"] == 0
+    assert res.info["first_repair_u"] == pytest.approx(0.69, abs=0.011)
+    d = res.path.deltas[:, 0]
+    assert np.all(d[:69] == 0.5)  # Delta kept until the stroke limit is met
+    assert 0.2 < d[-1] < 0.45  # MODEL.md: a constant 0.25 works, 0.5 does not
+    assert res.metrics(paper)["max_offset"] == 0.0
+
+
+def test_detour_case_has_a_sample_no_delta_repairs():
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    grid = np.linspace(*problem.delta_bounds, 2001)
+    u = ho.sample_u(problem.samples)
+    poses = ho.nominal_poses(problem.start, problem.goal, u)
+    ok = check_poses(problem, np.repeat(poses, len(grid), axis=0), np.tile(grid, len(u)))
+    repairable = ok.ok.reshape(len(u), len(grid)).any(axis=1)
+    assert not repairable.all()
+    bad = u[~repairable]
+    assert 0.4 < bad[0] < 0.5
+    # ... because leg 1 is too short there for every Delta
+    k = int(np.flatnonzero(~repairable)[0])
+    chk = check_poses(problem, np.repeat(poses[k : k + 1], len(grid), axis=0), grid)
+    assert np.all(chk.legs[:, 0] < problem.robot.leg_min[0])
+    res = plan_greedy(problem)
+    assert res.certified and res.info["detour_samples"] > 0
+    assert res.info["first_detour_u"] <= bad[0] + 1e-12
+    m = res.metrics(problem)
+    assert 0 < m["max_offset"] <= problem.max_offset
+
+
+def test_greedy_failure_names_u_and_reason():
+    problem = ho.load_problem(PROBLEMS / "greedy_fails.yaml")
+    res = plan_greedy(problem)
+    assert res.status == "failed" and not res.certified
+    assert "at u = 0.560" in res.reason and "between samples" in res.reason
+
+
+def test_yaw_across_fichter_is_proven_infeasible():
+    problem = ho.load_problem(PROBLEMS / "yaw_infeasible.yaml")
+    grid = np.linspace(*problem.delta_bounds, 101)
+    goal = np.repeat(problem.goal[None], len(grid), axis=0)
+    assert np.all(problem.robot.det_hex_ratio(goal, grid) < 0)
+    assert problem.robot.det_hex_ratio(problem.start[None], 0.5)[0] > 0
+    legs = problem.robot.leg_lengths(goal, grid)
+    assert np.all((legs > problem.robot.leg_min) & (legs < problem.robot.leg_max))
+    res = plan_greedy(problem)
+    assert res.status == "infeasible"
+    assert "det_hex_ratio changes sign" in res.reason
+
+
+def test_start_out_of_stroke_names_legs():
+    problem = ho.load_problem(PROBLEMS / "start_out_of_stroke.yaml")
+    res = plan_greedy(problem)
+    assert res.status == "infeasible"
+    assert "start is singularity-free for no admissible Delta" in res.reason
+    assert "leg 7 below its stroke limit" in res.reason
+
+
+def test_detour_offsets_order():
+    off = detour_offsets(3.0, 1.0)
+    assert off.shape == (18, 3)
+    np.testing.assert_array_equal(
+        off[:6], [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]]
+    )
+    assert np.max(np.abs(off)) == 3.0
+    assert detour_offsets(0.5, 1.0).shape == (0, 3)
