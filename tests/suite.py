@@ -14,12 +14,20 @@ from hybrid_opt.output import read_path_csv
 
 # file -> {method: status}
 SUITE = {
-    "nominal_ok.yaml": {"nominal": "certified", "greedy": "certified"},
-    "paper.yaml": {"nominal": "not_certified", "greedy": "certified"},
-    "detour.yaml": {"nominal": "not_certified", "greedy": "certified"},
-    "greedy_fails.yaml": {"nominal": "not_certified", "greedy": "failed"},
-    "yaw_infeasible.yaml": {"nominal": "infeasible", "greedy": "infeasible"},
-    "start_out_of_stroke.yaml": {"nominal": "infeasible", "greedy": "infeasible"},
+    "nominal_ok.yaml": {"nominal": "certified", "greedy": "certified", "optimal": "certified"},
+    "paper.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
+    "detour.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
+    "greedy_fails.yaml": {"nominal": "not_certified", "greedy": "failed", "optimal": "certified"},
+    "yaw_infeasible.yaml": {
+        "nominal": "infeasible",
+        "greedy": "infeasible",
+        "optimal": "infeasible",
+    },
+    "start_out_of_stroke.yaml": {
+        "nominal": "infeasible",
+        "greedy": "infeasible",
+        "optimal": "infeasible",
+    },
 }
 
 POSE = ("x", "y", "z", "alpha", "beta", "gamma")
@@ -44,10 +52,11 @@ def solve(tmp_path: Path, name: str, method: str) -> tuple[int, dict, dict]:
     return rc, summary, read_path_csv(out / f"{method}_path.csv")
 
 
-def recheck_csv(problem: ho.Problem, csv: dict, factor: int = 10) -> dict:
+def recheck_csv(problem: ho.Problem, csv: dict, factor: int = 10, between=None) -> dict:
     """Re-check a path CSV without the planner: legs and ratios from its poses and Deltas,
-    then the limits at the samples and, interpolating offsets and Deltas linearly, between
-    them. Returns the worst figures found."""
+    then the limits at the samples and between them: ``between(u) -> (offsets, deltas)``
+    (default: linear interpolation of the CSV's offsets and Deltas, the greedy path's
+    definition). Returns the worst figures found."""
     robot = problem.robot
     u = csv["u"]
     poses = np.column_stack([csv[k] for k in POSE])
@@ -63,14 +72,51 @@ def recheck_csv(problem: ho.Problem, csv: dict, factor: int = 10) -> dict:
     offsets = poses[:, :3] - nominal[:, :3]
     ud = np.linspace(0, 1, (len(u) - 1) * factor + 1)
     dense = ho.nominal_poses(problem.start, problem.goal, ud)
-    dense[:, :3] += np.column_stack([np.interp(ud, u, offsets[:, k]) for k in range(3)])
-    dd = np.column_stack([np.interp(ud, u, deltas[:, k]) for k in range(3)])
+    if between is None:
+        dense[:, :3] += np.column_stack([np.interp(ud, u, offsets[:, k]) for k in range(3)])
+        dd = np.column_stack([np.interp(ud, u, deltas[:, k]) for k in range(3)])
+    else:
+        off_d, dd = between(ud)
+        dense[:, :3] += off_d
+        # the curve must pass through the CSV's samples
+        off_s, d_s = between(u)
+        np.testing.assert_allclose(off_s, offsets, atol=1e-9)
+        np.testing.assert_allclose(d_s, deltas, atol=1e-12)
     evd = robot.evaluate(dense, dd)
     legs = np.vstack([ev["legs"], evd["legs"]])
     return {
         "min_stroke": float(np.min(np.minimum(legs - robot.leg_min, robot.leg_max - legs))),
         "min_hex": float(min(ev["det_hex_ratio"].min(), evd["det_hex_ratio"].min())),
         "min_tri": float(min(ev["det_tri_ratio"].min(), evd["det_tri_ratio"].min())),
-        "max_offset": float(np.max(np.linalg.norm(offsets, axis=1))),
+        "max_offset": float(
+            np.max(
+                np.linalg.norm(
+                    dense[:, :3] - ho.nominal_poses(problem.start, problem.goal, ud)[:, :3], axis=1
+                )
+            )
+        ),
         "deltas": deltas,
     }
+
+
+def spline_between(summary: dict):
+    """Rebuild the optimal planner's curve from the control points in its summary, with
+    scipy's B-splines and the documented knots (clamped, uniform, cubic) and bump
+    ``256 u^4 (1 - u)^4``: independent of the planner's own evaluation."""
+    from scipy.interpolate import BSpline
+
+    c_delta = np.asarray(summary["c_delta"], dtype=float)
+    c_off = np.asarray(summary["c_off"], dtype=float)
+
+    def knots(n):
+        return np.r_[0.0, 0.0, 0.0, np.linspace(0, 1, n - 2), 1.0, 1.0, 1.0]
+
+    sd = BSpline(knots(len(c_delta)), c_delta, 3)
+    so = BSpline(knots(len(c_off)), c_off, 3)
+
+    def between(u):
+        d = sd(u)
+        d = d if d.shape[1] == 3 else np.repeat(d, 3, axis=1)
+        return (256 * (u * (1 - u)) ** 4)[:, None] * so(u), d
+
+    return between

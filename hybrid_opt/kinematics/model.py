@@ -283,3 +283,41 @@ def inverse_kinematics(ops: Ops, geo: Geometry, pose: tuple, delta: Vec) -> Kine
     return Kinematics(
         split=sp, hex_legs=hex_legs, tri_legs=tri_legs, hex_rows=[*s, *m], tri_columns=cols
     )
+
+
+def _perm_sign(perm: tuple[int, ...]) -> int:
+    sign, seen = 1, list(perm)
+    for i in range(len(seen)):
+        while seen[i] != i:
+            j = seen[i]
+            seen[i], seen[j] = seen[j], seen[i]
+            sign = -sign
+    return sign
+
+
+def _minors3(rows: list) -> dict:
+    """All 3x3 minors of a 3 x 6 block, from its shared 2x2 minors (entries: scalars)."""
+    r0, r1, r2 = rows
+    m2 = {(a, b): r1[a] * r2[b] - r1[b] * r2[a] for a in range(6) for b in range(a + 1, 6)}
+    out = {}
+    for a in range(6):
+        for b in range(a + 1, 6):
+            for c in range(b + 1, 6):
+                out[(a, b, c)] = r0[a] * m2[(b, c)] - r0[b] * m2[(a, c)] + r0[c] * m2[(a, b)]
+    return out
+
+
+def det6_laplace(entries: list) -> Scalar:
+    """Determinant of a 6x6 matrix given as ``entries[row][col]`` scalars.
+
+    Generalised Laplace expansion along the first three rows, with shared 2x2 minors: about
+    330 operations instead of the ~2,000 of a cofactor expansion. Used for the CasADi form,
+    where every operation is paid again in each derivative; numpy uses LAPACK.
+    """
+    top = _minors3(entries[:3])
+    bottom = _minors3(entries[3:])
+    total = 0.0
+    for cols, minor in top.items():
+        rest = tuple(c for c in range(6) if c not in cols)
+        total = total + _perm_sign(cols + rest) * minor * bottom[rest]
+    return total

@@ -1,0 +1,523 @@
+"""The optimal planner: the paper's greedy loops recast as one CasADi NLP, solved by IPOPT.
+
+Decision variables (few, whatever the number of samples):
+
+- ``c_delta``, shape (n_delta,) or (n_delta, 3): control points of ``Delta(u)``, a clamped
+  cubic B-spline (:mod:`hybrid_opt.planners.splines`), bounded by ``delta_bounds``;
+- ``c_off``, shape (n_off, 3), mm: control points of the position offset
+  ``offset(u) = phi(u) B(u) c_off`` from the nominal septic path, zero with three zero
+  derivatives at both ends; orientation stays nominal;
+- for ``objective: margin`` one more variable t (the smallest normalised margin), for
+  ``objective: fast`` one per constraint point (the epigraph of ``max_i |dl_i/du| / v_i``).
+
+Constraints at each constraint point u_k (the planning samples, plus points added by the
+certification rounds): the nine legs within the stroke limits less the margin,
+``det_hex_ratio >= eps_hex``, ``det_tri_ratio >= eps_tri`` and ``|offset| <= max_offset``,
+each tightened by :data:`BACKOFF` so that IPOPT's tolerance cannot leave a sample on the
+wrong side. The per-sample kinematics is one CasADi SX function mapped over the points; the
+whole NLP depends on the decision variables only through constant basis matrices, and
+IPOPT uses a limited-memory Hessian, so an iteration costs one mapped evaluation of the
+kinematics and its Jacobian (linear in the number of points). The NLP is built once per
+structure (robot, points, options) and cached; start, goal, Delta and v_max are parameters.
+
+After the solve, the path is re-checked densely (``certify``); if it fails between points,
+the worst u of each broken run is added as a constraint point and the NLP re-solved, warm
+started, at most ``optimal.max_rounds`` times.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from hybrid_opt.certify import PlannedPath, PlanResult, certify
+from hybrid_opt.feasibility import check_poses
+from hybrid_opt.path import nominal_poses, sample_u, septic
+from hybrid_opt.planners.endpoints import check_endpoints
+from hybrid_opt.planners.nominal import nominal_path
+from hybrid_opt.planners.splines import bspline_basis, offset_basis
+
+#: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm)
+BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3}
+#: weights of the ``smooth`` objective
+W_OFFSET, W_DELTA_D1, W_DELTA_D2, W_DELTA_PULL = 10.0, 1.0, 1.0, 1e-3
+#: weight of the smoothness regulariser under the ``margin`` and ``fast`` objectives
+W_REGULARISE = 1e-3
+
+
+def robot_fingerprint(robot) -> str:
+    """A digest of what the NLP's structure depends on: geometry and limits."""
+    h = hashlib.sha1()
+    g = robot.geometry
+    for arr in (
+        g.base_joints,
+        g.platform_joints,
+        g.lower_joints,
+        g.upper_joints,
+        g.tool_offset,
+        robot.leg_min,
+        robot.leg_max,
+        np.array([g.h_hex, g.h_tri]),
+    ):
+        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class Structure:
+    """What an NLP is built for; equal structures share one built solver."""
+
+    fingerprint: str
+    points: tuple[float, ...]
+    n_delta: int
+    n_off: int
+    per_freedom: bool
+    objective: str
+    max_iter: int
+
+
+def _trapezoid_weights(u: np.ndarray) -> np.ndarray:
+    w = np.zeros_like(u)
+    du = np.diff(u)
+    w[:-1] += du / 2
+    w[1:] += du / 2
+    return w
+
+
+class OptimalNLP:
+    """The NLP of one structure, built once; :meth:`solve` runs IPOPT on a problem.
+
+    The per-point inputs of the kinematics (offset, Delta and, for ``fast``, their
+    u-derivatives) are lifted into variables ``Z`` tied to the spline variables by linear
+    equalities. The nonlinear constraints then depend on one point's few inputs each, so
+    their Jacobian and the Hessian of the Lagrangian are block-diagonal and CasADi computes
+    them with a handful of directional sweeps of the mapped per-point function.
+    """
+
+    def __init__(self, robot, st: Structure):
+        t0 = time.perf_counter()
+        self.st = st
+        u = np.asarray(st.points)
+        n = len(u)
+        self.u = u
+        nd = 3 if st.per_freedom else 1
+        self.nd = nd
+        fast = st.objective == "fast"
+        m = (3 + nd) * (2 if fast else 1)  # lifted inputs per point
+        self.m = m
+        cd = ca.MX.sym("c_delta", st.n_delta, nd)
+        co = ca.MX.sym("c_off", st.n_off, 3)
+        zz = ca.MX.sym("Z", m, n)
+        par = ca.MX.sym("p", 6 + 6 + 9 + 3 + 1)  # start, goal, v_max, delta0, offset scale
+        start, goal = par[0:6], par[6:12]
+        v_max, delta0, offset_scale = par[12:21], par[21:24], par[24]
+
+        bd = bspline_basis(u, st.n_delta)
+        phi = offset_basis(u, st.n_off)
+        self.bd, self.phi = bd, phi
+        lifted = [ca.mtimes(ca.DM(phi), co).T, ca.mtimes(ca.DM(bd), cd).T]
+        if fast:
+            lifted += [
+                ca.mtimes(ca.DM(offset_basis(u, st.n_off, 1)), co).T,
+                ca.mtimes(ca.DM(bspline_basis(u, st.n_delta, 1)), cd).T,
+            ]
+        self.dphi = offset_basis(u, st.n_off, 1) if fast else None
+        self.dbd = bspline_basis(u, st.n_delta, 1) if fast else None
+        link = ca.vec(zz) - ca.vec(ca.vertcat(*lifted))  # = 0
+
+        sblend = septic(u)
+        nom = ca.repmat(start, 1, n) + ca.mtimes(goal - start, ca.DM(sblend[0]).T)  # (6, n)
+        point = self._point_function(robot, nd).map(n)
+        legs, rh, rt, off2 = point(zz[: 3 + nd, :], nom)
+
+        w = ca.DM(_trapezoid_weights(u))
+        j_off = W_OFFSET * ca.dot(w, ca.sum1(zz[0:3, :] ** 2).T) / offset_scale**2
+        d1 = cd[1:, :] - cd[:-1, :]
+        d2 = cd[2:, :] - 2 * cd[1:-1, :] + cd[:-2, :]
+        pull = cd - ca.repmat(delta0[:nd].T, st.n_delta, 1)
+        j_smooth = (
+            j_off
+            + W_DELTA_D1 * ca.sumsqr(d1)
+            + W_DELTA_D2 * ca.sumsqr(d2)
+            + W_DELTA_PULL * ca.sumsqr(pull)
+        )
+
+        h_leg = 0.5 * (robot.leg_max - robot.leg_min)
+        self.h_leg = h_leg
+        x_parts = [ca.vec(cd), ca.vec(co)]
+        g_parts = [link]
+        if st.objective == "margin":
+            t = ca.MX.sym("t")
+            x_parts.append(t)
+            scaled = legs / ca.repmat(ca.DM(h_leg), 1, n)
+            g_parts += [ca.vec(scaled - t), ca.vec(scaled + t), (rh - t).T, (rt - t).T]
+            f = -t + W_REGULARISE * j_smooth
+        else:
+            g_parts += [ca.vec(legs), rh.T, rt.T]
+            f = j_smooth
+        if fast:
+            big_t = ca.MX.sym("T", n)
+            x_parts.append(big_t)
+            nom_d = ca.mtimes(goal - start, ca.DM(sblend[1]).T)  # (6, n)
+            rates = self._rate_function(robot, nd).map(n)(zz, nom, nom_d)  # (9, n)
+            rate = rates / ca.repmat(v_max, 1, n)
+            tt = ca.repmat(big_t.T, 9, 1)
+            g_parts += [ca.vec(tt - rate), ca.vec(tt + rate)]
+            f = ca.dot(w, big_t) + W_REGULARISE * j_smooth
+        g_parts.append(off2.T)
+        x_parts.append(ca.vec(zz))
+        x = ca.vertcat(*x_parts)
+        g = ca.vertcat(*g_parts)
+        self.nx, self.ng = x.shape[0], g.shape[0]
+        self.n_link = m * n
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.max_iter": st.max_iter,
+            "ipopt.tol": 1e-6,
+            "ipopt.acceptable_tol": 1e-4,
+            "ipopt.acceptable_iter": 5,
+            "ipopt.mu_strategy": "adaptive",
+        }
+        self.solver = ca.nlpsol("hybrid_opt", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
+        self.build_time_s = time.perf_counter() - t0
+
+    @staticmethod
+    def _point_function(robot, nd: int) -> ca.Function:
+        """``(z[3 + nd], nominal pose[6]) -> (legs[9], det_hex_ratio, det_tri_ratio, |off|^2)``."""
+        z = ca.SX.sym("z", 3 + nd)
+        nom = ca.SX.sym("nom", 6)
+        pose = nom + ca.vertcat(z[0:3], ca.SX.zeros(3))
+        delta = z[3:6] if nd == 3 else ca.repmat(z[3], 3, 1)
+        legs, rh, rt = robot.casadi_function(pose, delta)
+        return ca.Function("point", [z, nom], [legs, rh, rt, ca.sumsqr(z[0:3])])
+
+    @staticmethod
+    def _rate_function(robot, nd: int) -> ca.Function:
+        """``(z, nominal pose, its u-derivative) -> dl/du[9]`` (mm per unit u)."""
+        ps, ds = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
+        pds, dds = ca.SX.sym("pose_d", 6), ca.SX.sym("delta_d", 3)
+        legs = robot.casadi_function(ps, ds)[0]
+        rate = ca.jtimes(legs, ca.vertcat(ps, ds), ca.vertcat(pds, dds))
+        inner = ca.Function("leg_rates_pose", [ps, ds, pds, dds], [rate])
+        z = ca.SX.sym("z", 2 * (3 + nd))
+        nom, nom_d = ca.SX.sym("nom", 6), ca.SX.sym("nom_d", 6)
+        k = 3 + nd
+        pose = nom + ca.vertcat(z[0:3], ca.SX.zeros(3))
+        delta = z[3:k] if nd == 3 else ca.repmat(z[3], 3, 1)
+        pose_d = nom_d + ca.vertcat(z[k : k + 3], ca.SX.zeros(3))
+        delta_d = z[k + 3 : 2 * k] if nd == 3 else ca.repmat(z[k + 3], 3, 1)
+        return ca.Function("leg_rates", [z, nom, nom_d], [inner(pose, delta, pose_d, delta_d)])
+
+    # --- bounds --------------------------------------------------------------------------
+
+    def bounds(self, problem) -> dict:
+        st, n = self.st, len(self.u)
+        lo_d, hi_d = problem.delta_bounds
+        ncd = st.n_delta * self.nd
+        ncoff = st.n_off * 3
+        vmax_off = problem.max_offset
+        lbx = [np.full(ncd, lo_d), np.full(ncoff, -vmax_off)]
+        ubx = [np.full(ncd, hi_d), np.full(ncoff, vmax_off)]
+        lbg_link = [np.zeros(self.n_link)]
+        robot = problem.robot
+        lo = robot.leg_min + problem.margin_stroke + BACKOFF["stroke"]
+        hi = robot.leg_max - problem.margin_stroke - BACKOFF["stroke"]
+        eh = problem.margin_hex + BACKOFF["ratio"]
+        et = problem.margin_tri + BACKOFF["ratio"]
+        inf = np.inf
+        if st.objective == "margin":
+            lbx.append([0.0])
+            ubx.append([inf])
+            lbg = [
+                np.tile(lo / self.h_leg, n),
+                np.full(9 * n, -inf),
+                np.full(n, eh),
+                np.full(n, et),
+            ]
+            ubg = [
+                np.full(9 * n, inf),
+                np.tile(hi / self.h_leg, n),
+                np.full(n, inf),
+                np.full(n, inf),
+            ]
+        else:
+            lbg = [np.tile(lo, n), np.full(n, eh), np.full(n, et)]
+            ubg = [np.tile(hi, n), np.full(n, inf), np.full(n, inf)]
+        if st.objective == "fast":
+            lbx.append(np.zeros(n))
+            ubx.append(np.full(n, inf))
+            lbg += [np.zeros(18 * n)]
+            ubg += [np.full(18 * n, inf)]
+        off_max = max(vmax_off - BACKOFF["offset"], 0.0)
+        lbg.append(np.full(n, -inf))
+        ubg.append(np.full(n, off_max**2))
+        lbx.append(np.full(self.n_link, -inf))  # Z: bounded through the links
+        ubx.append(np.full(self.n_link, inf))
+        return {
+            "lbx": np.concatenate(lbx),
+            "ubx": np.concatenate(ubx),
+            "lbg": np.concatenate(lbg_link + lbg),
+            "ubg": np.concatenate(lbg_link + ubg),
+        }
+
+    def params(self, problem) -> np.ndarray:
+        return np.concatenate(
+            [
+                problem.start,
+                problem.goal,
+                problem.v_max,
+                problem.delta,
+                [max(problem.max_offset, 1.0)],
+            ]
+        )
+
+    def initial_x(self, c_delta: np.ndarray, c_off: np.ndarray) -> np.ndarray:
+        st, n = self.st, len(self.u)
+        parts = [
+            np.asarray(c_delta, dtype=float).reshape(st.n_delta, self.nd).ravel(order="F"),
+            np.asarray(c_off, dtype=float).reshape(st.n_off, 3).ravel(order="F"),
+        ]
+        if st.objective == "margin":
+            parts.append([0.0])
+        if st.objective == "fast":
+            parts.append(np.ones(n))
+        c_delta = np.asarray(c_delta, dtype=float).reshape(st.n_delta, self.nd)
+        c_off = np.asarray(c_off, dtype=float).reshape(st.n_off, 3)
+        z = [self.phi @ c_off, self.bd @ c_delta]
+        if st.objective == "fast":
+            z += [self.dphi @ c_off, self.dbd @ c_delta]
+        parts.append(np.hstack(z).ravel())  # per point contiguous, as vec(Z)
+        return np.concatenate(parts)
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        st = self.st
+        ncd = st.n_delta * self.nd
+        c_delta = x[:ncd].reshape(self.nd, st.n_delta).T
+        c_off = x[ncd : ncd + 3 * st.n_off].reshape(3, st.n_off).T
+        return c_delta, c_off
+
+    def solve(self, problem, x0: np.ndarray) -> dict:
+        b = self.bounds(problem)
+        t0 = time.perf_counter()
+        sol = self.solver(x0=x0, p=self.params(problem), **b)
+        elapsed = time.perf_counter() - t0
+        stats = self.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        return {
+            "x": x,
+            "f": float(sol["f"]),
+            "time_s": elapsed,
+            "status": stats.get("return_status", "unknown"),
+            "success": bool(stats.get("success", False)),
+            "iterations": int(stats.get("iter_count", -1)),
+        }
+
+
+_CACHE: dict[Structure, OptimalNLP] = {}
+_CACHE_SIZE = 16
+
+
+def get_nlp(robot, st: Structure) -> tuple[OptimalNLP, bool]:
+    """The NLP of a structure, built on first use (returns it and whether it was cached)."""
+    if st in _CACHE:
+        return _CACHE[st], True
+    if len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    nlp = OptimalNLP(robot, st)
+    _CACHE[st] = nlp
+    return nlp, False
+
+
+def spline_path(
+    problem,
+    c_delta: np.ndarray,
+    c_off: np.ndarray,
+    samples: int | None = None,
+    method: str = "optimal",
+) -> PlannedPath:
+    """The path of the optimal planner's variables, at the problem's samples."""
+    c_delta = np.asarray(c_delta, dtype=float)
+    c_off = np.asarray(c_off, dtype=float)
+    n_delta, n_off = c_delta.shape[0], c_off.shape[0]
+
+    def curve(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses = nominal_poses(problem.start, problem.goal, uu)
+        poses[:, :3] += offset_basis(uu, n_off) @ c_off
+        d = bspline_basis(uu, n_delta) @ c_delta
+        return poses, (d if d.shape[1] == 3 else np.repeat(d, 3, axis=1))
+
+    u = sample_u(samples or problem.samples)
+    poses, deltas = curve(u)
+    return PlannedPath(method, u, poses, deltas, curve)
+
+
+def _seed_from_path(path: PlannedPath, n_delta: int, n_off: int, nd: int, problem):
+    """Least-squares control points that reproduce a (greedy) path's Delta and offsets."""
+    u = path.u
+    b = bspline_basis(u, n_delta)
+    d = path.deltas[:, :nd]
+    c_delta = np.clip(np.linalg.lstsq(b, d, rcond=None)[0], *problem.delta_bounds)
+    off = path.poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3]
+    phi = offset_basis(u, n_off)
+    c_off = np.clip(
+        np.linalg.lstsq(phi, off, rcond=None)[0], -problem.max_offset, problem.max_offset
+    )
+    return c_delta, c_off
+
+
+def _offset_violations(problem, path: PlannedPath, u: np.ndarray) -> np.ndarray:
+    poses, _ = path.curve(u)
+    off = np.linalg.norm(
+        poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3], axis=1
+    )
+    return u[off > problem.max_offset + 1e-9]
+
+
+def plan_optimal(problem, objective: str | None = None) -> PlanResult:
+    """Solve the optimal planner's NLP and certify its path; re-solve with added points if
+    the dense re-check fails between samples."""
+    t0 = time.perf_counter()
+    opt = problem.optimal
+    objective = objective or problem.objective
+    method = "optimal" if objective == problem.objective else f"optimal_{objective}"
+    feas = check_endpoints(problem, per_freedom=opt.delta_per_freedom)
+    if feas.proven_infeasible:
+        path = nominal_path(problem, method=method)
+        cert, _ = certify(problem, path)
+        return PlanResult(
+            method,
+            "infeasible",
+            "proven infeasible: " + feas.reason,
+            path,
+            cert,
+            time.perf_counter() - t0,
+            {"objective": objective},
+        )
+    nd = 3 if opt.delta_per_freedom else 1
+    c_delta = np.tile(problem.delta[:nd], (opt.delta_control_points, 1))
+    c_off = np.zeros((opt.offset_control_points, 3))
+    info: dict = {"objective": objective, "seed": opt.seed, "rounds": []}
+    if opt.seed == "greedy":
+        from hybrid_opt.planners.greedy import plan_greedy
+
+        g = plan_greedy(problem)
+        c_delta, c_off = _seed_from_path(
+            g.path, opt.delta_control_points, opt.offset_control_points, nd, problem
+        )
+    points = sample_u(problem.samples)
+    fp = robot_fingerprint(problem.robot)
+    x0 = None
+    path = cert = None
+    status, reason = "failed", ""
+    for round_no in range(opt.max_rounds):
+        st = Structure(
+            fp,
+            tuple(np.round(points, 12)),
+            opt.delta_control_points,
+            opt.offset_control_points,
+            opt.delta_per_freedom,
+            objective,
+            opt.max_iter,
+        )
+        nlp, cached = get_nlp(problem.robot, st)
+        if x0 is None or len(x0) != nlp.nx:
+            x0 = nlp.initial_x(c_delta, c_off) if x0 is None else _resize_x(nlp, x0, c_delta, c_off)
+        res = nlp.solve(problem, x0)
+        c_delta, c_off = nlp.unpack(res["x"])
+        path = spline_path(problem, c_delta, c_off, method=method)
+        cert, _ = certify(problem, path)
+        ud = np.linspace(0, 1, (problem.samples - 1) * 10 + 1)
+        bad_offset = _offset_violations(problem, path, ud)
+        info["rounds"].append(
+            {
+                "points": len(points),
+                "ipopt_status": res["status"],
+                "iterations": res["iterations"],
+                "solve_time_s": res["time_s"],
+                "build_time_s": 0.0 if cached else nlp.build_time_s,
+                "certified": cert.certified and len(bad_offset) == 0,
+            }
+        )
+        x0 = res["x"]
+        if cert.certified and len(bad_offset) == 0:
+            status, reason = "certified", ""
+            break
+        if not res["success"]:
+            sample_chk = check_poses(problem, *path.curve(points))
+            viol = "; ".join(v.describe() for v in sample_chk.violations(points)[:3])
+            status = "failed"
+            reason = (
+                f"IPOPT {res['status']} after {res['iterations']} iterations"
+                + (f"; still violated: {viol}" if viol else "")
+                + ("; dense re-check: " + cert.reason() if not cert.certified else "")
+            )
+            break
+        new = [v.u_worst for v in cert.violations] + list(bad_offset[:5])
+        status = "not_certified"
+        reason = "dense re-check failed: " + (cert.reason() or "offset above max_offset")
+        points = np.unique(np.concatenate([points, np.round(new, 12)]))
+    last = info["rounds"][-1]
+    info.update(
+        ipopt_status=last["ipopt_status"],
+        iterations=sum(r["iterations"] for r in info["rounds"]),
+        constraint_points=len(points),
+        c_delta=np.asarray(c_delta).tolist(),
+        c_off=np.asarray(c_off).tolist(),
+    )
+    return PlanResult(method, status, reason, path, cert, time.perf_counter() - t0, info)
+
+
+def _resize_x(nlp: OptimalNLP, x_prev: np.ndarray, c_delta, c_off) -> np.ndarray:
+    """Warm start for an NLP with more points: keep the spline variables, reset the rest."""
+    x = nlp.initial_x(c_delta, c_off)
+    if nlp.st.objective == "margin":
+        x[-1] = max(float(x_prev[-1]), 0.0)
+    return x
+
+
+def bench_optimal(quick: bool = False) -> list[dict]:
+    """Solve time of the paper's example at 101..801 samples (build reported apart)."""
+    from hybrid_opt.bench import PROBLEMS
+    from hybrid_opt.problem import load_problem
+
+    base = load_problem(PROBLEMS / "paper.yaml")
+    rows = []
+    sizes = (101, 201) if quick else (101, 201, 401, 801)
+    for n in sizes:
+        pb = base.replace(samples=n)
+        _CACHE.clear()
+        first = plan_optimal(pb)  # builds the NLP
+        times = []
+        for _ in range(1 if quick else 3):
+            t0 = time.perf_counter()
+            r = plan_optimal(pb)  # reuses it
+            times.append(time.perf_counter() - t0)
+        ipopt = sum(x["solve_time_s"] for x in r.info["rounds"])
+        rows.append(
+            {
+                "samples": n,
+                "build_s": first.info["rounds"][0]["build_time_s"],
+                "plan_s": min(times),
+                "ipopt_s": ipopt,
+                "iterations": r.info["iterations"],
+                "rounds": len(r.info["rounds"]),
+                "certified": r.certified,
+            }
+        )
+    t101 = rows[0]["plan_s"]
+    print("optimal planner on the paper's example (build once, then plan = solve + certify):")
+    for row in rows:
+        print(
+            f"  {row['samples']:4d} samples: build {row['build_s']:.3f} s, plan "
+            f"{row['plan_s']:.3f} s (IPOPT {row['ipopt_s']:.3f} s, {row['iterations']} it, "
+            f"{row['rounds']} round(s), certified {row['certified']}); "
+            f"x{row['plan_s'] / t101:.2f} of 101 for x{row['samples'] / 101:.2f} samples"
+        )
+    return rows

@@ -1,0 +1,117 @@
+"""The optimal planner: certified on the suite, better than greedy, honest when it fails."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from suite import SUITE, recheck_csv, solve, spline_between
+
+import hybrid_opt as ho
+from conftest import PROBLEMS
+from hybrid_opt.planners.greedy import plan_greedy
+from hybrid_opt.planners.optimal import plan_optimal
+
+
+def _with_options(problem, **opts):
+    return problem.replace(optimal=problem.optimal.model_copy(update=opts))
+
+
+@pytest.mark.parametrize("name", sorted(SUITE))
+def test_suite_outcomes_optimal(tmp_path, name):
+    expected = SUITE[name]["optimal"]
+    rc, summary, csv = solve(tmp_path, name, "optimal")
+    assert summary["status"] == expected, summary["reason"]
+    assert rc == (0 if expected == "certified" else 3)
+    if expected != "certified":
+        assert summary["reason"].startswith("proven infeasible")
+        return
+    problem = ho.load_problem(PROBLEMS / name)
+    chk = recheck_csv(problem, csv, between=spline_between(summary))
+    assert chk["min_stroke"] >= problem.margin_stroke
+    assert chk["min_hex"] >= problem.margin_hex and chk["min_tri"] >= problem.margin_tri
+    assert chk["max_offset"] <= problem.max_offset
+    assert summary["ipopt_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    # rest to rest, start and goal kept: the offsets vanish at both ends
+    assert csv["x"][0] == pytest.approx(problem.start[0]) and csv["x"][-1] == pytest.approx(
+        problem.goal[0]
+    )
+
+
+def test_paper_optimal_beats_greedy(paper):
+    opt = plan_optimal(paper)
+    grd = plan_greedy(paper)
+    assert opt.certified and grd.certified
+    mo, mg = opt.metrics(paper), grd.metrics(paper)
+    assert mo["max_delta_step"] < 0.25 * mg["max_delta_step"]
+    assert mo["min_stroke_margin"] >= mg["min_stroke_margin"]
+    assert mo["worst"]["normalised_margin"] >= mg["worst"]["normalised_margin"]
+    assert max(mo["max_leg_step"]) < max(mg["max_leg_step"])
+
+
+def test_detour_case_optimal_detours_smoothly():
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    res = plan_optimal(problem)
+    assert res.certified
+    m = res.metrics(problem)
+    assert 0.5 < m["max_offset"] <= problem.max_offset  # it must leave the nominal path
+    greedy = plan_greedy(problem).metrics(problem)
+    assert m["max_delta_step"] < greedy["max_delta_step"]
+    assert max(m["max_leg_step"]) < max(greedy["max_leg_step"])
+
+
+def test_certification_rounds_add_points():
+    """With few samples the first solution breaks between them; added points repair it."""
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(samples=11)
+    res = plan_optimal(problem)
+    assert res.certified
+    rounds = res.info["rounds"]
+    assert len(rounds) > 1 and not rounds[0]["certified"] and rounds[-1]["certified"]
+    assert res.info["constraint_points"] > 11
+    assert len(res.path.u) == 11  # the path is still reported at the planning samples
+
+
+def test_failure_reports_ipopt_and_where():
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(max_offset=0.5)
+    res = plan_optimal(problem)
+    assert res.status == "failed" and not res.certified
+    assert res.reason.startswith("IPOPT Infeasible_Problem_Detected")
+    assert "leg 1 below its stroke limit" in res.reason and "u in [0.4" in res.reason
+    m = res.metrics(problem)
+    assert m["ipopt_status"] == "Infeasible_Problem_Detected" and m["iterations"] > 0
+
+
+def test_objectives_do_what_they_say(paper):
+    smooth = plan_optimal(paper, objective="smooth")
+    margin = plan_optimal(paper, objective="margin")
+    fast = plan_optimal(paper, objective="fast")
+    for r in (smooth, margin, fast):
+        assert r.certified, r.reason
+    assert (
+        margin.metrics(paper)["min_stroke_margin"] > 5 * smooth.metrics(paper)["min_stroke_margin"]
+    )
+
+    def speed_bound(res):  # integral of max_i |dl_i/du| / v_i, by differences on a fine grid
+        u = np.linspace(0, 1, 4001)
+        legs = paper.robot.leg_lengths(*res.path.curve(u))
+        rate = np.abs(np.diff(legs, axis=0)) / np.diff(u)[:, None] / paper.v_max
+        return float(np.sum(rate.max(axis=1) * np.diff(u)))
+
+    assert speed_bound(fast) < 0.98 * speed_bound(smooth)
+
+
+def test_per_freedom_delta(paper):
+    res = plan_optimal(_with_options(paper, delta_per_freedom=True))
+    assert res.certified
+    d = res.path.deltas
+    assert not np.allclose(d[:, 0], d[:, 1]) or not np.allclose(d[:, 1], d[:, 2])
+    lo, hi = paper.delta_bounds
+    assert np.all((d >= lo) & (d <= hi))
+
+
+def test_greedy_seed_and_nlp_reuse(paper):
+    seeded = plan_optimal(_with_options(paper, seed="greedy"))
+    assert seeded.certified and seeded.info["seed"] == "greedy"
+    again = plan_optimal(paper)
+    again2 = plan_optimal(paper)
+    assert again2.info["rounds"][0]["build_time_s"] == 0.0  # built once, reused
+    np.testing.assert_allclose(again.path.deltas, again2.path.deltas, atol=1e-12)
