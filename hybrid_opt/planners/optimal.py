@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hybrid_opt.certify import PlannedPath, PlanResult, certify
+from hybrid_opt.certify import PlannedPath, PlanResult, certify, dense_u
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u, septic
 from hybrid_opt.planners.endpoints import check_endpoints
@@ -413,10 +413,9 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
         )
     points = sample_u(problem.samples)
     fp = robot_fingerprint(problem.robot)
-    x0 = None
     path = cert = None
     status, reason = "failed", ""
-    for round_no in range(opt.max_rounds):
+    for _ in range(opt.max_rounds):
         st = Structure(
             fp,
             tuple(np.round(points, 12)),
@@ -427,14 +426,12 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
             opt.max_iter,
         )
         nlp, cached = get_nlp(problem.robot, st)
-        if x0 is None or len(x0) != nlp.nx:
-            x0 = nlp.initial_x(c_delta, c_off) if x0 is None else _resize_x(nlp, x0, c_delta, c_off)
-        res = nlp.solve(problem, x0)
+        # warm start from the previous round's splines (the lifted Z follow from them)
+        res = nlp.solve(problem, nlp.initial_x(c_delta, c_off))
         c_delta, c_off = nlp.unpack(res["x"])
         path = spline_path(problem, c_delta, c_off, method=method)
         cert, _ = certify(problem, path)
-        ud = np.linspace(0, 1, (problem.samples - 1) * 10 + 1)
-        bad_offset = _offset_violations(problem, path, ud)
+        bad_offset = _offset_violations(problem, path, dense_u(problem.samples))
         info["rounds"].append(
             {
                 "points": len(points),
@@ -445,7 +442,6 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
                 "certified": cert.certified and len(bad_offset) == 0,
             }
         )
-        x0 = res["x"]
         if cert.certified and len(bad_offset) == 0:
             status, reason = "certified", ""
             break
@@ -472,14 +468,6 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
         c_off=np.asarray(c_off).tolist(),
     )
     return PlanResult(method, status, reason, path, cert, time.perf_counter() - t0, info)
-
-
-def _resize_x(nlp: OptimalNLP, x_prev: np.ndarray, c_delta, c_off) -> np.ndarray:
-    """Warm start for an NLP with more points: keep the spline variables, reset the rest."""
-    x = nlp.initial_x(c_delta, c_off)
-    if nlp.st.objective == "margin":
-        x[-1] = max(float(x_prev[-1]), 0.0)
-    return x
 
 
 def bench_optimal(quick: bool = False) -> list[dict]:
