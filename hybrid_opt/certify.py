@@ -30,6 +30,10 @@ class PlannedPath:
     curve : callable
         ``curve(u) -> (poses (M, 6), deltas (M, 3))`` for any u in [0, 1]: the planner's own
         interpolation, which certification samples densely.
+    derivatives : callable or None
+        ``derivatives(u) -> (q, dq/du, d2q/du2)``, each (M, 9) with ``q = [pose, delta]``
+        (mm, rad, 1), for paths that are twice differentiable in u; None for a path that is
+        not (the greedy one, linear between samples).
     """
 
     method: str
@@ -37,6 +41,9 @@ class PlannedPath:
     poses: np.ndarray
     deltas: np.ndarray
     curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] = field(repr=False)
+    derivatives: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = field(
+        default=None, repr=False
+    )
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ path (infeasible or failed; files are still written); 2 bad input or usage; 1 in
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import traceback
 from pathlib import Path
@@ -89,23 +88,20 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
-def _planners():
+def _run_methods(problem, method: str) -> dict:
+    """Run the requested planners. ``all``: nominal, greedy, optimal and, when the problem's
+    objective is not ``fast``, the optimal planner again with ``fast`` (``optimal_fast``)."""
+    from hybrid_opt.planners.greedy import plan_greedy
     from hybrid_opt.planners.nominal import plan_nominal
+    from hybrid_opt.planners.optimal import plan_optimal
 
-    table = {"nominal": plan_nominal}
-    try:
-        from hybrid_opt.planners.greedy import plan_greedy
-
-        table["greedy"] = plan_greedy
-    except ImportError:  # pragma: no cover - during development only
-        pass
-    try:
-        from hybrid_opt.planners.optimal import plan_optimal
-
-        table["optimal"] = plan_optimal
-    except ImportError:  # pragma: no cover - during development only
-        pass
-    return table
+    planners = {"nominal": plan_nominal, "greedy": plan_greedy, "optimal": plan_optimal}
+    if method != "all":
+        return {method: planners[method](problem)}
+    results = {name: fn(problem) for name, fn in planners.items()}
+    if problem.objective != "fast":
+        results["optimal_fast"] = plan_optimal(problem, objective="fast")
+    return results
 
 
 def _table(results: dict[str, dict]) -> str:
@@ -149,37 +145,33 @@ def cmd_solve(args) -> int:
     from hybrid_opt.problem import load_problem
 
     problem = load_problem(args.problem)
-    planners = _planners()
-    methods = list(planners) if args.method == "all" else [args.method]
-    if args.method not in planners and args.method != "all":
-        raise InputError(f"--method {args.method}: not available in this build")
+    if args.objective:
+        problem = problem.replace(objective=args.objective)
     out = Path(args.out) if args.out else Path("out") / problem.name
-    results, metrics = {}, {}
-    for m in methods:
-        res = planners[m](problem)
-        results[m] = res
-        metrics[m] = res.metrics(problem)
-    extras = {}
-    timing_available = importlib.util.find_spec("hybrid_opt.timing") is not None
-    if not args.no_timing and timing_available:
-        from hybrid_opt.timing import profile_results
+    results = _run_methods(problem, args.method)
+    metrics = {m: res.metrics(problem) for m, res in results.items()}
+    profiles = {}
+    if not args.no_timing:
+        from hybrid_opt.timing import profile_results, write_profile_csv
 
-        extras = profile_results(problem, results, metrics)
+        profiles = profile_results(problem, results, metrics)
     for res in results.values():
         write_path_csv(out, problem, res.path)
-    for _name, writer in extras.items():
-        writer(out)
+    for m, prof in profiles.items():
+        write_profile_csv(out, m, prof)
     write_summary(out, problem.name, metrics)
-    if not args.no_plots and not args.no_timing and timing_available:
+    if not args.no_plots:
         from hybrid_opt.plotting import plot_results
 
-        plot_results(out, problem, results, metrics)
+        plot_results(out, problem, results, profiles)
     print(f"problem {problem.name}: results in {out}")
     print(_table(metrics))
     for m, res in results.items():
         if not res.certified:
             print(f"{m}: {res.status}: {res.reason}")
-    decisive = "optimal" if args.method == "all" and "optimal" in results else methods[-1]
+        elif metrics[m].get("timing", "ok") != "ok":
+            print(f"{m}: {metrics[m]['timing']}")
+    decisive = "optimal" if args.method == "all" else args.method
     return EXIT_OK if results[decisive].certified else EXIT_NOT_CERTIFIED
 
 
@@ -204,6 +196,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("problem", help="problem YAML file")
     s.add_argument("--method", default="all", choices=["nominal", "greedy", "optimal", "all"])
     s.add_argument("--out", help="output directory (default out/<problem name>)")
+    s.add_argument(
+        "--objective",
+        choices=["smooth", "margin", "fast"],
+        help="override the problem's objective (optimal planner)",
+    )
     s.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
     s.add_argument("--no-timing", action="store_true", help="skip TOPP-RA profiles (and plots)")
     s.set_defaults(func=cmd_solve)

@@ -132,3 +132,28 @@ class Robot:
         from hybrid_opt.kinematics.symbolic import kinematics_function
 
         return kinematics_function(self.geometry, self.det_hex_home, self.det_tri_home)
+
+    @cached_property
+    def casadi_leg_derivatives(self):
+        """CasADi ``(q[9], dq[9], ddq[9]) -> (l, dl, ddl)`` along a path, q = [pose, delta]."""
+        from hybrid_opt.kinematics.symbolic import leg_derivatives_function
+
+        return leg_derivatives_function(self.geometry)
+
+    def leg_derivatives(self, q, dq, ddq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Legs along a path and their first two derivatives in the path parameter.
+
+        Parameters
+        ----------
+        q, dq, ddq : np.ndarray, shape (M, 9)
+            ``[pose, delta]`` (mm, rad, 1) and its first and second derivatives.
+
+        Returns
+        -------
+        l, dl, ddl : np.ndarray, shape (M, 9)
+            mm, mm per unit of the parameter, and per unit squared.
+        """
+        out = self.casadi_leg_derivatives(
+            np.asarray(q, float).T, np.asarray(dq, float).T, np.asarray(ddq, float).T
+        )
+        return tuple(np.asarray(o).T for o in out)

@@ -39,3 +39,17 @@ def kinematics_function(geo: Geometry, det_hex_home: float, det_tri_home: float)
         ["pose", "delta"],
         ["legs", "det_hex_ratio", "det_tri_ratio"],
     )
+
+
+def leg_derivatives_function(geo: Geometry) -> ca.Function:
+    """``(q[9], dq[9], ddq[9]) -> (l[9], dl[9], ddl[9])``: legs along a path and their exact
+    derivatives by the chain rule, ``q = [pose, delta]`` and its derivatives in the path
+    parameter; ``dl = J dq``, ``ddl = dq^T (d2 l / dq2) dq + J ddq``. Inputs may hold M columns
+    (CasADi maps the function over them)."""
+    q, dq, ddq = ca.SX.sym("q", 9), ca.SX.sym("dq", 9), ca.SX.sym("ddq", 9)
+    legs, _, _ = kinematics_expressions(geo, q[0:6], q[6:9])
+    dl = ca.jtimes(legs, q, dq)
+    ddl = ca.jtimes(dl, q, dq) + ca.jtimes(legs, q, ddq)
+    return ca.Function(
+        "leg_derivatives", [q, dq, ddq], [legs, dl, ddl], ["q", "dq", "ddq"], ["l", "dl", "ddl"]
+    )

@@ -200,3 +200,37 @@ def plan_greedy(problem) -> PlanResult:
             info,
         )
     return PlanResult("greedy", "certified", "", path, cert, elapsed, info)
+
+
+def smoothed_greedy_path(problem, path: PlannedPath) -> PlannedPath:
+    """The greedy samples joined by C2 cubic splines (zero slope at both ends), for timing.
+
+    The greedy path itself is linear between samples, with kinks an actuator cannot follow
+    at speed; a controller would interpolate its via points with splines. This is that
+    interpolation, which must be certified again before it is timed (its splines can
+    overshoot where the greedy Delta jumps).
+    """
+    from scipy.interpolate import CubicSpline
+
+    u = path.u
+    nominal = nominal_poses(problem.start, problem.goal, u)
+    so = CubicSpline(u, path.poses[:, :3] - nominal[:, :3], bc_type="clamped")
+    sd = CubicSpline(u, path.deltas, bc_type="clamped")
+
+    def curve(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses = nominal_poses(problem.start, problem.goal, uu)
+        poses[:, :3] += so(uu)
+        return poses, sd(uu)
+
+    def derivatives(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses, deltas = curve(uu)
+        out = [np.hstack([poses, deltas])]
+        for k in (1, 2):
+            dp = nominal_poses(problem.start, problem.goal, uu, k)
+            dp[:, :3] += so(uu, k)
+            out.append(np.hstack([dp, sd(uu, k)]))
+        return tuple(out)
+
+    return PlannedPath(path.method, u, path.poses, path.deltas, curve, derivatives)

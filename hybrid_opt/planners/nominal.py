@@ -23,8 +23,16 @@ def nominal_path(problem, samples: int | None = None, method: str = "nominal") -
         uu = np.asarray(uu, dtype=float)
         return nominal_poses(problem.start, problem.goal, uu), np.tile(delta, (len(uu), 1))
 
+    def derivatives(uu: np.ndarray):
+        uu = np.asarray(uu, dtype=float)
+        zeros = np.zeros((len(uu), 3))
+        poses, deltas = curve(uu)
+        d1 = nominal_poses(problem.start, problem.goal, uu, 1)
+        d2 = nominal_poses(problem.start, problem.goal, uu, 2)
+        return np.hstack([poses, deltas]), np.hstack([d1, zeros]), np.hstack([d2, zeros])
+
     poses, deltas = curve(u)
-    return PlannedPath(method, u, poses, deltas, curve)
+    return PlannedPath(method, u, poses, deltas, curve, derivatives)
 
 
 def plan_nominal(problem) -> PlanResult:

@@ -39,7 +39,12 @@ from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u, septic
 from hybrid_opt.planners.endpoints import check_endpoints
 from hybrid_opt.planners.nominal import nominal_path
-from hybrid_opt.planners.splines import bspline_basis, offset_basis
+from hybrid_opt.planners.splines import (
+    OffsetFunction,
+    SplineFunction,
+    bspline_basis,
+    offset_basis,
+)
 
 #: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm)
 BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3}
@@ -342,20 +347,31 @@ def spline_path(
     method: str = "optimal",
 ) -> PlannedPath:
     """The path of the optimal planner's variables, at the problem's samples."""
-    c_delta = np.asarray(c_delta, dtype=float)
-    c_off = np.asarray(c_off, dtype=float)
-    n_delta, n_off = c_delta.shape[0], c_off.shape[0]
+    delta_fn = SplineFunction(np.asarray(c_delta, dtype=float))
+    offset_fn = OffsetFunction(np.asarray(c_off, dtype=float))
+
+    def _deltas(d):
+        return d if d.shape[1] == 3 else np.repeat(d, 3, axis=1)
 
     def curve(uu):
         uu = np.asarray(uu, dtype=float)
         poses = nominal_poses(problem.start, problem.goal, uu)
-        poses[:, :3] += offset_basis(uu, n_off) @ c_off
-        d = bspline_basis(uu, n_delta) @ c_delta
-        return poses, (d if d.shape[1] == 3 else np.repeat(d, 3, axis=1))
+        poses[:, :3] += offset_fn(uu)
+        return poses, _deltas(delta_fn(uu))
+
+    def derivatives(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses, deltas = curve(uu)
+        out = [np.hstack([poses, deltas])]
+        for k in (1, 2):
+            dp = nominal_poses(problem.start, problem.goal, uu, k)
+            dp[:, :3] += offset_fn(uu, k)
+            out.append(np.hstack([dp, _deltas(delta_fn(uu, k))]))
+        return tuple(out)
 
     u = sample_u(samples or problem.samples)
     poses, deltas = curve(u)
-    return PlannedPath(method, u, poses, deltas, curve)
+    return PlannedPath(method, u, poses, deltas, curve, derivatives)
 
 
 def _seed_from_path(path: PlannedPath, n_delta: int, n_off: int, nd: int, problem):

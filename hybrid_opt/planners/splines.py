@@ -83,3 +83,38 @@ def offset_basis(u, n_ctrl: int, deriv: int = 0) -> np.ndarray:
             + bump(u)[:, None] * bspline_basis(u, n_ctrl, 2)
         )
     raise ValueError(f"deriv must be 0..2, got {deriv}")
+
+
+class SplineFunction:
+    """``B(u) @ c`` for fixed control points c (n_ctrl, k), with derivatives; fast to
+    evaluate many times (the basis matrices are for building the NLP)."""
+
+    def __init__(self, c: np.ndarray):
+        c = np.asarray(c, dtype=float)
+        self._spl = [BSpline(knots(c.shape[0]), c, DEGREE, extrapolate=True)]
+        for _ in range(3):
+            self._spl.append(self._spl[-1].derivative())
+
+    def __call__(self, u, deriv: int = 0) -> np.ndarray:
+        return self._spl[deriv](np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
+
+
+class OffsetFunction:
+    """``phi(u) B(u) @ c`` for fixed control points c (n_ctrl, 3), with two derivatives, mm."""
+
+    def __init__(self, c: np.ndarray):
+        self._b = SplineFunction(c)
+
+    def __call__(self, u, deriv: int = 0) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        if deriv == 0:
+            return bump(u)[:, None] * self._b(u)
+        if deriv == 1:
+            return bump(u, 1)[:, None] * self._b(u) + bump(u)[:, None] * self._b(u, 1)
+        if deriv == 2:
+            return (
+                bump(u, 2)[:, None] * self._b(u)
+                + 2 * bump(u, 1)[:, None] * self._b(u, 1)
+                + bump(u)[:, None] * self._b(u, 2)
+            )
+        raise ValueError(f"deriv must be 0..2, got {deriv}")

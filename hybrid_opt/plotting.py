@@ -1,0 +1,174 @@
+"""Figures (PNG, matplotlib's Agg canvas). The only module that imports matplotlib.
+
+Figures are made with :class:`matplotlib.figure.Figure` directly, not pyplot, so no global
+back-end is chosen or changed for the caller and nothing needs a display.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from hybrid_opt.certify import dense_u
+from hybrid_opt.feasibility import check_poses
+from hybrid_opt.kinematics.model import NUMPY_OPS, rot_xyz
+
+STYLE = {"nominal": ":", "greedy": "--", "optimal": "-", "optimal_fast": "-."}
+COLOURS = {
+    "nominal": "0.5",
+    "greedy": "tab:orange",
+    "optimal": "tab:blue",
+    "optimal_fast": "tab:green",
+}
+
+
+def _style(method: str) -> dict:
+    return {
+        "linestyle": STYLE.get(method, "-."),
+        "color": COLOURS.get(method, "tab:purple"),
+        "label": method,
+    }
+
+
+def plot_platforms(directory: Path, problem, results: dict) -> Path:
+    """The paper's Figures 3-8: platform A and platform E centres in x, y, z along u (mm)."""
+    fig, axes = _subplots(2, 3, figsize=(13, 7), sharex=True)
+    tool = problem.robot.geometry.tool_offset
+    for method, res in results.items():
+        u = dense_u(len(res.path.u), 4)
+        poses, deltas = res.path.curve(u)
+        p_a = problem.robot.split(poses, deltas)["p_a"]
+        # E's centre: the end-effector point less the tool offset (in E's frame)
+        r = rot_xyz(NUMPY_OPS, poses[:, 3], poses[:, 4], poses[:, 5])
+        h = problem.robot.geometry.h_hex + problem.robot.geometry.h_tri
+        e = poses[:, :3] + np.array([0.0, 0.0, h])
+        for i in range(3):
+            e[:, i] -= sum(np.asarray(r[i][j]) * tool[j] for j in range(3))
+        for k in range(3):
+            axes[0, k].plot(u, p_a[:, k], **_style(method))
+            axes[1, k].plot(u, e[:, k], **_style(method))
+    for k, name in enumerate("xyz"):
+        axes[0, k].set_title(f"platform A centre, {name} (mm)")
+        axes[1, k].set_title(f"platform E centre, {name} (mm)")
+        axes[1, k].set_xlabel("u")
+    axes[0, 0].legend()
+    fig.suptitle(f"{problem.name}: platforms along the path (paper Figs. 3-8)")
+    return _save(fig, directory / "platforms.png")
+
+
+def plot_delta(directory: Path, problem, results: dict) -> Path:
+    """The split factor Delta(u) (z, alpha, beta) of each method."""
+    fig, ax = _subplots(figsize=(8, 4.5))
+    for method, res in results.items():
+        u = dense_u(len(res.path.u), 4)
+        _, d = res.path.curve(u)
+        st = _style(method)
+        ax.plot(u, d[:, 0], **st)
+        if not np.allclose(d[:, 0], d[:, 1]) or not np.allclose(d[:, 0], d[:, 2]):
+            ax.plot(
+                u,
+                d[:, 1],
+                linestyle=st["linestyle"],
+                color=st["color"],
+                alpha=0.6,
+                label=f"{method} (alpha)",
+            )
+            ax.plot(
+                u,
+                d[:, 2],
+                linestyle=st["linestyle"],
+                color=st["color"],
+                alpha=0.3,
+                label=f"{method} (beta)",
+            )
+    lo, hi = problem.delta_bounds
+    ax.axhline(lo, color="k", linewidth=0.5)
+    ax.axhline(hi, color="k", linewidth=0.5)
+    ax.set_xlabel("u")
+    ax.set_ylabel("Delta")
+    ax.set_title(f"{problem.name}: split factor Delta(u)")
+    ax.legend()
+    return _save(fig, directory / "delta.png")
+
+
+def plot_measures(directory: Path, problem, results: dict) -> Path:
+    """Both ratios and the smallest stroke margin along u, with the margins drawn."""
+    fig, axes = _subplots(3, 1, figsize=(8, 9), sharex=True)
+    for method, res in results.items():
+        u = dense_u(len(res.path.u), 4)
+        chk = check_poses(problem, *res.path.curve(u))
+        st = _style(method)
+        axes[0].plot(u, chk.det_hex_ratio, **st)
+        axes[1].plot(u, chk.det_tri_ratio, **st)
+        axes[2].plot(u, chk.stroke_margin.min(axis=1), **st)
+    for ax, eps, name in (
+        (axes[0], problem.margin_hex, "det_hex_ratio"),
+        (axes[1], problem.margin_tri, "det_tri_ratio"),
+        (axes[2], problem.margin_stroke, "min stroke margin (mm)"),
+    ):
+        ax.axhline(eps, color="red", linewidth=1, label="margin")
+        ax.set_ylabel(name)
+    axes[0].legend()
+    axes[2].set_xlabel("u")
+    fig.suptitle(f"{problem.name}: singularity measures along the path")
+    return _save(fig, directory / "measures.png")
+
+
+def plot_profiles(directory: Path, problem, profiles: dict) -> Path | None:
+    """Actuator lengths, speeds and accelerations against time, with their limits."""
+    if not profiles:
+        return None
+    methods = list(profiles)
+    fig, axes = _subplots(
+        3, len(methods), figsize=(6 * len(methods), 9), squeeze=False, sharey="row"
+    )
+    robot = problem.robot
+    for c, method in enumerate(methods):
+        prof = profiles[method]
+        for i in range(9):
+            lab = f"l{i + 1}"
+            axes[0, c].plot(prof.t, prof.legs[:, i], label=lab)
+            axes[1, c].plot(prof.t, prof.speeds[:, i])
+            axes[2, c].plot(prof.t, prof.accels[:, i])
+        for row, lim in ((0, None), (1, problem.v_max), (2, problem.a_max)):
+            if lim is None:
+                axes[row, c].axhline(robot.leg_min.min(), color="red", linewidth=1)
+                axes[row, c].axhline(robot.leg_max.max(), color="red", linewidth=1)
+            else:
+                axes[row, c].axhline(lim.max(), color="red", linewidth=1)
+                axes[row, c].axhline(-lim.max(), color="red", linewidth=1)
+        axes[0, c].set_title(f"{method}: {prof.duration_s:.2f} s")
+        axes[2, c].set_xlabel("t (s)")
+    axes[0, 0].set_ylabel("length (mm)")
+    axes[1, 0].set_ylabel("speed (mm/s)")
+    axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+    axes[0, 0].legend(ncol=3, fontsize=7)
+    fig.suptitle(f"{problem.name}: time-optimal actuator profiles (limits in red)")
+    return _save(fig, directory / "profiles.png")
+
+
+def plot_results(directory, problem, results: dict, profiles: dict) -> list[Path]:
+    """Write every figure into ``directory``; returns their paths."""
+    directory = Path(directory)
+    figs = [
+        plot_platforms(directory, problem, results),
+        plot_delta(directory, problem, results),
+        plot_measures(directory, problem, results),
+        plot_profiles(directory, problem, profiles),
+    ]
+    return [f for f in figs if f is not None]
+
+
+def _subplots(*args, figsize, **kwargs):
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
+
+
+def _save(fig, target: Path) -> Path:
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp.png")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    tmp.replace(target)
+    return target

@@ -1,0 +1,428 @@
+"""Time-optimal actuator profiles of certified paths, with TOPP-RA.
+
+The nine-actuator path ``l(s)``, s = u in [0, 1], is evaluated with exact derivatives
+through the model (:meth:`Robot.leg_derivatives`); TOPP-RA finds the fastest rest-to-rest
+time law under per-actuator speed and acceleration limits, and toppra's
+``ParametrizeConstAccel`` turns it into a trajectory. Before anything is written, the profile
+is verified: speeds and accelerations within the limits at every control period and at ten
+times the control rate (tolerance :data:`LIMIT_RTOL`; a uniform time stretch is applied if
+the constant-acceleration law overshoots between TOPP-RA's grid points, and reported), legs
+on the certified path, and a replay through forward kinematics.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import toppra.algorithm as algo
+import toppra.constraint as constraint
+from toppra.algorithm.algorithm import ParameterizationReturnCode
+from toppra.interpolator import AbstractGeometricPath
+
+from hybrid_opt.certify import PlannedPath, certify
+from hybrid_opt.errors import KinematicsError, TimingError
+from hybrid_opt.kinematics.forward import forward_kinematics
+from hybrid_opt.output import PROFILE_COLUMNS, csv_text, write_atomic
+
+#: TOPP-RA grid points along s: at least this many, and 8 per planning interval, so that the
+#: grid resolves the path's features (a coarser grid leaves overshoots between grid points
+#: that the final time stretch must absorb)
+GRID_POINTS = 201
+GRID_PER_INTERVAL = 8
+#: relative tolerance of the speed and acceleration checks
+LIMIT_RTOL = 1e-9
+#: the longest profile written, in control periods
+MAX_ROWS = 10_000_000
+#: the replay must reproduce the path's pose within these (mm, rad)
+REPLAY_TOL = (1e-6, 1e-8)
+
+logger = logging.getLogger(__name__)
+
+
+class ActuatorPath(AbstractGeometricPath):
+    """The actuator path ``l(s)`` of a planned path, for toppra; s in [0, 1].
+
+    Parameters
+    ----------
+    robot : Robot
+    path : PlannedPath
+        Must provide ``derivatives`` (twice differentiable in u).
+    """
+
+    def __init__(self, robot, path: PlannedPath):
+        if path.derivatives is None:
+            raise TimingError(f"the {path.method} path is not twice differentiable in u")
+        self.robot = robot
+        self.planned = path
+
+    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(path_positions, dtype=float))
+        scalar = np.ndim(path_positions) == 0
+        if order not in (0, 1, 2):
+            raise TimingError(f"order {order} is not supported (0, 1 or 2)")
+        q, dq, ddq = self.planned.derivatives(np.clip(s, 0.0, 1.0))
+        out = self.robot.leg_derivatives(q, dq, ddq)[order]
+        return out[0] if scalar else out
+
+    @property
+    def dof(self) -> int:
+        return 9
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A verified time-optimal actuator profile.
+
+    Attributes
+    ----------
+    t : np.ndarray, shape (K,)
+        Times, s (one per control period, and the final instant).
+    u : np.ndarray, shape (K,)
+        Path parameter at those times.
+    legs, speeds, accels : np.ndarray, shape (K, 9)
+        mm, mm/s, mm/s^2 (exact time derivatives of the legs).
+    duration_s : float
+    duration_naive_s : float
+        Shortest duration of the paper's time law u = t / T meeting both limits.
+    duration_lower_bound_s : float
+        The speed-limit bound: integral of max_i |dl_i/du| / v_max_i.
+    time_stretch : float
+        Uniform time stretch applied after TOPP-RA so that the sampled profile honours the
+        limits (1.0 when none was needed).
+    max_speed_ratio, max_accel_ratio : float
+        Largest |v| / v_max and |a| / a_max found (control periods and 10x rate).
+    max_leg_error : float
+        Largest distance of a profile leg from the certified path's leg at the same u, mm.
+    replay_position_error, replay_angle_error : float
+        Largest end-effector error of the forward-kinematics replay, mm and rad.
+    toppra_time_s : float
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    legs: np.ndarray
+    speeds: np.ndarray
+    accels: np.ndarray
+    duration_s: float
+    duration_naive_s: float
+    duration_lower_bound_s: float
+    time_stretch: float
+    max_speed_ratio: float
+    max_accel_ratio: float
+    max_leg_error: float
+    replay_position_error: float
+    replay_angle_error: float
+    toppra_time_s: float
+
+    def rows(self) -> np.ndarray:
+        """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9."""
+        return np.column_stack([self.t, self.u, self.legs, self.speeds, self.accels])
+
+    def summary(self) -> dict:
+        return {
+            "duration_s": self.duration_s,
+            "duration_naive_s": self.duration_naive_s,
+            "duration_lower_bound_s": self.duration_lower_bound_s,
+            "time_stretch": self.time_stretch,
+            "max_speed_ratio": self.max_speed_ratio,
+            "max_accel_ratio": self.max_accel_ratio,
+            "max_leg_error_mm": self.max_leg_error,
+            "replay_position_error_mm": self.replay_position_error,
+            "replay_angle_error_rad": self.replay_angle_error,
+            "profile_rows": len(self.t),
+            "toppra_time_s": self.toppra_time_s,
+        }
+
+
+def path_bounds(robot, path: PlannedPath, v_max, a_max, n: int = 2001) -> tuple[float, float]:
+    """The naive duration (u = t / T) and the speed-limit lower bound, s."""
+    u = np.linspace(0.0, 1.0, n)
+    _, dl, ddl = robot.leg_derivatives(*path.derivatives(u))
+    naive = max(float(np.max(np.abs(dl) / v_max)), float(np.sqrt(np.max(np.abs(ddl) / a_max))))
+    rate = np.max(np.abs(dl) / v_max, axis=1)
+    lower = float(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(u)))
+    return naive, lower
+
+
+def _time_law(grid: np.ndarray, sd: np.ndarray):
+    """The constant-acceleration law of ParametrizeConstAccel: knot times and accelerations."""
+    ds = np.diff(grid)
+    dt = 2 * ds / (sd[:-1] + sd[1:])
+    ts = np.concatenate([[0.0], np.cumsum(dt)])
+    acc = 0.5 * (sd[1:] ** 2 - sd[:-1] ** 2) / ds
+    return ts, acc
+
+
+def _eval_law(grid, sd, ts, acc, t):
+    """s, ds/dt, d2s/dt2 at times t (within [0, ts[-1]])."""
+    k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(acc) - 1)
+    dt = t - ts[k]
+    s = grid[k] + sd[k] * dt + 0.5 * acc[k] * dt**2
+    v = sd[k] + acc[k] * dt
+    return np.clip(s, 0.0, 1.0), np.maximum(v, 0.0), acc[k]
+
+
+def default_grid_points(samples: int) -> int:
+    """TOPP-RA grid points for a path planned at ``samples`` samples."""
+    return max(GRID_POINTS, GRID_PER_INTERVAL * (samples - 1) + 1)
+
+
+def time_optimal_profile(
+    problem, path: PlannedPath, grid_points: int | None = None, v_max=None, a_max=None
+) -> Profile:
+    """TOPP-RA profile of a certified path, verified before it is returned.
+
+    Parameters
+    ----------
+    problem : Problem
+        Supplies the robot, the limits (``v_max``, ``a_max``, mm/s and mm/s^2) and
+        ``rate_hz``.
+    path : PlannedPath
+        A certified, twice-differentiable path.
+    grid_points : int, optional
+        TOPP-RA grid points along s in [0, 1] (default :func:`default_grid_points`).
+
+    Raises
+    ------
+    TimingError
+        TOPP-RA failed (its return code is in the message), or the profile failed its
+        verification.
+    """
+    robot = problem.robot
+    v_max = np.asarray(problem.v_max if v_max is None else v_max, dtype=float)
+    a_max = np.asarray(problem.a_max if a_max is None else a_max, dtype=float)
+    actuators = ActuatorPath(robot, path)
+    t0 = time.perf_counter()
+    vlim = np.column_stack([-v_max, v_max])
+    alim = np.column_stack([-a_max, a_max])
+    scheme = constraint.DiscretizationType.Interpolation
+    cons = [
+        constraint.JointVelocityConstraint(vlim),
+        constraint.JointAccelerationConstraint(alim, discretization_scheme=scheme),
+    ]
+    grid = np.linspace(0.0, 1.0, grid_points or default_grid_points(len(path.u)))
+    instance = algo.TOPPRA(cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    try:
+        traj = _quiet(instance.compute_trajectory, 0.0, 0.0)
+    except (ValueError, ArithmeticError, RuntimeError) as exc:
+        raise TimingError(f"TOPP-RA raised on the {path.method} path: {exc}") from None
+    code = instance.problem_data.return_code
+    if code != ParameterizationReturnCode.Ok or traj is None:
+        raise TimingError(
+            f"TOPP-RA could not time the {path.method} path: {code.value} (check that v_max "
+            "and a_max are positive and that the path has no kink or stop that forces an "
+            "infinite acceleration)"
+        )
+    toppra_time = time.perf_counter() - t0
+    sd = np.asarray(instance.problem_data.sd_vec, dtype=float)
+    ts, acc = _time_law(grid, sd)
+    duration = float(ts[-1])
+    if not np.isfinite(duration) or duration <= 0:
+        raise TimingError(f"TOPP-RA returned a non-finite duration for the {path.method} path")
+    if duration * problem.rate_hz > MAX_ROWS:
+        raise TimingError(
+            f"the {path.method} profile would last {duration:.3g} s, over {MAX_ROWS:,} control "
+            f"periods at {problem.rate_hz:g} Hz: the path or the limits are not sensible"
+        )
+    if abs(duration - traj.duration) > 1e-9 * max(1.0, duration):
+        raise TimingError("the constant-acceleration law disagrees with toppra's trajectory")
+
+    def sample(times: np.ndarray, stretch: float):
+        s, sdot, sddot = _eval_law(grid, sd, ts, acc, times / stretch)
+        legs, dl, ddl = robot.leg_derivatives(*path.derivatives(s))
+        v = dl * (sdot / stretch)[:, None]
+        a = (ddl * sdot[:, None] ** 2 + dl * sddot[:, None]) / stretch**2
+        return s, legs, v, a
+
+    def ratios(stretch: float) -> tuple[float, float]:
+        dense = np.linspace(
+            0.0, duration * stretch, int(np.ceil(duration * stretch * problem.rate_hz * 10)) + 2
+        )
+        _, _, v, a = sample(dense, stretch)
+        return float(np.max(np.abs(v) / v_max)), float(np.max(np.abs(a) / a_max))
+
+    stretch = 1.0
+    for _ in range(8):
+        vr, ar = ratios(stretch)
+        need = max(vr, np.sqrt(ar))
+        if need <= 1.0:
+            break
+        stretch *= need * (1.0 + 1e-9)
+    period = 1.0 / problem.rate_hz
+    total = duration * stretch
+    times = np.arange(0.0, total, period)
+    if total - times[-1] > 1e-12:
+        times = np.append(times, total)
+    s, legs, v, a = sample(times, stretch)
+    vr = max(vr, float(np.max(np.abs(v) / v_max)))
+    ar = max(ar, float(np.max(np.abs(a) / a_max)))
+    if vr > 1 + LIMIT_RTOL or ar > 1 + LIMIT_RTOL:
+        raise TimingError(
+            f"the {path.method} profile breaks the limits (speed {vr:.6f}, acceleration "
+            f"{ar:.6f} of the limit)"
+        )
+    # the profile's legs on the certified path, and a replay through forward kinematics
+    poses, deltas = path.curve(s)
+    leg_err = float(np.max(np.abs(robot.leg_lengths(poses, deltas) - legs)))
+    pos_err, ang_err = replay(robot, legs, poses, deltas)
+    if leg_err > 1e-9 or pos_err > REPLAY_TOL[0] or ang_err > REPLAY_TOL[1]:
+        raise TimingError(
+            f"the {path.method} profile leaves its path (legs {leg_err:.3g} mm, replay "
+            f"{pos_err:.3g} mm, {ang_err:.3g} rad)"
+        )
+    naive, lower = path_bounds(robot, path, v_max, a_max)
+    return Profile(
+        t=times,
+        u=s,
+        legs=legs,
+        speeds=v,
+        accels=a,
+        duration_s=total,
+        duration_naive_s=naive,
+        duration_lower_bound_s=lower,
+        time_stretch=stretch,
+        max_speed_ratio=vr,
+        max_accel_ratio=ar,
+        max_leg_error=leg_err,
+        replay_position_error=pos_err,
+        replay_angle_error=ang_err,
+        toppra_time_s=toppra_time,
+    )
+
+
+def replay(robot, legs: np.ndarray, poses: np.ndarray, deltas: np.ndarray) -> tuple[float, float]:
+    """Forward kinematics of a profile's legs, each row from the previous row's set-point (as
+    a controller would), against the path's poses; returns the largest errors (mm, rad)."""
+    guess = np.vstack([poses[:1], poses[:-1]])
+    guess_d = np.vstack([deltas[:1], deltas[:-1]])
+    try:
+        fk = forward_kinematics(robot, legs, guess, guess_d)
+    except KinematicsError as exc:
+        raise TimingError(f"replay of the profile failed: {exc}") from None
+    err = fk.poses - poses
+    return float(np.max(np.abs(err[:, :3]))), float(np.max(np.abs(err[:, 3:])))
+
+
+def _quiet(fn, *args):
+    """Run a toppra call with its logger's warnings captured (we report failures ourselves)."""
+    tlog = logging.getLogger("toppra")
+    level = tlog.level
+    tlog.setLevel(logging.ERROR)
+    try:
+        return fn(*args)
+    finally:
+        tlog.setLevel(level)
+
+
+def timing_path(problem, result) -> tuple[PlannedPath | None, str]:
+    """The path to time for a planner's result, or None and why not.
+
+    Only certified results are timed. A greedy path (linear between samples) is timed as its
+    C2 spline interpolation, which is certified again first.
+    """
+    if not result.certified:
+        return None, f"not timed: the {result.method} path is not certified"
+    path = result.path
+    if path.derivatives is None:
+        from hybrid_opt.planners.greedy import smoothed_greedy_path
+
+        path = smoothed_greedy_path(problem, path)
+        cert, _ = certify(problem, path)
+        if not cert.certified:
+            return None, (
+                "not timed: the spline interpolation of the greedy samples is not "
+                f"singularity-free: {cert.reason()}"
+            )
+    return path, ""
+
+
+def profile_results(problem, results: dict, metrics: dict) -> dict[str, Profile]:
+    """Time every certified result and add its durations (or why not) to ``metrics``.
+
+    Returns the verified profiles by method.
+    """
+    profiles = {}
+    for method, res in results.items():
+        path, why = timing_path(problem, res)
+        m = metrics[method]
+        m.update(duration_s=None, duration_naive_s=None, duration_lower_bound_s=None)
+        if path is None:
+            m["timing"] = why
+            continue
+        try:
+            prof = time_optimal_profile(problem, path)
+        except TimingError as exc:
+            m["timing"] = f"not timed: {exc}"
+            continue
+        m.update(prof.summary())
+        m["timing"] = "ok"
+        profiles[method] = prof
+    return profiles
+
+
+def write_profile_csv(directory, method: str, prof: Profile):
+    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2)."""
+    target = directory / f"{method}_profile.csv"
+    write_atomic(target, csv_text(PROFILE_COLUMNS, prof.rows()))
+    return target
+
+
+def bench_timing(quick: bool = False) -> dict:
+    """TOPP-RA time for one nine-actuator path at 200 grid points, and ``solve --method all``
+    on the paper's example end to end."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from hybrid_opt.bench import PROBLEMS
+    from hybrid_opt.planners.optimal import plan_optimal
+    from hybrid_opt.problem import load_problem
+
+    problem = load_problem(PROBLEMS / "paper.yaml")
+    res = plan_optimal(problem)
+    path, _ = timing_path(problem, res)
+    best = np.inf
+    for _ in range(3 if quick else 10):
+        prof = time_optimal_profile(problem, path, grid_points=200)
+        best = min(best, prof.toppra_time_s)
+    paper = str(PROBLEMS / "paper.yaml")
+
+    def run(*cmd: str) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, *cmd], check=False, capture_output=True)
+        return time.perf_counter() - t0
+
+    with tempfile.TemporaryDirectory() as tmp:
+        end_to_end = run("-m", "hybrid_opt.cli", "solve", paper, "--out", tmp)
+        no_plots = run("-m", "hybrid_opt.cli", "solve", paper, "--out", tmp, "--no-plots")
+        no_timing = run(
+            "-m", "hybrid_opt.cli", "solve", paper, "--out", tmp, "--no-timing", "--no-plots"
+        )
+    imports = run(
+        "-c",
+        "import hybrid_opt.cli, hybrid_opt.timing, hybrid_opt.plotting, "
+        "hybrid_opt.planners.optimal",
+    )
+    print(
+        f"TOPP-RA, one path of 9 actuators at 200 grid points: {best * 1e3:.1f} ms "
+        f"(target < 50 ms: {best / 0.05:.2f} of it); duration {prof.duration_s:.3f} s"
+    )
+    print(
+        f"`hybrid-opt solve problems/paper.yaml` end to end (nominal, greedy, optimal, "
+        f"optimal_fast, profiles, plots): {end_to_end:.2f} s; without plots {no_plots:.2f} s; "
+        f"planning only {no_timing:.2f} s; interpreter start-up and imports {imports:.2f} s"
+    )
+    return {
+        "toppra_s": best,
+        "end_to_end_s": end_to_end,
+        "no_plots_s": no_plots,
+        "planning_only_s": no_timing,
+        "imports_s": imports,
+    }

@@ -1,0 +1,170 @@
+"""Time-optimal actuator profiles (TOPP-RA): limits, rest to rest, on the path, durations."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from suite import spline_between
+
+import hybrid_opt as ho
+from conftest import PROBLEMS
+from hybrid_opt.cli import main
+from hybrid_opt.errors import TimingError
+from hybrid_opt.output import PROFILE_COLUMNS, read_path_csv
+from hybrid_opt.planners.greedy import plan_greedy
+from hybrid_opt.planners.nominal import nominal_path
+from hybrid_opt.planners.optimal import plan_optimal
+from hybrid_opt.timing import path_bounds, time_optimal_profile, timing_path
+
+TOL = 1e-9  # relative tolerance of the limit checks (hybrid_opt.timing.LIMIT_RTOL)
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper")
+    rc = main(["solve", str(PROBLEMS / "paper.yaml"), "--out", str(out)])
+    return rc, out, json.loads((out / "summary.json").read_text())["results"]
+
+
+def _profile(out, method):
+    return read_path_csv(out / f"{method}_profile.csv")
+
+
+def _cols(prof, letter):
+    return np.column_stack([prof[f"{letter}{i}"] for i in range(1, 10)])
+
+
+@pytest.mark.parametrize("method", ["greedy", "optimal", "optimal_fast"])
+def test_paper_profiles_honour_limits_and_rest(paper_run, paper, method):
+    rc, out, summary = paper_run
+    assert rc == 0
+    prof = _profile(out, method)
+    assert list(prof) == PROFILE_COLUMNS
+    t, u = prof["t"], prof["u"]
+    legs, v, a = _cols(prof, "l"), _cols(prof, "v"), _cols(prof, "a")
+    assert np.all(np.abs(v) <= paper.v_max * (1 + TOL))
+    assert np.all(np.abs(a) <= paper.a_max * (1 + TOL))
+    assert np.max(np.abs(v)) > 0.9 * paper.v_max.max()  # time-optimal: some actuator at v_max
+    # rest to rest, from start to goal, one row per control period
+    assert u[0] == 0 and u[-1] == pytest.approx(1.0, abs=1e-12)
+    assert np.all(np.abs(v[0]) < 1e-9) and np.all(np.abs(v[-1]) < 1e-6)
+    np.testing.assert_allclose(np.diff(t)[:-1], 1 / paper.rate_hz, atol=1e-12)
+    assert np.all(np.diff(u) >= -1e-12)
+    m = summary[method]
+    assert m["duration_s"] == pytest.approx(t[-1])
+    assert m["duration_lower_bound_s"] <= m["duration_s"] < m["duration_naive_s"]
+    # v and a are the time derivatives of l (central differences, 10 ms steps)
+    dt = np.diff(t)[0]
+    inner = slice(1, -2)
+    fd_v = (legs[2:] - legs[:-2]) / (2 * dt)
+    np.testing.assert_allclose(fd_v[inner], v[1:-1][inner], atol=0.05 * paper.v_max.max())
+    fd_a = (v[2:] - v[:-2]) / (2 * dt)
+    assert np.median(np.abs(fd_a - a[1:-1])) < 0.02 * paper.a_max.max()
+    assert m["replay_position_error_mm"] < 1e-6 and m["replay_angle_error_rad"] < 1e-8
+
+
+def test_paper_profile_legs_on_certified_path(paper_run, paper):
+    """The optimal profile's legs, recomputed from its u through the spline control points in
+    summary.json (independently of the planner), are the certified path's legs."""
+    _, out, summary = paper_run
+    prof = _profile(out, "optimal")
+    off, d = spline_between(summary["optimal"])(prof["u"])
+    poses = ho.nominal_poses(paper.start, paper.goal, prof["u"])
+    poses[:, :3] += off
+    np.testing.assert_allclose(paper.robot.leg_lengths(poses, d), _cols(prof, "l"), atol=1e-9)
+
+
+def test_paper_durations_order(paper_run):
+    _, _, s = paper_run
+    greedy, optimal, fast = (s[m]["duration_s"] for m in ("greedy", "optimal", "optimal_fast"))
+    assert fast < optimal < greedy
+    assert optimal < s["optimal"]["duration_naive_s"]
+    assert s["nominal"]["duration_s"] is None and "not certified" in s["nominal"]["timing"]
+
+
+def test_plots_written(paper_run, tmp_path):
+    _, out, _ = paper_run
+    for name in ("platforms.png", "delta.png", "measures.png", "profiles.png"):
+        assert (out / name).stat().st_size > 10_000
+    rc = main(
+        [
+            "solve",
+            str(PROBLEMS / "nominal_ok.yaml"),
+            "--method",
+            "nominal",
+            "--out",
+            str(tmp_path / "np"),
+            "--no-plots",
+        ]
+    )
+    assert rc == 0
+    assert not list((tmp_path / "np").glob("*.png"))
+    assert (tmp_path / "np" / "nominal_profile.csv").exists()
+
+
+@pytest.mark.parametrize("name", ["nominal_ok.yaml", "detour.yaml", "greedy_fails.yaml"])
+def test_suite_profiles(name):
+    problem = ho.load_problem(PROBLEMS / name)
+    res = plan_optimal(problem)
+    path, why = timing_path(problem, res)
+    assert path is not None, why
+    prof = time_optimal_profile(problem, path)
+    assert prof.max_speed_ratio <= 1 + TOL and prof.max_accel_ratio <= 1 + TOL
+    assert prof.duration_lower_bound_s <= prof.duration_s < prof.duration_naive_s
+    assert np.all(np.abs(prof.speeds[[0, -1]]) < 1e-6)
+    assert prof.max_leg_error < 1e-9
+
+
+def test_greedy_spline_that_breaks_is_not_timed():
+    """On the detour case the C2 interpolation of the greedy samples overshoots the stroke
+    limit; it must not be timed as if it were certified."""
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    path, why = timing_path(problem, plan_greedy(problem))
+    assert path is None
+    assert "leg 1 below its stroke limit" in why
+
+
+def test_toppra_failure_is_a_clear_error():
+    problem = ho.load_problem(PROBLEMS / "nominal_ok.yaml")
+    path = nominal_path(problem)
+
+    def broken(u):  # a path whose curvature is undefined over part of its length
+        q, dq, ddq = path.derivatives(u)
+        ddq = ddq.copy()
+        ddq[(u > 0.5) & (u < 0.52)] = np.nan
+        return q, dq, ddq
+
+    with pytest.raises(
+        TimingError,
+        match="TOPP-RA could not time the nominal path: Error: Instance is not controllable",
+    ):
+        time_optimal_profile(problem, replace(path, derivatives=broken))
+
+
+def test_naive_and_lower_bound_formulas(paper):
+    """The naive duration of a path at constant speed ds/dt = 1/T, checked on the septic
+    path by sampling it with the formula's T."""
+    res = plan_optimal(paper)
+    naive, lower = path_bounds(paper.robot, res.path, paper.v_max, paper.a_max)
+    u = np.linspace(0, 1, 2001)
+    _, dl, ddl = paper.robot.leg_derivatives(*res.path.derivatives(u))
+    assert np.max(np.abs(dl) / naive / paper.v_max) <= 1 + 1e-9
+    assert np.max(np.abs(ddl) / naive**2 / paper.a_max) <= 1 + 1e-9
+    assert np.isclose(
+        max(np.max(np.abs(dl) / naive / paper.v_max), np.max(np.abs(ddl) / naive**2 / paper.a_max)),
+        1.0,
+    )
+    assert 0 < lower < naive
+
+
+def test_leg_derivatives_against_differences(paper):
+    res = plan_optimal(paper)
+    u = np.linspace(0.02, 0.98, 40)
+    _, dl, ddl = paper.robot.leg_derivatives(*res.path.derivatives(u))
+    h = 1e-4
+    lp, l0, lm = (paper.robot.leg_lengths(*res.path.curve(u + k * h)) for k in (1, 0, -1))
+    np.testing.assert_allclose((lp - lm) / (2 * h), dl, atol=1e-5)
+    np.testing.assert_allclose((lp - 2 * l0 + lm) / h**2, ddl, atol=1e-2)
