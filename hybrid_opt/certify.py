@@ -46,6 +46,42 @@ class PlannedPath:
     )
 
 
+def offset_path(problem, method: str, u, offset, delta, differentiable: bool = True) -> PlannedPath:
+    """A path that departs from the nominal septic path by a position offset, orientation
+    nominal, with a split factor along it.
+
+    Parameters
+    ----------
+    problem : Problem
+    method : str
+    u : np.ndarray, shape (N,)
+        Planning samples.
+    offset, delta : callable
+        ``offset(u, k)`` -> (M, 3) mm and ``delta(u, k)`` -> (M, 3): the k-th u-derivative
+        (k = 0, and 1, 2 when ``differentiable``).
+    """
+    u = np.asarray(u, dtype=float)
+
+    def curve(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses = nominal_poses(problem.start, problem.goal, uu)
+        poses[:, :3] += offset(uu, 0)
+        return poses, delta(uu, 0)
+
+    def derivatives(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses, deltas = curve(uu)
+        out = [np.hstack([poses, deltas])]
+        for k in (1, 2):
+            dp = nominal_poses(problem.start, problem.goal, uu, k)
+            dp[:, :3] += offset(uu, k)
+            out.append(np.hstack([dp, delta(uu, k)]))
+        return tuple(out)
+
+    poses, deltas = curve(u)
+    return PlannedPath(method, u, poses, deltas, curve, derivatives if differentiable else None)
+
+
 @dataclass(frozen=True)
 class Certificate:
     """The outcome of a dense re-check of a path.
@@ -161,6 +197,9 @@ class PlanResult:
             "max_delta_step": float(np.max(np.abs(np.diff(p.deltas, axis=0)))),
             "max_leg_step": [float(x) for x in np.max(np.abs(np.diff(legs, axis=0)), axis=0)],
             "solve_time_s": self.solve_time_s,
+            "duration_s": None,  # filled in by hybrid_opt.timing for a timed path
+            "duration_naive_s": None,
+            "duration_lower_bound_s": None,
             "samples": len(p.u),
             "dense_points_checked": c.n_checked,
             "worst": c.worst,

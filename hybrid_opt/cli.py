@@ -43,7 +43,7 @@ def _report_endpoint(problem, end) -> list[str]:
     if chk.all_ok:
         lines.append("  singularity-free at this delta: yes")
     else:
-        why = "; ".join(v.describe().split(" at u")[0] for v in chk.violations())
+        why = "; ".join(v.describe(where=False) for v in chk.violations())
         lines.append(f"  singularity-free at this delta: NO ({why})")
         if end.feasible:
             fd = end.feasible_deltas
@@ -141,15 +141,35 @@ def _table(results: dict[str, dict]) -> str:
 
 
 def cmd_solve(args) -> int:
-    from hybrid_opt.output import write_path_csv, write_summary
     from hybrid_opt.problem import load_problem
 
     problem = load_problem(args.problem)
     if args.objective:
         problem = problem.replace(objective=args.objective)
     out = Path(args.out) if args.out else Path("out") / problem.name
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
     results = _run_methods(problem, args.method)
     metrics = {m: res.metrics(problem) for m, res in results.items()}
+    try:
+        _write_outputs(args, out, problem, results, metrics)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    print(f"problem {problem.name}: results in {out}")
+    print(_table(metrics))
+    for m, res in results.items():
+        if not res.certified:
+            print(f"{m}: {res.status}: {res.reason}")
+        elif metrics[m].get("timing", "ok") != "ok":
+            print(f"{m}: {metrics[m]['timing']}")
+    decisive = "optimal" if args.method == "all" else args.method
+    return EXIT_OK if results[decisive].certified else EXIT_NOT_CERTIFIED
+
+
+def _write_outputs(args, out: Path, problem, results: dict, metrics: dict) -> None:
+    """Profiles (which add their durations to ``metrics``), CSV files, summary, figures."""
+    from hybrid_opt.output import write_path_csv, write_summary
+
     profiles = {}
     if not args.no_timing:
         from hybrid_opt.timing import profile_results, write_profile_csv
@@ -164,15 +184,6 @@ def cmd_solve(args) -> int:
         from hybrid_opt.plotting import plot_results
 
         plot_results(out, problem, results, profiles)
-    print(f"problem {problem.name}: results in {out}")
-    print(_table(metrics))
-    for m, res in results.items():
-        if not res.certified:
-            print(f"{m}: {res.status}: {res.reason}")
-        elif metrics[m].get("timing", "ok") != "ok":
-            print(f"{m}: {metrics[m]['timing']}")
-    decisive = "optimal" if args.method == "all" else args.method
-    return EXIT_OK if results[decisive].certified else EXIT_NOT_CERTIFIED
 
 
 def cmd_bench(args) -> int:

@@ -40,8 +40,9 @@ class Violation:
     value: float
     limit: float
 
-    def describe(self) -> str:
-        """A one-line account, e.g. ``leg 6 above its stroke limit (326.9 > 326.11 mm) ...``."""
+    def describe(self, where: bool = True) -> str:
+        """A one-line account, e.g. ``leg 6 above its stroke limit (326.9 > 326.11 mm) for u
+        in [0.69, 1.00] (worst at u = 1.00)``; ``where=False`` leaves out the u part."""
         span = (
             f"at u = {self.u_from:.3f}"
             if self.u_from == self.u_to
@@ -53,6 +54,8 @@ class Violation:
             what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
         else:
             what = f"{self.measure} below its margin ({self.value:.4f} < {self.limit:.4f})"
+        if not where:
+            return what
         return f"{what} {span} (worst at u = {self.u_worst:.3f})"
 
     def to_dict(self) -> dict:

@@ -7,6 +7,7 @@ dotted field, e.g. ``problems/x.yaml: margins.det_hex_ratio: must be a finite nu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -318,9 +319,7 @@ class Problem:
 
     def replace(self, **changes) -> Problem:
         """A copy with some fields changed (e.g. ``samples``)."""
-        from dataclasses import replace
-
-        return replace(self, **changes)
+        return dataclasses.replace(self, **changes)
 
 
 def _format_loc(loc: tuple) -> str:

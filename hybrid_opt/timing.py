@@ -39,8 +39,6 @@ MAX_ROWS = 10_000_000
 #: the replay must reproduce the path's pose within these (mm, rad)
 REPLAY_TOL = (1e-6, 1e-8)
 
-logger = logging.getLogger(__name__)
-
 
 class ActuatorPath(AbstractGeometricPath):
     """The actuator path ``l(s)`` of a planned path, for toppra; s in [0, 1].

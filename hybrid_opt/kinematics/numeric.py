@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_opt.errors import InputError
-from hybrid_opt.kinematics.model import NUMPY_OPS, Geometry, inverse_kinematics
+from hybrid_opt.kinematics.model import NUMPY_OPS, Geometry, inverse_kinematics, split_pose
 
 CHUNK = 8192
 
@@ -69,7 +69,7 @@ def _chunk_eval(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, need: str)
     kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
     # views with the batch first; np.linalg.det copies each matrix into LAPACK's layout anyway
     legs = np.concatenate([kin.hex_legs, kin.tri_legs]).T
-    result = {"legs": legs, "split": kin.split}
+    result = {"legs": legs}
     if "H" in need or "det" in need:
         result["H"] = np.stack(kin.hex_rows).transpose(2, 0, 1)  # row k of H = hex_rows[k]
     if "J" in need or "det" in need:
@@ -125,8 +125,7 @@ def split_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> dict[st
     beta_T rad).
     """
     n = poses.shape[0]
-    part = _chunk_eval(geo, poses, deltas, "")
-    sp = part["split"]
+    sp = split_pose(NUMPY_OPS, geo, tuple(poses.T), tuple(deltas.T))
     p_a = np.empty((n, 3))
     q = np.empty((n, 3))
     for k in range(3):

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from hybrid_opt.certify import DENSE_FACTOR, PlannedPath, PlanResult, certify
+from hybrid_opt.certify import DENSE_FACTOR, PlannedPath, PlanResult, certify, offset_path
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u
 from hybrid_opt.planners.endpoints import check_endpoints
@@ -36,16 +36,13 @@ def piecewise_linear_path(problem, method: str, u, offsets, deltas) -> PlannedPa
     offsets = np.asarray(offsets, dtype=float)
     deltas = np.asarray(deltas, dtype=float)
 
-    def curve(uu):
-        uu = np.asarray(uu, dtype=float)
-        poses = nominal_poses(problem.start, problem.goal, uu)
-        off = np.column_stack([np.interp(uu, u, offsets[:, k]) for k in range(3)])
-        poses[:, :3] += off
-        dl = np.column_stack([np.interp(uu, u, deltas[:, k]) for k in range(3)])
-        return poses, dl
+    def linear(values):
+        def f(uu, k):  # k is always 0: the path is not differentiable at its samples
+            return np.column_stack([np.interp(uu, u, values[:, j]) for j in range(3)])
 
-    poses, dl = curve(u)
-    return PlannedPath(method, u, poses, dl, curve)
+        return f
+
+    return offset_path(problem, method, u, linear(offsets), linear(deltas), differentiable=False)
 
 
 def detour_offsets(max_offset: float, step: float) -> np.ndarray:
@@ -142,7 +139,7 @@ class _Walker:
             )
         best = int(np.argmax(chk.stroke_margin_to_limits().min(axis=1)))
         single = check_poses(pb, self.nominal[k][None], [self.grid[best]])
-        why = "; ".join(v.describe().split(" at u")[0] for v in single.violations())
+        why = "; ".join(v.describe(where=False) for v in single.violations())
         return f"{head}: with the best Delta = {self.grid[best]:.3f} the pose breaks: {why}"
 
 
@@ -216,21 +213,4 @@ def smoothed_greedy_path(problem, path: PlannedPath) -> PlannedPath:
     nominal = nominal_poses(problem.start, problem.goal, u)
     so = CubicSpline(u, path.poses[:, :3] - nominal[:, :3], bc_type="clamped")
     sd = CubicSpline(u, path.deltas, bc_type="clamped")
-
-    def curve(uu):
-        uu = np.asarray(uu, dtype=float)
-        poses = nominal_poses(problem.start, problem.goal, uu)
-        poses[:, :3] += so(uu)
-        return poses, sd(uu)
-
-    def derivatives(uu):
-        uu = np.asarray(uu, dtype=float)
-        poses, deltas = curve(uu)
-        out = [np.hstack([poses, deltas])]
-        for k in (1, 2):
-            dp = nominal_poses(problem.start, problem.goal, uu, k)
-            dp[:, :3] += so(uu, k)
-            out.append(np.hstack([dp, sd(uu, k)]))
-        return tuple(out)
-
-    return PlannedPath(path.method, u, path.poses, path.deltas, curve, derivatives)
+    return offset_path(problem, path.method, u, so, sd)

@@ -6,8 +6,8 @@ import time
 
 import numpy as np
 
-from hybrid_opt.certify import PlannedPath, PlanResult, certify
-from hybrid_opt.path import nominal_poses, sample_u
+from hybrid_opt.certify import PlannedPath, PlanResult, certify, offset_path
+from hybrid_opt.path import sample_u
 from hybrid_opt.planners.endpoints import check_endpoints
 
 
@@ -16,23 +16,15 @@ def nominal_path(problem, samples: int | None = None, method: str = "nominal") -
 
     ``method`` names the path (a planner that proves a problem infeasible returns it).
     """
-    u = sample_u(samples or problem.samples)
     delta = np.asarray(problem.delta, dtype=float)
 
-    def curve(uu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        uu = np.asarray(uu, dtype=float)
-        return nominal_poses(problem.start, problem.goal, uu), np.tile(delta, (len(uu), 1))
+    def offset(uu, k):
+        return np.zeros((len(uu), 3))
 
-    def derivatives(uu: np.ndarray):
-        uu = np.asarray(uu, dtype=float)
-        zeros = np.zeros((len(uu), 3))
-        poses, deltas = curve(uu)
-        d1 = nominal_poses(problem.start, problem.goal, uu, 1)
-        d2 = nominal_poses(problem.start, problem.goal, uu, 2)
-        return np.hstack([poses, deltas]), np.hstack([d1, zeros]), np.hstack([d2, zeros])
+    def deltas(uu, k):
+        return np.tile(delta if k == 0 else np.zeros(3), (len(uu), 1))
 
-    poses, deltas = curve(u)
-    return PlannedPath(method, u, poses, deltas, curve, derivatives)
+    return offset_path(problem, method, sample_u(samples or problem.samples), offset, deltas)
 
 
 def plan_nominal(problem) -> PlanResult:
