@@ -65,3 +65,40 @@ def test_usage_error_is_exit_2(capsys):
         assert exc.code == 2
     else:  # pragma: no cover
         raise AssertionError("argparse should exit")
+
+
+def test_out_that_is_a_file_is_bad_input(tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    assert (
+        main(["solve", str(PROBLEMS / "nominal_ok.yaml"), "--method", "nominal", "--out", str(f)])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "--out" in err and "not a directory" in err and err.count("\n") == 1
+
+
+def test_timing_override_changes_duration(tmp_path):
+    """The problem's timing.v_max / a_max override the robot's: halving both limits makes the
+    nominal profile slower by at least sqrt(2)."""
+    import yaml
+
+    data = yaml.safe_load((PROBLEMS / "nominal_ok.yaml").read_text())
+    data["robot"] = str(PROBLEMS / "robots" / "default.yaml")
+    data["timing"] = {"rate_hz": 50, "v_max": 15, "a_max": 50}
+    f = tmp_path / "slow.yaml"
+    f.write_text(yaml.safe_dump(data))
+    durations = {}
+    for name, problem in (("fast", PROBLEMS / "nominal_ok.yaml"), ("slow", f)):
+        out = tmp_path / name
+        assert (
+            main(["solve", str(problem), "--method", "nominal", "--out", str(out), "--no-plots"])
+            == 0
+        )
+        durations[name] = json.loads((out / "summary.json").read_text())["results"]["nominal"]
+        prof = read_path_csv(out / "nominal_profile.csv")
+        if name == "slow":
+            v = np.column_stack([prof[f"v{i}"] for i in range(1, 10)])
+            assert np.max(np.abs(v)) <= 15 * (1 + 1e-9)
+            assert np.allclose(np.diff(prof["t"])[:-1], 0.02)
+    assert durations["slow"]["duration_s"] >= np.sqrt(2) * durations["fast"]["duration_s"]

@@ -84,3 +84,19 @@ def test_home_is_normalised(robot):
     assert ev["det_tri_ratio"][0] == pytest.approx(1.0, abs=1e-12)
     np.testing.assert_allclose(ev["legs"][0, :6], 236.22, atol=0.005)
     np.testing.assert_allclose(ev["legs"][0, 6:], 231.86, atol=0.005)
+
+
+def test_copies_match_shared_reference():
+    """tests/reference holds copies of ../shared/reference (for clean clones); when the
+    shared folder is there, the copies must be byte-identical to it."""
+    from pathlib import Path
+
+    from conftest import REFERENCE, ROOT
+
+    shared = ROOT.parent / "shared" / "reference"
+    if not shared.is_dir():
+        pytest.skip("../shared/reference is not beside this checkout")
+    for name in ("default_robot_poses.csv", "paper_nominal_delta05.csv"):
+        assert (REFERENCE / name).read_bytes() == (shared / name).read_bytes()
+    ext = Path(shared / "external" / "stewart_ik_public_sample.csv")
+    assert (REFERENCE / ext.name).read_bytes() == ext.read_bytes()
