@@ -34,7 +34,7 @@ class Robot:
     leg_max: np.ndarray
     v_max: np.ndarray
     a_max: np.ndarray
-    _home: dict = field(default_factory=dict, repr=False)
+    _home: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         home = evaluate_batch(self.geometry, np.zeros((1, 6)), np.zeros((1, 3)))

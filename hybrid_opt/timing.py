@@ -390,6 +390,12 @@ def bench_timing(quick: bool = False) -> dict:
     for _ in range(3 if quick else 10):
         prof = time_optimal_profile(problem, path, grid_points=200)
         best = min(best, prof.toppra_time_s)
+    print(
+        f"TOPP-RA, one path of 9 actuators at 200 grid points: {best * 1e3:.1f} ms "
+        f"(target < 50 ms: {best / 0.05:.2f} of it); duration {prof.duration_s:.3f} s"
+    )
+    if quick:  # a smoke run (CI): no end-to-end subprocesses
+        return {"toppra_s": best}
     paper = str(PROBLEMS / "paper.yaml")
 
     def run(*cmd: str) -> float:
@@ -407,10 +413,6 @@ def bench_timing(quick: bool = False) -> dict:
         "-c",
         "import hybrid_opt.cli, hybrid_opt.timing, hybrid_opt.plotting, "
         "hybrid_opt.planners.optimal",
-    )
-    print(
-        f"TOPP-RA, one path of 9 actuators at 200 grid points: {best * 1e3:.1f} ms "
-        f"(target < 50 ms: {best / 0.05:.2f} of it); duration {prof.duration_s:.3f} s"
     )
     print(
         f"`hybrid-opt solve problems/paper.yaml` end to end (nominal, greedy, optimal, "
