@@ -142,3 +142,29 @@ def test_nominal_path_derivatives():
     np.testing.assert_allclose(
         ((ho.septic(up)[2] - ho.septic(um)[2]) / (2 * h))[inner], ddds[inner], atol=1e-4
     )
+
+
+def test_laplace_determinant_against_lapack(robot):
+    """The model's 6x6 expansion (both back-ends use it) against numpy's LU determinant."""
+    from hybrid_opt.kinematics.model import det3_columns, det6_laplace
+
+    rng = np.random.default_rng(11)
+    a = rng.normal(size=(200, 6, 6))
+    mine = det6_laplace([[a[:, r, c] for c in range(6)] for r in range(6)])
+    np.testing.assert_allclose(mine, np.linalg.det(a), rtol=1e-10, atol=1e-12)
+    b = rng.normal(size=(200, 3, 3))
+    np.testing.assert_allclose(
+        det3_columns([[b[:, r, c] for r in range(3)] for c in range(3)]),
+        np.linalg.det(b),
+        rtol=1e-10,
+        atol=1e-12,
+    )
+    poses = rng.uniform(-1, 1, (100, 6)) * [40, 40, 50, 0.3, 0.3, 0.5]
+    h = robot.hexapod_matrix(poses, 0.4)
+    np.testing.assert_allclose(
+        robot.det_hex_ratio(poses, 0.4) * robot.det_hex_home, np.linalg.det(h), rtol=1e-10
+    )
+    j = robot.tripod_jacobian(poses, 0.4)
+    np.testing.assert_allclose(
+        robot.det_tri_ratio(poses, 0.4) * robot.det_tri_home, np.linalg.det(j), rtol=1e-10
+    )

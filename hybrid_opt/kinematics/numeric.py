@@ -63,27 +63,19 @@ def check_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
     return out
 
 
-def _chunk_eval(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, need: str):
+def _chunk_eval(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, need: str) -> dict:
     cols = tuple(poses[:, k] for k in range(6))
     dl = tuple(deltas[:, k] for k in range(3))
     kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
-    # views with the batch first; np.linalg.det copies each matrix into LAPACK's layout anyway
-    legs = np.concatenate([kin.hex_legs, kin.tri_legs]).T
-    result = {"legs": legs}
-    if "H" in need or "det" in need:
+    result = {"legs": np.concatenate([kin.hex_legs, kin.tri_legs]).T}  # batch first (a view)
+    if "H" in need:
         result["H"] = np.stack(kin.hex_rows).transpose(2, 0, 1)  # row k of H = hex_rows[k]
-    if "J" in need or "det" in need:
+    if "J" in need:
         result["J"] = np.stack(kin.tri_columns).transpose(2, 1, 0)  # column k = tri_columns[k]
+    if "det" in need:
+        result["det_hex"] = kin.det_hex()
+        result["det_tri"] = kin.det_tri()
     return result
-
-
-def det3(j: np.ndarray) -> np.ndarray:
-    """Determinants of a batch of 3x3 matrices (N, 3, 3), by the triple product."""
-    return (
-        j[:, 0, 0] * (j[:, 1, 1] * j[:, 2, 2] - j[:, 1, 2] * j[:, 2, 1])
-        - j[:, 0, 1] * (j[:, 1, 0] * j[:, 2, 2] - j[:, 1, 2] * j[:, 2, 0])
-        + j[:, 0, 2] * (j[:, 1, 0] * j[:, 2, 1] - j[:, 1, 1] * j[:, 2, 0])
-    )
 
 
 def evaluate_batch(
@@ -93,28 +85,20 @@ def evaluate_batch(
 
     ``need`` is a string containing any of ``"H"``, ``"J"``, ``"det"``. The result holds
     ``legs`` (N, 9), and when asked ``H`` (N, 6, 6), ``J`` (N, 3, 3), ``det_hex`` and
-    ``det_tri`` (N,).
+    ``det_tri`` (N,). The determinants come from the model's own expansion
+    (:func:`~hybrid_opt.kinematics.model.det6_laplace`), the same as the CasADi form's.
     """
     n = poses.shape[0]
-    out: dict[str, np.ndarray] = {"legs": np.empty((n, 9))}
-    if "H" in need:
-        out["H"] = np.empty((n, 6, 6))
-    if "J" in need:
-        out["J"] = np.empty((n, 3, 3))
+    shapes = {"legs": (n, 9), "H": (n, 6, 6), "J": (n, 3, 3), "det_hex": (n,), "det_tri": (n,)}
+    keys = ["legs"] + [k for k in ("H", "J") if k in need]
     if "det" in need:
-        out["det_hex"] = np.empty(n)
-        out["det_tri"] = np.empty(n)
+        keys += ["det_hex", "det_tri"]
+    out = {k: np.empty(shapes[k]) for k in keys}
     for lo in range(0, n, CHUNK):
         hi = min(n, lo + CHUNK)
         part = _chunk_eval(geo, poses[lo:hi], deltas[lo:hi], need)
-        out["legs"][lo:hi] = part["legs"]
-        if "H" in need:
-            out["H"][lo:hi] = part["H"]
-        if "J" in need:
-            out["J"][lo:hi] = part["J"]
-        if "det" in need:
-            out["det_hex"][lo:hi] = np.linalg.det(part["H"])
-            out["det_tri"][lo:hi] = det3(part["J"])
+        for k in keys:
+            out[k][lo:hi] = part[k]
     return out
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hybrid_opt.kinematics.model import Geometry, Ops, det6_laplace, inverse_kinematics
+from hybrid_opt.kinematics.model import Geometry, Ops, inverse_kinematics
 
 CASADI_OPS = Ops(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, column=ca.DM)
 
@@ -18,10 +18,7 @@ def kinematics_expressions(geo: Geometry, pose: ca.SX, delta: ca.SX):
     kin = inverse_kinematics(
         CASADI_OPS, geo, tuple(pose[k] for k in range(6)), tuple(delta[k] for k in range(3))
     )
-    legs = ca.vertcat(kin.hex_legs, kin.tri_legs)
-    h = [[row[i] for i in range(6)] for row in kin.hex_rows]  # H[r][c]: row r, leg c
-    j = ca.horzcat(*kin.tri_columns)
-    return legs, det6_laplace(h), ca.det(j)
+    return ca.vertcat(kin.hex_legs, kin.tri_legs), kin.det_hex(), kin.det_tri()
 
 
 def kinematics_function(geo: Geometry, det_hex_home: float, det_tri_home: float) -> ca.Function:
