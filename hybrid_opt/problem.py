@@ -62,6 +62,12 @@ def _scalar_or_three(v: Any) -> tuple[float, ...]:
     return (_finite(v),) * 3
 
 
+def _robot_ref(v: Any) -> str | dict:
+    if isinstance(v, str | dict):
+        return v
+    raise ValueError(f"must be a robot file path or a robot mapping, got {v!r}")
+
+
 Finite = Annotated[float, BeforeValidator(_finite)]
 Vec3 = Annotated[tuple[float, ...], BeforeValidator(_vector(3))]
 Vec6 = Annotated[tuple[float, ...], BeforeValidator(_vector(6))]
@@ -239,7 +245,7 @@ class OptimalSpec(_Strict):
 
 class ProblemSpec(_Strict):
     name: str | None = None
-    robot: str | dict
+    robot: Annotated[Any, BeforeValidator(_robot_ref)]
     start: Vec6
     goal: Vec6
     samples: int = Field(101, ge=3, le=100_000)
@@ -342,6 +348,8 @@ def _raise_from_validation(path: str, err: ValidationError, prefix: str = "") ->
         msg = "required field is missing"
     elif first["type"] == "extra_forbidden":
         msg = "unknown field"
+    elif first["type"] in ("model_type", "dict_type"):
+        msg = f"must be a mapping of fields, got {first.get('input')!r}"
     field = f"{prefix}{loc}" if loc else prefix.rstrip(".")
     raise ProblemFileError(path, field, msg) from None
 
@@ -395,8 +403,10 @@ def problem_from_dict(
         robot_path = Path(spec.robot)
         if not robot_path.is_absolute():
             robot_path = (base_dir or Path.cwd()) / robot_path
-        if not robot_path.exists():
-            raise ProblemFileError(source, "robot", f"robot file {spec.robot!r} not found")
+        if not robot_path.is_file():
+            raise ProblemFileError(
+                source, "robot", f"robot file {spec.robot!r} not found (looked for {robot_path})"
+            )
         robot = load_robot(robot_path)
     else:
         robot = robot_from_dict(spec.robot, source, prefix="robot.")

@@ -102,3 +102,25 @@ def test_timing_override_changes_duration(tmp_path):
             assert np.max(np.abs(v)) <= 15 * (1 + 1e-9)
             assert np.allclose(np.diff(prof["t"])[:-1], 0.02)
     assert durations["slow"]["duration_s"] >= np.sqrt(2) * durations["fast"]["duration_s"]
+
+
+def test_method_all_exit_code_follows_optimal(tmp_path, capsys):
+    """On greedy_fails the greedy planner fails but the optimal one certifies: exit 0, and the
+    greedy failure is printed with its reason."""
+    out = tmp_path / "gf"
+    rc = main(
+        [
+            "solve",
+            str(PROBLEMS / "greedy_fails.yaml"),
+            "--out",
+            str(out),
+            "--no-plots",
+            "--no-timing",
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "greedy: failed: at u = 0.560" in text
+    summary = json.loads((out / "summary.json").read_text())["results"]
+    assert set(summary) == {"nominal", "greedy", "optimal", "optimal_fast"}
+    assert summary["optimal"]["certified"] and not summary["greedy"]["certified"]

@@ -7,6 +7,8 @@ import copy
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
@@ -141,3 +143,44 @@ def test_defaults_of_model_md(paper):
     np.testing.assert_array_equal(paper.delta, 0.5)
     assert (paper.margin_hex, paper.margin_tri, paper.margin_stroke) == (0.1, 0.1, 0.0)
     assert paper.max_offset == 20 and paper.objective == "smooth"
+
+
+_values = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.floats(allow_nan=True)
+    | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=7) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
+    max_leaves=12,
+)
+_fields = [
+    "start",
+    "goal",
+    "samples",
+    "delta",
+    "delta_bounds",
+    "margins",
+    "detour",
+    "timing",
+    "objective",
+    "optimal",
+    "robot",
+    "name",
+]
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.sampled_from(_fields), _values)
+def test_any_bad_value_is_a_file_error_never_a_crash(field, value):
+    """Whatever a field holds, loading either succeeds or raises ProblemFileError (exit 2)."""
+    data = copy.deepcopy(BASE)
+    data[field] = value
+    try:
+        problem = ho.problem.problem_from_dict(data, "fuzz.yaml", base_dir=PROBLEMS)
+    except ho.ProblemFileError as exc:
+        assert str(exc).startswith("fuzz.yaml: ") and "\n" not in str(exc)
+    else:
+        assert problem.samples >= 3
