@@ -376,7 +376,16 @@ def robot_from_dict(data: dict, source: str = "<inline>", prefix: str = "") -> R
         spec = RobotSpec.model_validate(data)
     except ValidationError as err:
         _raise_from_validation(source, err, prefix)
-    return spec.build()
+    with np.errstate(all="ignore"):
+        robot = spec.build()
+    for part, det in (("hexapod", robot.det_hex_home), ("tripod", robot.det_tri_home)):
+        if not np.isfinite(det) or abs(det) < 1e-9:
+            raise ProblemFileError(
+                source,
+                f"{prefix}{part}",
+                f"the {part} is singular at home (det = {det:.3g}): check its joint layout",
+            )
+    return robot
 
 
 def load_robot(path: str | Path) -> Robot:

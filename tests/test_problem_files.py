@@ -184,3 +184,45 @@ def test_any_bad_value_is_a_file_error_never_a_crash(field, value):
         assert str(exc).startswith("fuzz.yaml: ") and "\n" not in str(exc)
     else:
         assert problem.samples >= 3
+
+
+_robot_paths = [
+    "hexapod.base_joints",
+    "hexapod.platform_joints",
+    "hexapod.home_height",
+    "tripod.lower_joints",
+    "tripod.upper_joints",
+    "tripod.home_height",
+    "tool_offset",
+    "legs",
+    "legs.min",
+    "legs.max",
+    "actuators",
+    "actuators.v_max",
+    "name",
+    "hexapod.base_joints.radius",
+    "hexapod.base_joints.angles_deg",
+]
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.sampled_from(_robot_paths), _values)
+def test_any_bad_robot_value_is_a_file_error_never_a_crash(path, value):
+    robot = copy.deepcopy(ROBOT)
+    node = robot
+    keys = path.split(".")
+    for k in keys[:-1]:
+        node = node[k]
+    node[keys[-1]] = value
+    try:
+        ho.problem.robot_from_dict(robot, "bot.yaml")
+    except ho.ProblemFileError as exc:
+        assert str(exc).startswith("bot.yaml: ") and "\n" not in str(exc)
+
+
+def test_singular_home_geometry_is_rejected(tmp_path):
+    robot = copy.deepcopy(ROBOT)
+    robot["hexapod"]["platform_joints"] = {"radius": 130, "angles_deg": [0, 0, 120, 120, 240, 240]}
+    robot["hexapod"]["base_joints"] = {"radius": 130, "angles_deg": [0, 0, 120, 120, 240, 240]}
+    with pytest.raises(ho.ProblemFileError, match=r"bot\.yaml: hexapod: the hexapod is singular"):
+        ho.problem.robot_from_dict(robot, "bot.yaml")
