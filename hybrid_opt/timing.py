@@ -34,6 +34,8 @@ GRID_POINTS = 201
 GRID_PER_INTERVAL = 8
 #: relative tolerance of the speed and acceleration checks
 LIMIT_RTOL = 1e-9
+#: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
+S_RATE_CAP = 50.0
 #: the longest profile written, in control periods
 MAX_ROWS = 10_000_000
 #: the replay must reproduce the path's pose within these (mm, rad)
@@ -42,6 +44,11 @@ REPLAY_TOL = (1e-6, 1e-8)
 
 class ActuatorPath(AbstractGeometricPath):
     """The actuator path ``l(s)`` of a planned path, for toppra; s in [0, 1].
+
+    A tenth coordinate is s itself, so that a speed limit on it caps ds/dt (see
+    :data:`S_RATE_CAP`): near the ends of a septic path the legs hardly move with s, TOPP-RA's
+    admissible ds/dt grows without bound there, and on fine grids its solver then fails
+    (``FailUncontrollable``, seen at 801 grid points on the paper's example).
 
     Parameters
     ----------
@@ -62,12 +69,14 @@ class ActuatorPath(AbstractGeometricPath):
         if order not in (0, 1, 2):
             raise TimingError(f"order {order} is not supported (0, 1 or 2)")
         q, dq, ddq = self.planned.derivatives(np.clip(s, 0.0, 1.0))
-        out = self.robot.leg_derivatives(q, dq, ddq)[order]
+        legs = self.robot.leg_derivatives(q, dq, ddq)[order]
+        own = s if order == 0 else np.full_like(s, 1.0 if order == 1 else 0.0)
+        out = np.column_stack([legs, own])
         return out[0] if scalar else out
 
     @property
     def dof(self) -> int:
-        return 9
+        return 10
 
     @property
     def path_interval(self) -> np.ndarray:
@@ -197,9 +206,14 @@ def time_optimal_profile(
     v_max = np.asarray(problem.v_max if v_max is None else v_max, dtype=float)
     a_max = np.asarray(problem.a_max if a_max is None else a_max, dtype=float)
     actuators = ActuatorPath(robot, path)
+    still = _still_profile(robot, path, v_max, a_max)
+    if still is not None:
+        return still
+    naive, lower = path_bounds(robot, path, v_max, a_max)
     t0 = time.perf_counter()
-    vlim = np.column_stack([-v_max, v_max])
-    alim = np.column_stack([-a_max, a_max])
+    s_cap = S_RATE_CAP / max(lower, 1e-9)
+    vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
+    alim = np.column_stack([-np.append(a_max, np.inf), np.append(a_max, np.inf)])
     scheme = constraint.DiscretizationType.Interpolation
     cons = [
         constraint.JointVelocityConstraint(vlim),
@@ -275,7 +289,6 @@ def time_optimal_profile(
             f"the {path.method} profile leaves its path (legs {leg_err:.3g} mm, replay "
             f"{pos_err:.3g} mm, {ang_err:.3g} rad)"
         )
-    naive, lower = path_bounds(robot, path, v_max, a_max)
     return Profile(
         t=times,
         u=s,
@@ -292,6 +305,37 @@ def time_optimal_profile(
         replay_position_error=pos_err,
         replay_angle_error=ang_err,
         toppra_time_s=toppra_time,
+    )
+
+
+#: a path whose legs move less than this (mm, far below an actuator's resolution) is no
+#: motion at all: nothing to time (TOPP-RA's solver fails on such paths)
+STILL_MM = 1e-3
+
+
+def _still_profile(robot, path: PlannedPath, v_max, a_max) -> Profile | None:
+    """The profile of a path along which no leg moves (start = goal): one row at rest."""
+    u = np.linspace(0.0, 1.0, 201)
+    legs = robot.leg_lengths(*path.curve(u))
+    if np.max(np.abs(legs - legs[0])) >= STILL_MM:
+        return None
+    zeros = np.zeros((1, 9))
+    return Profile(
+        t=np.zeros(1),
+        u=np.ones(1),
+        legs=legs[-1:],
+        speeds=zeros,
+        accels=zeros,
+        duration_s=0.0,
+        duration_naive_s=0.0,
+        duration_lower_bound_s=0.0,
+        time_stretch=1.0,
+        max_speed_ratio=0.0,
+        max_accel_ratio=0.0,
+        max_leg_error=0.0,
+        replay_position_error=0.0,
+        replay_angle_error=0.0,
+        toppra_time_s=0.0,
     )
 
 

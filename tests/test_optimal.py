@@ -86,9 +86,9 @@ def test_objectives_do_what_they_say(paper):
     fast = plan_optimal(paper, objective="fast")
     for r in (smooth, margin, fast):
         assert r.certified, r.reason
-    assert (
-        margin.metrics(paper)["min_stroke_margin"] > 5 * smooth.metrics(paper)["min_stroke_margin"]
-    )
+    ms, mm = smooth.metrics(paper), margin.metrics(paper)
+    assert mm["worst"]["normalised_margin"] > ms["worst"]["normalised_margin"] + 0.01
+    assert mm["min_stroke_margin"] > ms["min_stroke_margin"] + 1.0
 
     def speed_bound(res):  # integral of max_i |dl_i/du| / v_i, by differences on a fine grid
         u = np.linspace(0, 1, 4001)

@@ -168,3 +168,15 @@ def test_leg_derivatives_against_differences(paper):
     lp, l0, lm = (paper.robot.leg_lengths(*res.path.curve(u + k * h)) for k in (1, 0, -1))
     np.testing.assert_allclose((lp - lm) / (2 * h), dl, atol=1e-5)
     np.testing.assert_allclose((lp - 2 * l0 + lm) / h**2, ddl, atol=1e-2)
+
+
+def test_start_equal_goal_is_a_still_profile(paper):
+    """No motion: every method certifies and its profile is one row at rest, duration 0."""
+    problem = paper.replace(goal=paper.start.copy())
+    for res in (plan_greedy(problem), plan_optimal(problem)):
+        path, why = timing_path(problem, res)
+        assert path is not None, why
+        prof = time_optimal_profile(problem, path)
+        assert prof.duration_s == 0.0 and len(prof.t) == 1
+        assert np.all(prof.speeds == 0) and np.all(prof.accels == 0)
+        np.testing.assert_allclose(prof.legs[0], problem.robot.leg_lengths(*path.curve([1.0]))[0])

@@ -49,7 +49,7 @@ from hybrid_opt.planners.splines import (
 #: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm)
 BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3}
 #: weights of the ``smooth`` objective
-W_OFFSET, W_DELTA_D1, W_DELTA_D2, W_DELTA_PULL = 10.0, 1.0, 1.0, 1e-3
+W_OFFSET, W_DELTA_D1, W_DELTA_D2 = 10.0, 1.0, 1.0
 #: weight of the smoothness regulariser under the ``margin`` and ``fast`` objectives
 W_REGULARISE = 1e-3
 
@@ -117,9 +117,9 @@ class OptimalNLP:
         cd = ca.MX.sym("c_delta", st.n_delta, nd)
         co = ca.MX.sym("c_off", st.n_off, 3)
         zz = ca.MX.sym("Z", m, n)
-        par = ca.MX.sym("p", 6 + 6 + 9 + 3 + 1)  # start, goal, v_max, delta0, offset scale
+        par = ca.MX.sym("p", 6 + 6 + 9 + 1)  # start, goal, v_max, offset scale
         start, goal = par[0:6], par[6:12]
-        v_max, delta0, offset_scale = par[12:21], par[21:24], par[24]
+        v_max, offset_scale = par[12:21], par[21]
 
         bd = bspline_basis(u, st.n_delta)
         phi = offset_basis(u, st.n_off)
@@ -143,13 +143,9 @@ class OptimalNLP:
         j_off = W_OFFSET * ca.dot(w, ca.sum1(zz[0:3, :] ** 2).T) / offset_scale**2
         d1 = cd[1:, :] - cd[:-1, :]
         d2 = cd[2:, :] - 2 * cd[1:-1, :] + cd[:-2, :]
-        pull = cd - ca.repmat(delta0[:nd].T, st.n_delta, 1)
-        j_smooth = (
-            j_off
-            + W_DELTA_D1 * ca.sumsqr(d1)
-            + W_DELTA_D2 * ca.sumsqr(d2)
-            + W_DELTA_PULL * ca.sumsqr(pull)
-        )
+        # Among equally smooth solutions (any constant Delta that works, say), IPOPT's
+        # interior-point path ends inside the feasible set, away from its boundary.
+        j_smooth = j_off + W_DELTA_D1 * ca.sumsqr(d1) + W_DELTA_D2 * ca.sumsqr(d2)
 
         h_leg = 0.5 * (robot.leg_max - robot.leg_min)
         self.h_leg = h_leg
@@ -280,7 +276,6 @@ class OptimalNLP:
                 problem.start,
                 problem.goal,
                 problem.v_max,
-                problem.delta,
                 [max(problem.max_offset, 1.0)],
             ]
         )
