@@ -34,6 +34,9 @@ GRID_POINTS = 201
 GRID_PER_INTERVAL = 8
 #: relative tolerance of the speed and acceleration checks
 LIMIT_RTOL = 1e-9
+#: the time stretch is made this much larger than the dense check asks for, so that the
+#: control samples, which fall between the check's points, honour the limits too
+STRETCH_SAFETY = 1e-6
 #: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
 S_RATE_CAP = 50.0
 #: the longest profile written, in control periods
@@ -253,28 +256,37 @@ def time_optimal_profile(
         a = (ddl * sdot[:, None] ** 2 + dl * sddot[:, None]) / stretch**2
         return s, legs, v, a
 
-    def ratios(stretch: float) -> tuple[float, float]:
-        dense = np.linspace(
-            0.0, duration * stretch, int(np.ceil(duration * stretch * problem.rate_hz * 10)) + 2
-        )
-        _, _, v, a = sample(dense, stretch)
+    def ratios(times: np.ndarray, stretch: float) -> tuple[float, float]:
+        _, _, v, a = sample(times, stretch)
         return float(np.max(np.abs(v) / v_max)), float(np.max(np.abs(a) / a_max))
 
-    stretch = 1.0
-    for _ in range(8):
-        vr, ar = ratios(stretch)
-        need = max(vr, np.sqrt(ar))
-        if need <= 1.0:
-            break
-        stretch *= need * (1.0 + 1e-9)
+    # A uniform stretch k maps the law's time tau to t = k tau and scales v by 1/k, a by 1/k^2,
+    # so k is found on a fixed, dense grid of tau: 20x the control rate, every knot of the
+    # law and the instant just before each knot (s'' jumps there).
+    n_dense = int(np.ceil(duration * problem.rate_hz * 20)) + 2
+    taus = np.unique(
+        np.clip(
+            np.concatenate([np.linspace(0.0, duration, n_dense), ts, ts - 1e-9 * duration]),
+            0.0,
+            duration,
+        )
+    )
+    vr, ar = ratios(taus, 1.0)
+    need = max(vr, np.sqrt(ar))
+    stretch = need * (1.0 + STRETCH_SAFETY) if need > 1.0 else 1.0
     period = 1.0 / problem.rate_hz
-    total = duration * stretch
-    times = np.arange(0.0, total, period)
-    if total - times[-1] > 1e-12:
-        times = np.append(times, total)
-    s, legs, v, a = sample(times, stretch)
-    vr = max(vr, float(np.max(np.abs(v) / v_max)))
-    ar = max(ar, float(np.max(np.abs(a) / a_max)))
+    for _ in range(5):
+        total = duration * stretch
+        times = np.arange(0.0, total, period)
+        if total - times[-1] > 1e-12:
+            times = np.append(times, total)
+        s, legs, v, a = sample(times, stretch)
+        vr = max(float(np.max(np.abs(v) / v_max)), ratios(taus * stretch, stretch)[0])
+        ar = max(float(np.max(np.abs(a) / a_max)), ratios(taus * stretch, stretch)[1])
+        need = max(vr, np.sqrt(ar))
+        if need <= 1.0 + LIMIT_RTOL:
+            break
+        stretch *= need * (1.0 + STRETCH_SAFETY)
     if vr > 1 + LIMIT_RTOL or ar > 1 + LIMIT_RTOL:
         raise TimingError(
             f"the {path.method} profile breaks the limits (speed {vr:.6f}, acceleration "

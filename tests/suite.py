@@ -18,6 +18,7 @@ SUITE = {
     "paper.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
     "detour.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
     "greedy_fails.yaml": {"nominal": "not_certified", "greedy": "failed", "optimal": "certified"},
+    "narrow_goal.yaml": {"nominal": "not_certified", "greedy": "failed", "optimal": "certified"},
     "yaw_infeasible.yaml": {
         "nominal": "infeasible",
         "greedy": "infeasible",
@@ -69,6 +70,8 @@ def recheck_csv(problem: ho.Problem, csv: dict, factor: int = 10, between=None) 
     np.testing.assert_allclose(ev["det_tri_ratio"], csv["det_tri_ratio"], rtol=1e-9, atol=1e-12)
     nominal = ho.nominal_poses(problem.start, problem.goal, u)
     np.testing.assert_allclose(poses[:, 3:], nominal[:, 3:], atol=1e-12)  # orientation nominal
+    np.testing.assert_allclose(poses[0], problem.start, atol=1e-9)  # the start and goal kept
+    np.testing.assert_allclose(poses[-1], problem.goal, atol=1e-9)
     offsets = poses[:, :3] - nominal[:, :3]
     ud = np.linspace(0, 1, (len(u) - 1) * factor + 1)
     dense = ho.nominal_poses(problem.start, problem.goal, ud)

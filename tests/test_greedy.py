@@ -104,3 +104,12 @@ def test_detour_offsets_order():
     )
     assert np.max(np.abs(off)) == 3.0
     assert detour_offsets(0.5, 1.0).shape == (0, 3)
+
+
+def test_greedy_never_detours_at_the_goal():
+    """The goal is kept: where only a detour would repair the last sample, greedy fails."""
+    problem = ho.load_problem(PROBLEMS / "narrow_goal.yaml")
+    res = plan_greedy(problem)
+    assert res.status == "failed" and "at u = 1.000" in res.reason
+    np.testing.assert_allclose(res.path.poses[-1], problem.goal, atol=1e-12)
+    np.testing.assert_allclose(res.path.poses[0], problem.start, atol=1e-12)

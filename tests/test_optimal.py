@@ -115,3 +115,21 @@ def test_greedy_seed_and_nlp_reuse(paper):
     again2 = plan_optimal(paper)
     assert again2.info["rounds"][0]["build_time_s"] == 0.0  # built once, reused
     np.testing.assert_allclose(again.path.deltas, again2.path.deltas, atol=1e-12)
+
+
+def test_narrow_goal_needs_a_per_freedom_delta():
+    """Scalar Delta: IPOPT finds the problem locally infeasible, from both seeds, and says
+    where; the per-freedom Delta the problem file asks for certifies."""
+    problem = ho.load_problem(PROBLEMS / "narrow_goal.yaml")
+    assert problem.optimal.delta_per_freedom
+    scalar = plan_optimal(_with_options(problem, delta_per_freedom=False))
+    assert scalar.status == "failed"
+    assert scalar.info["seeds_tried"] == ["nominal", "greedy"]
+    assert "IPOPT Infeasible_Problem_Detected" in scalar.reason and "(worst at u = 1.000)" in (
+        scalar.reason
+    )
+    per_freedom = plan_optimal(problem)
+    assert per_freedom.certified
+    d = per_freedom.path.deltas
+    # a constant per-freedom Delta does it (z 0.57, alpha 0.15, beta 0.06 here)
+    assert np.max(np.abs(d[:, 0] - d[:, 1])) > 0.05 or np.max(np.abs(d[:, 1] - d[:, 2])) > 0.05

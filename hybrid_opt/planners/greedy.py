@@ -109,8 +109,10 @@ class _Walker:
         if d is not None:
             self.serial_samples.append(float(self.u[k]))
             return zero, d
+        if k in (0, len(self.u) - 1):
+            return None  # the start and the goal are kept: no detour there
         # detour: the previous via offset first (a detour in progress), then growing offsets
-        cands = [self.offsets[k - 1]] if k > 0 and np.any(self.offsets[k - 1]) else []
+        cands = [self.offsets[k - 1]] if np.any(self.offsets[k - 1]) else []
         cands += list(detour_offsets(self.problem.max_offset, self.problem.detour_step))
         for off in cands:
             d = self._try(k, off, self.ordered(prev_delta))

@@ -398,16 +398,55 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
             {"objective": objective},
         )
     nd = 3 if opt.delta_per_freedom else 1
-    c_delta = np.tile(problem.delta[:nd], (opt.delta_control_points, 1))
-    c_off = np.zeros((opt.offset_control_points, 3))
-    info: dict = {"objective": objective, "seed": opt.seed, "rounds": []}
-    if opt.seed == "greedy":
+    info: dict = {"objective": objective, "seed": opt.seed, "rounds": [], "seeds_tried": []}
+    # the requested seed first; if IPOPT fails from the nominal seed, the greedy path's
+    seeds = [opt.seed] + (["greedy"] if opt.seed == "nominal" else [])
+    for seed in seeds:
+        info["seeds_tried"].append(seed)
+        c_delta, c_off = _seed(problem, seed, feas, nd)
+        status, reason, path, cert, c_delta, c_off, points = _solve_rounds(
+            problem, objective, method, c_delta, c_off, info
+        )
+        if status != "failed":
+            break
+    if status == "failed" and len(seeds) > 1:
+        reason += f" (from each seed: {', '.join(seeds)})"
+    last = info["rounds"][-1]
+    info.update(
+        ipopt_status=last["ipopt_status"],
+        iterations=sum(r["iterations"] for r in info["rounds"]),
+        constraint_points=len(points),
+        c_delta=np.asarray(c_delta).tolist(),
+        c_off=np.asarray(c_off).tolist(),
+    )
+    return PlanResult(method, status, reason, path, cert, time.perf_counter() - t0, info)
+
+
+def _seed(problem, seed: str, feas, nd: int) -> tuple[np.ndarray, np.ndarray]:
+    """Initial control points. ``nominal``: no offset, and Delta blended linearly from the
+    admissible Delta nearest the problem's at the start to the one at the goal (the
+    problem's Delta itself where it works); ``greedy``: a least-squares fit to the greedy
+    path (its best attempt when it fails)."""
+    opt = problem.optimal
+    if seed == "greedy":
         from hybrid_opt.planners.greedy import plan_greedy
 
         g = plan_greedy(problem)
-        c_delta, c_off = _seed_from_path(
+        return _seed_from_path(
             g.path, opt.delta_control_points, opt.offset_control_points, nd, problem
         )
+    ends = []
+    for end in (feas.start, feas.goal):
+        cand = end.feasible_deltas[:, :nd]
+        ends.append(cand[np.argmin(np.linalg.norm(cand - problem.delta[:nd], axis=1))])
+    w = np.linspace(0.0, 1.0, opt.delta_control_points)[:, None]
+    c_delta = (1 - w) * ends[0][None, :] + w * ends[1][None, :]
+    return c_delta, np.zeros((opt.offset_control_points, 3))
+
+
+def _solve_rounds(problem, objective: str, method: str, c_delta, c_off, info: dict):
+    """Solve, certify, add the points where the dense re-check fails, re-solve."""
+    opt = problem.optimal
     points = sample_u(problem.samples)
     fp = robot_fingerprint(problem.robot)
     path = cert = None
@@ -456,15 +495,7 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
         status = "not_certified"
         reason = "dense re-check failed: " + (cert.reason() or "offset above max_offset")
         points = np.unique(np.concatenate([points, np.round(new, 12)]))
-    last = info["rounds"][-1]
-    info.update(
-        ipopt_status=last["ipopt_status"],
-        iterations=sum(r["iterations"] for r in info["rounds"]),
-        constraint_points=len(points),
-        c_delta=np.asarray(c_delta).tolist(),
-        c_off=np.asarray(c_off).tolist(),
-    )
-    return PlanResult(method, status, reason, path, cert, time.perf_counter() - t0, info)
+    return status, reason, path, cert, c_delta, c_off, points
 
 
 def bench_optimal(quick: bool = False) -> list[dict]:
