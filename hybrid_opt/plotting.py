@@ -65,23 +65,17 @@ def plot_delta(directory: Path, problem, results: dict) -> Path:
         u = dense_u(len(res.path.u), 4)
         _, d = res.path.curve(u)
         st = _style(method)
-        ax.plot(u, d[:, 0], **st)
-        if not np.allclose(d[:, 0], d[:, 1]) or not np.allclose(d[:, 0], d[:, 2]):
+        if np.allclose(d[:, 0], d[:, 1]) and np.allclose(d[:, 0], d[:, 2]):
+            ax.plot(u, d[:, 0], **st)
+            continue
+        for k, name, alpha in ((0, "z", 1.0), (1, "alpha", 0.6), (2, "beta", 0.3)):
             ax.plot(
                 u,
-                d[:, 1],
+                d[:, k],
                 linestyle=st["linestyle"],
                 color=st["color"],
-                alpha=0.6,
-                label=f"{method} (alpha)",
-            )
-            ax.plot(
-                u,
-                d[:, 2],
-                linestyle=st["linestyle"],
-                color=st["color"],
-                alpha=0.3,
-                label=f"{method} (beta)",
+                alpha=alpha,
+                label=f"{method} ({name})",
             )
     lo, hi = problem.delta_bounds
     ax.axhline(lo, color="k", linewidth=0.5)
