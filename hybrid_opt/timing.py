@@ -209,7 +209,7 @@ def time_optimal_profile(
     v_max = np.asarray(problem.v_max if v_max is None else v_max, dtype=float)
     a_max = np.asarray(problem.a_max if a_max is None else a_max, dtype=float)
     actuators = ActuatorPath(robot, path)
-    still = _still_profile(robot, path, v_max, a_max)
+    still = _still_profile(robot, path)
     if still is not None:
         return still
     naive, lower = path_bounds(robot, path, v_max, a_max)
@@ -281,8 +281,9 @@ def time_optimal_profile(
         if total - times[-1] > 1e-12:
             times = np.append(times, total)
         s, legs, v, a = sample(times, stretch)
-        vr = max(float(np.max(np.abs(v) / v_max)), ratios(taus * stretch, stretch)[0])
-        ar = max(float(np.max(np.abs(a) / a_max)), ratios(taus * stretch, stretch)[1])
+        dense_vr, dense_ar = ratios(taus * stretch, stretch)
+        vr = max(float(np.max(np.abs(v) / v_max)), dense_vr)
+        ar = max(float(np.max(np.abs(a) / a_max)), dense_ar)
         need = max(vr, np.sqrt(ar))
         if need <= 1.0 + LIMIT_RTOL:
             break
@@ -325,7 +326,7 @@ def time_optimal_profile(
 STILL_MM = 1e-3
 
 
-def _still_profile(robot, path: PlannedPath, v_max, a_max) -> Profile | None:
+def _still_profile(robot, path: PlannedPath) -> Profile | None:
     """The profile of a path along which no leg moves (start = goal): one row at rest."""
     u = np.linspace(0.0, 1.0, 201)
     legs = robot.leg_lengths(*path.curve(u))
