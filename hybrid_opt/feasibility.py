@@ -103,56 +103,21 @@ class PoseCheck:
         """Every broken part of the condition, grouped into runs of consecutive u."""
         n = self.legs.shape[0]
         u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
+        # (measure, leg, values, limit, above the limit is the breach)
+        tests = [("stroke_max", k + 1, self.legs[:, k], self.hi[k], True) for k in range(9)]
+        tests += [("stroke_min", k + 1, self.legs[:, k], self.lo[k], False) for k in range(9)]
+        tests += [
+            ("det_hex_ratio", None, self.det_hex_ratio, self.margin_hex, False),
+            ("det_tri_ratio", None, self.det_tri_ratio, self.margin_tri, False),
+        ]
         out: list[Violation] = []
-        tests = []
-        for k in range(9):
-            tests.append(
-                (
-                    "stroke_max",
-                    k + 1,
-                    self.legs[:, k],
-                    self.hi[k],
-                    self.legs[:, k] > self.hi[k],
-                    np.argmax,
-                )
-            )
-            tests.append(
-                (
-                    "stroke_min",
-                    k + 1,
-                    self.legs[:, k],
-                    self.lo[k],
-                    self.legs[:, k] < self.lo[k],
-                    np.argmin,
-                )
-            )
-        tests.append(
-            (
-                "det_hex_ratio",
-                None,
-                self.det_hex_ratio,
-                self.margin_hex,
-                self.det_hex_ratio < self.margin_hex,
-                np.argmin,
-            )
-        )
-        tests.append(
-            (
-                "det_tri_ratio",
-                None,
-                self.det_tri_ratio,
-                self.margin_tri,
-                self.det_tri_ratio < self.margin_tri,
-                np.argmin,
-            )
-        )
-        for measure, leg, values, limit, bad, pick in tests:
+        for measure, leg, values, limit, above in tests:
+            bad = values > limit if above else values < limit
             if not bad.any():
                 continue
             idx = np.flatnonzero(bad)
-            runs = np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1)
-            for run in runs:
-                w = run[pick(values[run])]
+            for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                w = run[np.argmax(values[run]) if above else np.argmin(values[run])]
                 out.append(
                     Violation(
                         measure,
