@@ -47,7 +47,10 @@ def _report_endpoint(problem, end) -> list[str]:
         lines.append(f"  singularity-free at this delta: NO ({why})")
         if end.feasible:
             fd = end.feasible_deltas
-            lines.append(f"  singularity-free for {len(fd)} scanned Deltas (e.g. {_fmt(fd[0])})")
+            lines.append(
+                f"  singularity-free for {len(fd)} scanned Deltas (z, alpha, beta), e.g. "
+                f"{_fmt(fd[0])}"
+            )
         else:
             lines.append(
                 "  singularity-free for no admissible Delta: " + "; ".join(end.reasons[:3])
@@ -66,7 +69,8 @@ def cmd_check(args) -> int:
         f"problem {problem.name} ({problem.source}), robot {problem.robot.name}, "
         f"{problem.samples} samples"
     )
-    feas = check_endpoints(problem)
+    # scan per-freedom Deltas when the problem asks the optimal planner for them
+    feas = check_endpoints(problem, per_freedom=problem.optimal.delta_per_freedom)
     for end in (feas.start, feas.goal):
         print("\n".join(_report_endpoint(problem, end)))
     path = nominal_path(problem)
