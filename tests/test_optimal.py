@@ -125,6 +125,7 @@ def test_narrow_goal_needs_a_per_freedom_delta():
     scalar = plan_optimal(_with_options(problem, delta_per_freedom=False))
     assert scalar.status == "failed"
     assert scalar.info["seeds_tried"] == ["nominal", "greedy"]
+    assert scalar.reason.endswith("set optimal.delta_per_freedom: true")
     assert "IPOPT Infeasible_Problem_Detected" in scalar.reason and "(worst at u = 1.000)" in (
         scalar.reason
     )

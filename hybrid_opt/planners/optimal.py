@@ -411,6 +411,8 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
             break
     if status == "failed" and len(seeds) > 1:
         reason += f" (from each seed: {', '.join(seeds)})"
+    if status == "failed" and not opt.delta_per_freedom:
+        reason += "; a per-freedom Delta may get through: set optimal.delta_per_freedom: true"
     last = info["rounds"][-1]
     info.update(
         ipopt_status=last["ipopt_status"],
