@@ -6,30 +6,17 @@ import json
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.output import read_path_csv
 
-# file -> {method: status}
-SUITE = {
-    "nominal_ok.yaml": {"nominal": "certified", "greedy": "certified", "optimal": "certified"},
-    "paper.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
-    "detour.yaml": {"nominal": "not_certified", "greedy": "certified", "optimal": "certified"},
-    "greedy_fails.yaml": {"nominal": "not_certified", "greedy": "failed", "optimal": "certified"},
-    "narrow_goal.yaml": {"nominal": "not_certified", "greedy": "failed", "optimal": "certified"},
-    "yaw_infeasible.yaml": {
-        "nominal": "infeasible",
-        "greedy": "infeasible",
-        "optimal": "infeasible",
-    },
-    "start_out_of_stroke.yaml": {
-        "nominal": "infeasible",
-        "greedy": "infeasible",
-        "optimal": "infeasible",
-    },
-}
+# file -> {method: status}, from tests/suite.yaml
+SUITE: dict[str, dict[str, str]] = yaml.safe_load(
+    (Path(__file__).resolve().parent / "suite.yaml").read_text()
+)
 
 POSE = ("x", "y", "z", "alpha", "beta", "gamma")
 DELTA = ("delta_z", "delta_alpha", "delta_beta")

@@ -12,6 +12,10 @@ from hybrid_opt.feasibility import check_poses
 from hybrid_opt.planners.greedy import detour_offsets, plan_greedy
 
 
+def test_suite_lists_every_problem():
+    assert sorted(SUITE) == sorted(p.name for p in PROBLEMS.glob("*.yaml"))
+
+
 @pytest.mark.parametrize("name", sorted(SUITE))
 @pytest.mark.parametrize("method", ["nominal", "greedy"])
 def test_suite_outcomes(tmp_path, name, method):
