@@ -114,15 +114,19 @@ def _joint_set(n: int):
     return Annotated[Any, BeforeValidator(check)]
 
 
+Joints6 = _joint_set(6)
+Joints3 = _joint_set(3)
+
+
 class HexapodSpec(_Strict):
-    base_joints: _joint_set(6)  # type: ignore[valid-type]
-    platform_joints: _joint_set(6)  # type: ignore[valid-type]
+    base_joints: Joints6
+    platform_joints: Joints6
     home_height: Finite
 
 
 class TripodSpec(_Strict):
-    lower_joints: _joint_set(3)  # type: ignore[valid-type]
-    upper_joints: _joint_set(3)  # type: ignore[valid-type]
+    lower_joints: Joints3
+    upper_joints: Joints3
     home_height: Finite
 
 

@@ -39,7 +39,7 @@ class Ops:
         for k in range(3):
             col = np.asarray(rows[:, k], dtype=float)
             out.append(0.0 if not np.any(col) else self.column(col))
-        return tuple(out)  # type: ignore[return-value]
+        return (out[0], out[1], out[2])
 
 
 NUMPY_OPS = Ops(sin=np.sin, cos=np.cos, sqrt=np.sqrt, column=lambda c: c[:, None])
@@ -144,7 +144,8 @@ def _transpose(m: Mat) -> Mat:
 
 def matmul(a: Mat, b: Mat) -> Mat:
     bt = _transpose(b)
-    return tuple(tuple(_dot(row, col) for col in bt) for row in a)  # type: ignore[return-value]
+    r0, r1, r2 = ((_dot(row, bt[0]), _dot(row, bt[1]), _dot(row, bt[2])) for row in a)
+    return (r0, r1, r2)
 
 
 def _const(v: np.ndarray) -> Vec:
