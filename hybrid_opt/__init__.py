@@ -9,7 +9,6 @@ from hybrid_opt.errors import (
     HybridOptError,
     InputError,
     KinematicsError,
-    PlanningError,
     ProblemFileError,
     TimingError,
 )
@@ -50,7 +49,6 @@ __all__ = [
     "KinematicsError",
     "PlanResult",
     "PlannedPath",
-    "PlanningError",
     "PoseCheck",
     "Problem",
     "ProblemFileError",

@@ -40,10 +40,6 @@ class ProblemFileError(InputError):
         super().__init__(where + message)
 
 
-class PlanningError(HybridOptError):
-    """A planner could not run (not: could not find a path, which is a result)."""
-
-
 class TimingError(HybridOptError):
     """Time-parameterisation (TOPP-RA) failed or produced a profile that broke a limit."""
 

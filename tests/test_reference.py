@@ -84,6 +84,7 @@ def test_home_is_normalised(robot):
     assert ev["det_tri_ratio"][0] == pytest.approx(1.0, abs=1e-12)
     np.testing.assert_allclose(ev["legs"][0, :6], 236.22, atol=0.005)
     np.testing.assert_allclose(ev["legs"][0, 6:], 231.86, atol=0.005)
+    np.testing.assert_array_equal(robot.home_legs, ev["legs"][0])
 
 
 def test_copies_match_shared_reference():
