@@ -7,7 +7,10 @@ path (infeasible or failed; files are still written); 2 bad input or usage; 1 in
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
+import tempfile
 import traceback
 from pathlib import Path
 
@@ -171,7 +174,23 @@ def cmd_solve(args) -> int:
 
 
 def _write_outputs(args, out: Path, problem, results: dict, metrics: dict) -> None:
-    """Profiles (which add their durations to ``metrics``), CSV files, summary, figures."""
+    """Profiles (which add their durations to ``metrics``), CSV files, summary, figures.
+
+    Everything is written into a staging folder beside ``out`` and moved in only when all
+    of it is there, so a failure part-way leaves nothing half-written.
+    """
+    out.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
+    try:
+        _write_into(args, staging, problem, results, metrics)
+        out.mkdir(exist_ok=True)
+        for f in sorted(staging.iterdir()):
+            os.replace(f, out / f.name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_into(args, out: Path, problem, results: dict, metrics: dict) -> None:
     from hybrid_opt.output import write_path_csv, write_summary
 
     profiles = {}

@@ -124,3 +124,20 @@ def test_method_all_exit_code_follows_optimal(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())["results"]
     assert set(summary) == {"nominal", "greedy", "optimal", "optimal_fast"}
     assert summary["optimal"]["certified"] and not summary["greedy"]["certified"]
+
+
+def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
+    """Outputs are staged and moved in only when complete: a failure part-way (here in the
+    figures) leaves neither the output folder nor the staging folder behind."""
+    import hybrid_opt.plotting
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("figure failed")
+
+    monkeypatch.setattr(hybrid_opt.plotting, "plot_results", broken)
+    out = tmp_path / "o"
+    assert (
+        main(["solve", str(PROBLEMS / "nominal_ok.yaml"), "--method", "nominal", "--out", str(out)])
+        == 1
+    )
+    assert list(tmp_path.iterdir()) == []
