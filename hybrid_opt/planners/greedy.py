@@ -24,7 +24,7 @@ from hybrid_opt.certify import DENSE_FACTOR, PlannedPath, PlanResult, certify, o
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u
 from hybrid_opt.planners.endpoints import check_endpoints
-from hybrid_opt.planners.nominal import nominal_path
+from hybrid_opt.planners.nominal import infeasible_result
 
 #: resolution of the serial search of Delta within delta_bounds
 DELTA_STEPS = 201
@@ -150,16 +150,7 @@ def plan_greedy(problem) -> PlanResult:
     t0 = time.perf_counter()
     feas = check_endpoints(problem)
     if feas.proven_infeasible:
-        path = nominal_path(problem, method="greedy")
-        cert, _ = certify(problem, path)
-        return PlanResult(
-            "greedy",
-            "infeasible",
-            "proven infeasible: " + feas.reason,
-            path,
-            cert,
-            time.perf_counter() - t0,
-        )
+        return infeasible_result(problem, "greedy", feas, t0)
     u = sample_u(problem.samples)
     walker = _Walker(problem, u)
     prev = float(np.mean(problem.delta))

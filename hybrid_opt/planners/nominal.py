@@ -27,16 +27,32 @@ def nominal_path(problem, samples: int | None = None, method: str = "nominal") -
     return offset_path(problem, method, sample_u(samples or problem.samples), offset, deltas)
 
 
+def infeasible_result(problem, method: str, feas, t0: float, info: dict | None = None):
+    """The result of a planner that found the problem proven infeasible before searching:
+    the nominal path (certified against, for the record) and the proof as the reason."""
+    path = nominal_path(problem, method=method)
+    cert, _ = certify(problem, path)
+    return PlanResult(
+        method,
+        "infeasible",
+        "proven infeasible: " + feas.reason,
+        path,
+        cert,
+        time.perf_counter() - t0,
+        info or {},
+    )
+
+
 def plan_nominal(problem) -> PlanResult:
     """Certify (or not) the nominal path; proven infeasibility is reported as such."""
     t0 = time.perf_counter()
     feas = check_endpoints(problem)
+    if feas.proven_infeasible:
+        return infeasible_result(problem, "nominal", feas, t0)
     path = nominal_path(problem)
     cert, _ = certify(problem, path)
     elapsed = time.perf_counter() - t0
-    if feas.proven_infeasible:
-        status, reason = "infeasible", "proven infeasible: " + feas.reason
-    elif cert.certified:
+    if cert.certified:
         status, reason = "certified", ""
     else:
         status, reason = "not_certified", "nominal path breaks: " + cert.reason()

@@ -38,7 +38,7 @@ from hybrid_opt.certify import PlannedPath, PlanResult, certify, dense_u, offset
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u, septic
 from hybrid_opt.planners.endpoints import check_endpoints
-from hybrid_opt.planners.nominal import nominal_path
+from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.planners.splines import (
     OffsetFunction,
     SplineFunction,
@@ -386,17 +386,7 @@ def plan_optimal(problem, objective: str | None = None) -> PlanResult:
     method = "optimal" if objective == problem.objective else f"optimal_{objective}"
     feas = check_endpoints(problem, per_freedom=opt.delta_per_freedom)
     if feas.proven_infeasible:
-        path = nominal_path(problem, method=method)
-        cert, _ = certify(problem, path)
-        return PlanResult(
-            method,
-            "infeasible",
-            "proven infeasible: " + feas.reason,
-            path,
-            cert,
-            time.perf_counter() - t0,
-            {"objective": objective},
-        )
+        return infeasible_result(problem, method, feas, t0, {"objective": objective})
     nd = 3 if opt.delta_per_freedom else 1
     info: dict = {"objective": objective, "seed": opt.seed, "rounds": [], "seeds_tried": []}
     # the requested seed first; if IPOPT fails from the nominal seed, the greedy path's
