@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hybrid_opt.feasibility import PoseCheck, Violation, check_poses
+from hybrid_opt.feasibility import PoseCheck, Violation, check_poses, violation_runs
 from hybrid_opt.path import nominal_poses
 
 #: the dense re-check uses at least this many times the planning samples
@@ -127,17 +127,25 @@ def dense_u(samples: int, factor: int = DENSE_FACTOR) -> np.ndarray:
 def certify(
     problem, path: PlannedPath, factor: int = DENSE_FACTOR
 ) -> tuple[Certificate, PoseCheck]:
-    """Re-check a path against the true model at ``factor`` times its samples.
+    """Re-check a path against the true model at ``factor`` times its samples: the
+    singularity-free condition, and the position offset from the nominal path within
+    ``detour.max_offset``.
 
     Returns the certificate and the dense :class:`PoseCheck` (for plots and metrics).
     """
     u = dense_u(len(path.u), factor)
     poses, deltas = path.curve(u)
     chk = check_poses(problem, poses, deltas)
+    offset = np.linalg.norm(
+        poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3], axis=1
+    )
+    # 1e-9 mm: the offset of a path at max_offset is computed, not exact
+    off_viol = violation_runs("offset", None, offset, problem.max_offset + 1e-9, True, u)
+    violations = sorted(chk.violations(u) + off_viol, key=lambda v: (v.u_from, v.measure))
     cert = Certificate(
-        certified=chk.all_ok,
+        certified=chk.all_ok and not off_viol,
         n_checked=len(u),
-        violations=chk.violations(u),
+        violations=violations,
         worst=chk.worst(u),
         min_stroke_margin=float(np.min(chk.stroke_margin)),
         min_det_hex_ratio=float(np.min(chk.det_hex_ratio)),

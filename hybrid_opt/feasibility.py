@@ -22,7 +22,8 @@ class Violation:
     Attributes
     ----------
     measure : str
-        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"`` or ``"det_tri_ratio"``.
+        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"`` or
+        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``).
     leg : int or None
         Leg 1..9 for a stroke violation.
     u_from, u_to : float
@@ -52,6 +53,11 @@ class Violation:
             what = f"leg {self.leg} above its stroke limit ({self.value:.3f} > {self.limit:.3f} mm)"
         elif self.measure == "stroke_min":
             what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
+        elif self.measure == "offset":
+            what = (
+                f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
+                f"{self.limit:.3f} mm)"
+            )
         else:
             what = f"{self.measure} below its margin ({self.value:.4f} < {self.limit:.4f})"
         if not where:
@@ -68,6 +74,30 @@ class Violation:
             "value": self.value,
             "limit": self.limit,
         }
+
+
+def violation_runs(measure: str, leg, values, limit: float, above: bool, u) -> list[Violation]:
+    """The runs of consecutive u where ``values`` breaks ``limit`` (``above``: values over it
+    break it; otherwise values under it), each with its worst point."""
+    bad = values > limit if above else values < limit
+    if not np.any(bad):
+        return []
+    idx = np.flatnonzero(bad)
+    out = []
+    for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+        w = run[np.argmax(values[run]) if above else np.argmin(values[run])]
+        out.append(
+            Violation(
+                measure,
+                leg,
+                float(u[run[0]]),
+                float(u[run[-1]]),
+                float(u[w]),
+                float(values[w]),
+                float(limit),
+            )
+        )
+    return out
 
 
 @dataclass(frozen=True)
@@ -112,23 +142,7 @@ class PoseCheck:
         ]
         out: list[Violation] = []
         for measure, leg, values, limit, above in tests:
-            bad = values > limit if above else values < limit
-            if not bad.any():
-                continue
-            idx = np.flatnonzero(bad)
-            for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
-                w = run[np.argmax(values[run]) if above else np.argmin(values[run])]
-                out.append(
-                    Violation(
-                        measure,
-                        leg,
-                        float(u[run[0]]),
-                        float(u[run[-1]]),
-                        float(u[w]),
-                        float(values[w]),
-                        float(limit),
-                    )
-                )
+            out += violation_runs(measure, leg, values, limit, above, u)
         out.sort(key=lambda v: (v.u_from, v.measure, v.leg or 0))
         return out
 

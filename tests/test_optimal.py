@@ -134,3 +134,16 @@ def test_narrow_goal_needs_a_per_freedom_delta():
     d = per_freedom.path.deltas
     # a constant per-freedom Delta does it (z 0.57, alpha 0.15, beta 0.06 here)
     assert np.max(np.abs(d[:, 0] - d[:, 1])) > 0.05 or np.max(np.abs(d[:, 1] - d[:, 2])) > 0.05
+
+
+def test_certification_checks_the_offset_bound():
+    """certify knows detour.max_offset: the detour path, re-checked against a tighter bound
+    than it was planned for, is not certified, and the reason says offset and where."""
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    res = plan_optimal(problem)
+    assert res.certified
+    tight = problem.replace(max_offset=1.0)
+    cert, _ = ho.certify(tight, res.path)
+    assert not cert.certified
+    assert "offset from the nominal path above detour.max_offset" in cert.reason()
+    assert all(v.measure == "offset" for v in cert.violations)

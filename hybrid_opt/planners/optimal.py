@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from hybrid_opt.certify import PlannedPath, PlanResult, certify, dense_u, offset_path
+from hybrid_opt.certify import PlannedPath, PlanResult, certify, offset_path
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import nominal_poses, sample_u, septic
 from hybrid_opt.planners.endpoints import check_endpoints
@@ -369,14 +369,6 @@ def _seed_from_path(path: PlannedPath, n_delta: int, n_off: int, nd: int, proble
     return c_delta, c_off
 
 
-def _offset_violations(problem, path: PlannedPath, u: np.ndarray) -> np.ndarray:
-    poses, _ = path.curve(u)
-    off = np.linalg.norm(
-        poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3], axis=1
-    )
-    return u[off > problem.max_offset + 1e-9]
-
-
 def plan_optimal(problem, objective: str | None = None) -> PlanResult:
     """Solve the optimal planner's NLP and certify its path; re-solve with added points if
     the dense re-check fails between samples."""
@@ -459,7 +451,6 @@ def _solve_rounds(problem, objective: str, method: str, c_delta, c_off, info: di
         c_delta, c_off = nlp.unpack(res["x"])
         path = spline_path(problem, c_delta, c_off, method=method)
         cert, _ = certify(problem, path)
-        bad_offset = _offset_violations(problem, path, dense_u(problem.samples))
         info["rounds"].append(
             {
                 "points": len(points),
@@ -467,10 +458,10 @@ def _solve_rounds(problem, objective: str, method: str, c_delta, c_off, info: di
                 "iterations": res["iterations"],
                 "solve_time_s": res["time_s"],
                 "build_time_s": 0.0 if cached else nlp.build_time_s,
-                "certified": cert.certified and len(bad_offset) == 0,
+                "certified": cert.certified,
             }
         )
-        if cert.certified and len(bad_offset) == 0:
+        if cert.certified:
             status, reason = "certified", ""
             break
         if not res["success"]:
@@ -483,9 +474,9 @@ def _solve_rounds(problem, objective: str, method: str, c_delta, c_off, info: di
                 + ("; dense re-check: " + cert.reason() if not cert.certified else "")
             )
             break
-        new = [v.u_worst for v in cert.violations] + list(bad_offset[:5])
+        new = [v.u_worst for v in cert.violations]
         status = "not_certified"
-        reason = "dense re-check failed: " + (cert.reason() or "offset above max_offset")
+        reason = "dense re-check failed: " + cert.reason()
         points = np.unique(np.concatenate([points, np.round(new, 12)]))
     return status, reason, path, cert, c_delta, c_off, points
 
