@@ -13,7 +13,6 @@ from matplotlib.figure import Figure
 
 from hybrid_opt.certify import dense_u
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.kinematics.model import NUMPY_OPS, rot_xyz
 
 STYLE = {"nominal": ":", "greedy": "--", "optimal": "-", "optimal_fast": "-."}
 COLOURS = {
@@ -32,20 +31,20 @@ def _style(method: str) -> dict:
     }
 
 
+def platform_centres(robot, poses, deltas) -> tuple[np.ndarray, np.ndarray]:
+    """Centres of platforms A and E in the base frame, each (N, 3) mm: E sits on A's z axis
+    at ``h_tri + z_T`` (MODEL.md, T_AE)."""
+    sp = robot.split(poses, deltas)
+    lift = robot.geometry.h_tri + sp["q_tri"][:, 0]
+    return sp["p_a"], sp["p_a"] + sp["r_a"][:, :, 2] * lift[:, None]
+
+
 def plot_platforms(directory: Path, problem, results: dict) -> Path:
     """The paper's Figures 3-8: platform A and platform E centres in x, y, z along u (mm)."""
     fig, axes = _subplots(2, 3, figsize=(13, 7), sharex=True)
-    tool = problem.robot.geometry.tool_offset
     for method, res in results.items():
         u = dense_u(len(res.path.u), 4)
-        poses, deltas = res.path.curve(u)
-        p_a = problem.robot.split(poses, deltas)["p_a"]
-        # E's centre: the end-effector point less the tool offset (in E's frame)
-        r = rot_xyz(NUMPY_OPS, poses[:, 3], poses[:, 4], poses[:, 5])
-        h = problem.robot.geometry.h_hex + problem.robot.geometry.h_tri
-        e = poses[:, :3] + np.array([0.0, 0.0, h])
-        for i in range(3):
-            e[:, i] -= sum(np.asarray(r[i][j]) * tool[j] for j in range(3))
+        p_a, e = platform_centres(problem.robot, *res.path.curve(u))
         for k in range(3):
             axes[0, k].plot(u, p_a[:, k], **_style(method))
             axes[1, k].plot(u, e[:, k], **_style(method))

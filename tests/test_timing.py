@@ -180,3 +180,24 @@ def test_start_equal_goal_is_a_still_profile(paper):
         assert prof.duration_s == 0.0 and len(prof.t) == 1
         assert np.all(prof.speeds == 0) and np.all(prof.accels == 0)
         np.testing.assert_allclose(prof.legs[0], problem.robot.leg_lengths(*path.curve([1.0]))[0])
+
+
+def test_platform_centres_of_the_figures():
+    """E's centre is the end-effector point less R_E tool_offset (a robot with a tool)."""
+    from scipy.spatial.transform import Rotation
+
+    from hybrid_opt.plotting import platform_centres
+
+    robot = ho.problem.robot_from_dict(
+        {
+            **__import__("yaml").safe_load((PROBLEMS / "robots" / "default.yaml").read_text()),
+            "tool_offset": [5, -3, 40],
+        }
+    )
+    rng = np.random.default_rng(2)
+    poses = rng.uniform(-1, 1, (20, 6)) * [30, 30, 30, 0.2, 0.2, 0.3]
+    _, e = platform_centres(robot, poses, 0.4)
+    g = robot.geometry
+    tip = poses[:, :3] + [0, 0, g.h_hex + g.h_tri] + g.tool_offset
+    r = Rotation.from_euler("XYZ", poses[:, 3:]).as_matrix()
+    np.testing.assert_allclose(e, tip - r @ g.tool_offset, atol=1e-9)

@@ -22,7 +22,7 @@ from hybrid_opt.kinematics.model import (
     rot_y,
     tripod_leg_vectors,
 )
-from hybrid_opt.kinematics.numeric import check_deltas, check_poses
+from hybrid_opt.kinematics.numeric import check_deltas, check_poses, mat_array
 
 
 @dataclass(frozen=True)
@@ -60,14 +60,6 @@ def _rodrigues(w: np.ndarray) -> np.ndarray:
     s = np.sin(theta)[:, None, None]
     c = np.cos(theta)[:, None, None]
     return np.eye(3)[None] + s * kx + (1 - c) * (kx @ kx)
-
-
-def _as_array(m, n: int) -> np.ndarray:
-    out = np.empty((n, 3, 3))
-    for i in range(3):
-        for j in range(3):
-            out[:, i, j] = m[i][j]
-    return out
 
 
 def euler_xyz_from_matrix(r: np.ndarray) -> np.ndarray:
@@ -183,7 +175,7 @@ def forward_kinematics(
 
     # compose T_tool = T_BA @ T_AE(q) @ Trans(tool)
     n = q.shape[0]
-    r_ae = _as_array(matmul(rot_x(NUMPY_OPS, q[:, 1]), rot_y(NUMPY_OPS, q[:, 2])), n)
+    r_ae = mat_array(matmul(rot_x(NUMPY_OPS, q[:, 1]), rot_y(NUMPY_OPS, q[:, 2])), n)
     tool = geo.tool_offset
     p_ae = (r_ae @ tool) + np.column_stack([np.zeros(n), np.zeros(n), geo.h_tri + q[:, 0]])
     p_tool = p + np.einsum("nij,nj->ni", r, p_ae)

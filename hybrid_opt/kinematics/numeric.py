@@ -110,13 +110,25 @@ def split_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> dict[st
     """
     n = poses.shape[0]
     sp = split_pose(NUMPY_OPS, geo, tuple(poses.T), tuple(deltas.T))
-    p_a = np.empty((n, 3))
-    q = np.empty((n, 3))
+    return {
+        "p_a": vec_array(sp.p_a, n),
+        "r_a": mat_array(sp.r_a, n),
+        "q_tri": vec_array(sp.q_tri, n),
+    }
+
+
+def vec_array(v, n: int) -> np.ndarray:
+    """A component vector of the model (three scalars or (N,) arrays) as an array (n, 3)."""
+    out = np.empty((n, 3))
     for k in range(3):
-        p_a[:, k] = sp.p_a[k]
-        q[:, k] = sp.q_tri[k]
-    r_a = np.empty((n, 3, 3))
+        out[:, k] = v[k]
+    return out
+
+
+def mat_array(m, n: int) -> np.ndarray:
+    """A component 3x3 matrix of the model (rows of scalars or (N,) arrays) as (n, 3, 3)."""
+    out = np.empty((n, 3, 3))
     for i in range(3):
         for j in range(3):
-            r_a[:, i, j] = sp.r_a[i][j]
-    return {"p_a": p_a, "r_a": r_a, "q_tri": q}
+            out[:, i, j] = m[i][j]
+    return out
