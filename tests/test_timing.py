@@ -188,12 +188,10 @@ def test_platform_centres_of_the_figures():
 
     from hybrid_opt.plotting import platform_centres
 
-    robot = ho.problem.robot_from_dict(
-        {
-            **__import__("yaml").safe_load((PROBLEMS / "robots" / "default.yaml").read_text()),
-            "tool_offset": [5, -3, 40],
-        }
-    )
+    import yaml
+
+    data = yaml.safe_load((PROBLEMS / "robots" / "default.yaml").read_text())
+    robot = ho.problem.robot_from_dict({**data, "tool_offset": [5, -3, 40]})
     rng = np.random.default_rng(2)
     poses = rng.uniform(-1, 1, (20, 6)) * [30, 30, 30, 0.2, 0.2, 0.3]
     _, e = platform_centres(robot, poses, 0.4)
