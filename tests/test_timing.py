@@ -184,11 +184,10 @@ def test_start_equal_goal_is_a_still_profile(paper):
 
 def test_platform_centres_of_the_figures():
     """E's centre is the end-effector point less R_E tool_offset (a robot with a tool)."""
+    import yaml
     from scipy.spatial.transform import Rotation
 
     from hybrid_opt.plotting import platform_centres
-
-    import yaml
 
     data = yaml.safe_load((PROBLEMS / "robots" / "default.yaml").read_text())
     robot = ho.problem.robot_from_dict({**data, "tool_offset": [5, -3, 40]})
