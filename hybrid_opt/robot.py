@@ -77,29 +77,29 @@ class Robot:
         dict
             ``legs`` (N, 9) mm, ``det_hex_ratio`` (N,), ``det_tri_ratio`` (N,).
         """
-        p = check_poses(poses)
-        d = check_deltas(delta, p.shape[0])
-        out = evaluate_batch(self.geometry, p, d, "det")
+        out = self._batch(poses, delta, "det")
         return {
             "legs": out["legs"],
             "det_hex_ratio": out["det_hex"] / self.det_hex_home,
             "det_tri_ratio": out["det_tri"] / self.det_tri_home,
         }
 
+    def _batch(self, poses, delta, need: str) -> dict[str, np.ndarray]:
+        """Check poses and delta at the boundary, then evaluate (see ``evaluate_batch``)."""
+        p = check_poses(poses)
+        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), need)
+
     def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
         """The nine leg lengths, shape (N, 9), mm."""
-        p = check_poses(poses)
-        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "")["legs"]
+        return self._batch(poses, delta, "")["legs"]
 
     def hexapod_matrix(self, poses, delta=0.5) -> np.ndarray:
         """H of paper eq. 11, shape (N, 6, 6): column i = ``[s_i ; (R_A a_i) x s_i]``."""
-        p = check_poses(poses)
-        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "H")["H"]
+        return self._batch(poses, delta, "H")["H"]
 
     def tripod_jacobian(self, poses, delta=0.5) -> np.ndarray:
         """``J_T = d(l7, l8, l9) / d(z_T, alpha_T, beta_T)``, shape (N, 3, 3), analytic."""
-        p = check_poses(poses)
-        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), "J")["J"]
+        return self._batch(poses, delta, "J")["J"]
 
     def det_hex_ratio(self, poses, delta=0.5) -> np.ndarray:
         """``det H(X) / det H(home)``, shape (N,), dimensionless and signed."""
