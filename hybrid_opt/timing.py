@@ -155,6 +155,10 @@ def path_bounds(robot, path: PlannedPath, v_max, a_max, n: int = 2001) -> tuple[
     """The naive duration (u = t / T) and the speed-limit lower bound, s."""
     u = np.linspace(0.0, 1.0, n)
     _, dl, ddl = robot.leg_derivatives(*path.derivatives(u))
+    return _bounds(u, dl, ddl, v_max, a_max)
+
+
+def _bounds(u, dl, ddl, v_max, a_max) -> tuple[float, float]:
     naive = max(float(np.max(np.abs(dl) / v_max)), float(np.sqrt(np.max(np.abs(ddl) / a_max))))
     rate = np.max(np.abs(dl) / v_max, axis=1)
     lower = float(np.sum(0.5 * (rate[1:] + rate[:-1]) * np.diff(u)))
@@ -209,10 +213,12 @@ def time_optimal_profile(
     v_max = np.asarray(problem.v_max if v_max is None else v_max, dtype=float)
     a_max = np.asarray(problem.a_max if a_max is None else a_max, dtype=float)
     actuators = ActuatorPath(robot, path)
-    still = _still_profile(robot, path)
-    if still is not None:
-        return still
-    naive, lower = path_bounds(robot, path, v_max, a_max)
+    # one sampling of the path serves the no-motion test and both reference durations
+    u = np.linspace(0.0, 1.0, 2001)
+    legs0, dl0, ddl0 = robot.leg_derivatives(*path.derivatives(u))
+    if np.max(np.abs(legs0 - legs0[0])) < STILL_MM:
+        return _still_profile(legs0[-1])
+    naive, lower = _bounds(u, dl0, ddl0, v_max, a_max)
     t0 = time.perf_counter()
     s_cap = S_RATE_CAP / max(lower, 1e-9)
     vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
@@ -326,17 +332,13 @@ def time_optimal_profile(
 STILL_MM = 1e-3
 
 
-def _still_profile(robot, path: PlannedPath) -> Profile | None:
+def _still_profile(end_legs: np.ndarray) -> Profile:
     """The profile of a path along which no leg moves (start = goal): one row at rest."""
-    u = np.linspace(0.0, 1.0, 201)
-    legs = robot.leg_lengths(*path.curve(u))
-    if np.max(np.abs(legs - legs[0])) >= STILL_MM:
-        return None
     zeros = np.zeros((1, 9))
     return Profile(
         t=np.zeros(1),
         u=np.ones(1),
-        legs=legs[-1:],
+        legs=end_legs[None, :],
         speeds=zeros,
         accels=zeros,
         duration_s=0.0,
