@@ -192,31 +192,32 @@ class OptimalNLP:
         self.build_time_s = time.perf_counter() - t0
 
     @staticmethod
+    def _lifted_q(z, nom, nd: int):
+        """``q = [pose, delta]`` (9) of a point from its lifted block ``[offset (3), Delta
+        (nd)]`` and its nominal pose; the same for their u-derivatives."""
+        delta = z[3 : 3 + nd] if nd == 3 else ca.repmat(z[3], 3, 1)
+        return ca.vertcat(nom + ca.vertcat(z[0:3], ca.SX.zeros(3)), delta)
+
+    @staticmethod
     def _point_function(robot, nd: int) -> ca.Function:
         """``(z[3 + nd], nominal pose[6]) -> (legs[9], det_hex_ratio, det_tri_ratio, |off|^2)``."""
         z = ca.SX.sym("z", 3 + nd)
         nom = ca.SX.sym("nom", 6)
-        pose = nom + ca.vertcat(z[0:3], ca.SX.zeros(3))
-        delta = z[3:6] if nd == 3 else ca.repmat(z[3], 3, 1)
-        legs, rh, rt = robot.casadi_function(pose, delta)
+        q = OptimalNLP._lifted_q(z, nom, nd)
+        legs, rh, rt = robot.casadi_function(q[0:6], q[6:9])
         return ca.Function("point", [z, nom], [legs, rh, rt, ca.sumsqr(z[0:3])])
 
     @staticmethod
     def _rate_function(robot, nd: int) -> ca.Function:
-        """``(z, nominal pose, its u-derivative) -> dl/du[9]`` (mm per unit u)."""
-        ps, ds = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
-        pds, dds = ca.SX.sym("pose_d", 6), ca.SX.sym("delta_d", 3)
-        legs = robot.casadi_function(ps, ds)[0]
-        rate = ca.jtimes(legs, ca.vertcat(ps, ds), ca.vertcat(pds, dds))
-        inner = ca.Function("leg_rates_pose", [ps, ds, pds, dds], [rate])
-        z = ca.SX.sym("z", 2 * (3 + nd))
-        nom, nom_d = ca.SX.sym("nom", 6), ca.SX.sym("nom_d", 6)
+        """``(z, nominal pose, its u-derivative) -> dl/du[9]`` (mm per unit u), from the
+        robot's chain-rule leg derivatives."""
         k = 3 + nd
-        pose = nom + ca.vertcat(z[0:3], ca.SX.zeros(3))
-        delta = z[3:k] if nd == 3 else ca.repmat(z[3], 3, 1)
-        pose_d = nom_d + ca.vertcat(z[k : k + 3], ca.SX.zeros(3))
-        delta_d = z[k + 3 : 2 * k] if nd == 3 else ca.repmat(z[k + 3], 3, 1)
-        return ca.Function("leg_rates", [z, nom, nom_d], [inner(pose, delta, pose_d, delta_d)])
+        z = ca.SX.sym("z", 2 * k)
+        nom, nom_d = ca.SX.sym("nom", 6), ca.SX.sym("nom_d", 6)
+        q = OptimalNLP._lifted_q(z[:k], nom, nd)
+        dq = OptimalNLP._lifted_q(z[k:], nom_d, nd)
+        rate = robot.casadi_leg_derivatives(q, dq, ca.SX.zeros(9))[1]
+        return ca.Function("leg_rates", [z, nom, nom_d], [rate])
 
     # --- bounds --------------------------------------------------------------------------
 
