@@ -8,6 +8,7 @@ each broken pose, which leg or measure breaks it and by how much.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,6 +125,17 @@ class PoseCheck:
     hi: np.ndarray
     margin_hex: float
     margin_tri: float
+
+    def rows(self, index) -> PoseCheck:
+        """The check of some of the poses (``index``: a slice or index array)."""
+        return dataclasses.replace(
+            self,
+            legs=self.legs[index],
+            det_hex_ratio=self.det_hex_ratio[index],
+            det_tri_ratio=self.det_tri_ratio[index],
+            stroke_margin=self.stroke_margin[index],
+            ok=self.ok[index],
+        )
 
     @property
     def all_ok(self) -> bool:

@@ -76,7 +76,7 @@ def check_endpoint(
     cand = delta_candidates(problem, per_freedom)
     poses = np.repeat(np.asarray(pose, dtype=float)[None, :], len(cand), axis=0)
     chk = check_poses(problem, poses, cand)
-    at_delta = check_poses(problem, pose[None, :], problem.delta[None, :])
+    at_delta = chk.rows(slice(0, 1))  # the candidates start with the problem's Delta
     hex_sign = 1 if np.any(chk.det_hex_ratio > 0) else -1
     tri_sign = 1 if np.any(chk.det_tri_ratio > 0) else -1
     reasons: list[str] = []
