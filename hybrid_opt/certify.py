@@ -99,6 +99,8 @@ class Certificate:
     min_stroke_margin : float
         Smallest distance of a leg to its physical stroke limits over the dense grid, mm.
     min_det_hex_ratio, min_det_tri_ratio : float
+    max_offset : float
+        Largest distance of the position from the nominal path over the dense grid, mm.
     """
 
     certified: bool
@@ -108,6 +110,7 @@ class Certificate:
     min_stroke_margin: float
     min_det_hex_ratio: float
     min_det_tri_ratio: float
+    max_offset: float
 
     def reason(self, limit: int = 3) -> str:
         if self.certified:
@@ -150,6 +153,7 @@ def certify(
         min_stroke_margin=float(np.min(chk.stroke_margin)),
         min_det_hex_ratio=float(np.min(chk.det_hex_ratio)),
         min_det_tri_ratio=float(np.min(chk.det_tri_ratio)),
+        max_offset=float(np.max(offset)),
     )
     return cert, chk
 
@@ -190,9 +194,7 @@ class PlanResult:
     def metrics(self, problem) -> dict:
         """Summary metrics (MODEL.md ``summary.json``); mm, rad, s."""
         p = self.path
-        nominal = nominal_poses(problem.start, problem.goal, p.u)
         legs = problem.robot.leg_lengths(p.poses, p.deltas)
-        offset = np.linalg.norm(p.poses[:, :3] - nominal[:, :3], axis=1)
         c = self.certificate
         return {
             "status": self.status,
@@ -201,7 +203,7 @@ class PlanResult:
             "min_stroke_margin": c.min_stroke_margin,
             "min_det_hex_ratio": c.min_det_hex_ratio,
             "min_det_tri_ratio": c.min_det_tri_ratio,
-            "max_offset": float(np.max(offset)),
+            "max_offset": c.max_offset,  # over the dense grid, like the minima
             "max_delta_step": float(np.max(np.abs(np.diff(p.deltas, axis=0)))),
             "max_leg_step": [float(x) for x in np.max(np.abs(np.diff(legs, axis=0)), axis=0)],
             "solve_time_s": self.solve_time_s,
