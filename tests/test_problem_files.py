@@ -208,12 +208,7 @@ _robot_paths = [
 @settings(max_examples=150, deadline=None, derandomize=True)
 @given(st.sampled_from(_robot_paths), _values)
 def test_any_bad_robot_value_is_a_file_error_never_a_crash(path, value):
-    robot = copy.deepcopy(ROBOT)
-    node = robot
-    keys = path.split(".")
-    for k in keys[:-1]:
-        node = node[k]
-    node[keys[-1]] = value
+    robot = _with(f"robot.{path}", value)["robot"]
     try:
         ho.problem.robot_from_dict(robot, "bot.yaml")
     except ho.ProblemFileError as exc:
