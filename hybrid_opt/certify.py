@@ -143,7 +143,7 @@ def certify(
         poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3], axis=1
     )
     # 1e-9 mm: the offset of a path at max_offset is computed, not exact
-    off_viol = violation_runs("offset", None, offset, problem.max_offset + 1e-9, True, u)
+    off_viol = violation_runs("offset", None, offset, problem.detour.max_offset + 1e-9, True, u)
     violations = sorted(chk.violations(u) + off_viol, key=lambda v: (v.u_from, v.measure))
     cert = Certificate(
         certified=chk.all_ok and not off_viol,

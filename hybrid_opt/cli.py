@@ -39,9 +39,9 @@ def _report_endpoint(problem, end) -> list[str]:
         f"{end.name} {_fmt(end.pose, 4)} (mm, rad) at delta {_fmt(problem.delta, 3)}:",
         f"  legs (mm): {_fmt(chk.legs[0], 2)}",
         f"  stroke margin (mm): min {margin[k]:.3f} (leg {k + 1}); "
-        f"required {problem.margin_stroke:g}",
-        f"  det_hex_ratio {chk.det_hex_ratio[0]:.4f} (margin {problem.margin_hex:g}), "
-        f"det_tri_ratio {chk.det_tri_ratio[0]:.4f} (margin {problem.margin_tri:g})",
+        f"required {problem.margins.stroke:g}",
+        f"  det_hex_ratio {chk.det_hex_ratio[0]:.4f} (margin {problem.margins.det_hex_ratio:g}), "
+        f"det_tri_ratio {chk.det_tri_ratio[0]:.4f} (margin {problem.margins.det_tri_ratio:g})",
     ]
     if chk.all_ok:
         lines.append("  singularity-free at this delta: yes")

@@ -202,15 +202,15 @@ def check_poses(problem, poses: np.ndarray, delta) -> PoseCheck:
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     deltas = check_deltas(delta, poses.shape[0])
     ev = robot.evaluate(poses, deltas)
-    lo = robot.leg_min + problem.margin_stroke
-    hi = robot.leg_max - problem.margin_stroke
+    lo = robot.leg_min + problem.margins.stroke
+    hi = robot.leg_max - problem.margins.stroke
     legs = ev["legs"]
     rh, rt = ev["det_hex_ratio"], ev["det_tri_ratio"]
     ok = (
         np.all(legs >= lo, axis=1)
         & np.all(legs <= hi, axis=1)
-        & (rh >= problem.margin_hex)
-        & (rt >= problem.margin_tri)
+        & (rh >= problem.margins.det_hex_ratio)
+        & (rt >= problem.margins.det_tri_ratio)
         & (rh > 0)
         & (rt > 0)
     )
@@ -222,6 +222,6 @@ def check_poses(problem, poses: np.ndarray, delta) -> PoseCheck:
         ok=ok,
         lo=lo,
         hi=hi,
-        margin_hex=problem.margin_hex,
-        margin_tri=problem.margin_tri,
+        margin_hex=problem.margins.det_hex_ratio,
+        margin_tri=problem.margins.det_tri_ratio,
     )

@@ -97,9 +97,9 @@ def plot_measures(directory: Path, problem, results: dict) -> Path:
         axes[1].plot(u, chk.det_tri_ratio, **st)
         axes[2].plot(u, chk.stroke_margin.min(axis=1), **st)
     for ax, eps, name in (
-        (axes[0], problem.margin_hex, "det_hex_ratio"),
-        (axes[1], problem.margin_tri, "det_tri_ratio"),
-        (axes[2], problem.margin_stroke, "min stroke margin (mm)"),
+        (axes[0], problem.margins.det_hex_ratio, "det_hex_ratio"),
+        (axes[1], problem.margins.det_tri_ratio, "det_tri_ratio"),
+        (axes[2], problem.margins.stroke, "min stroke margin (mm)"),
     ):
         ax.axhline(eps, color="red", linewidth=1, label="margin")
         ax.set_ylabel(name)

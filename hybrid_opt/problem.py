@@ -1,14 +1,18 @@
 """Robot and problem files (MODEL.md, "Files and commands"): strict validation and loading.
 
-Files are read with ``yaml.safe_load`` and validated with pydantic v2. Any error becomes a
+Files are read with ``yaml.safe_load`` and validated with pydantic v2. Every bound sits on
+its pydantic field, so pydantic itself names the field of an error; any error becomes a
 :class:`~hybrid_opt.errors.ProblemFileError` whose one-line message names the file and the
-dotted field, e.g. ``problems/x.yaml: margins.det_hex_ratio: must be a finite number``.
+dotted field, e.g. ``problems/x.yaml: margins.det_hex_ratio: must be a finite number``. A
+mistyped key is named with the closest valid key (``did you mean 'home_height'?``).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import difflib
 import math
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -16,17 +20,35 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 from pydantic import (
+    AfterValidator,
     BaseModel,
     BeforeValidator,
     ConfigDict,
+    Discriminator,
     Field,
+    Tag,
     ValidationError,
-    model_validator,
+    ValidationInfo,
+    field_validator,
 )
 
 from hybrid_opt.errors import ProblemFileError
 from hybrid_opt.kinematics.model import Geometry
 from hybrid_opt.robot import Robot
+
+__all__ = [
+    "DetourSpec",
+    "MarginsSpec",
+    "OptimalSpec",
+    "Problem",
+    "ProblemSpec",
+    "RobotSpec",
+    "TimingSpec",
+    "load_problem",
+    "load_robot",
+    "problem_from_dict",
+    "robot_from_dict",
+]
 
 # --- field types ------------------------------------------------------------------------------
 
@@ -68,10 +90,37 @@ def _robot_ref(v: Any) -> str | dict:
     raise ValueError(f"must be a robot file path or a robot mapping, got {v!r}")
 
 
+def _above(limit: float, unit: str = "", strict: bool = True):
+    """An after-validator: every value (a number or a tuple of them) above ``limit``."""
+    sign = ">" if strict else ">="
+
+    def check(v):
+        worst = min(v) if isinstance(v, tuple) else v
+        if worst < limit or (strict and worst == limit):
+            raise ValueError(f"must be {sign} {limit:g}{unit}, got {worst:g}")
+        return v
+
+    return AfterValidator(check)
+
+
+def _count(n: int, what: str):
+    def check(v):
+        if len(v) != n:
+            raise ValueError(f"must have {n} {what}, got {len(v)}")
+        return v
+
+    return AfterValidator(check)
+
+
 Finite = Annotated[float, BeforeValidator(_finite)]
+Positive = Annotated[float, BeforeValidator(_finite), _above(0.0)]
+PositiveMM = Annotated[float, BeforeValidator(_finite), _above(0.0, " mm")]
+NonNegative = Annotated[float, BeforeValidator(_finite), _above(0.0, strict=False)]
+NonNegativeMM = Annotated[float, BeforeValidator(_finite), _above(0.0, " mm", strict=False)]
 Vec3 = Annotated[tuple[float, ...], BeforeValidator(_vector(3))]
 Vec6 = Annotated[tuple[float, ...], BeforeValidator(_vector(6))]
 Nine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine)]
+PositiveNine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine), _above(0.0)]
 Three = Annotated[tuple[float, ...], BeforeValidator(_scalar_or_three)]
 
 
@@ -80,84 +129,83 @@ class _Strict(BaseModel):
 
 
 class Ring(_Strict):
-    """Joints on a circle about the frame's z axis, z = 0."""
+    """Joints on a circle about the frame's z axis, z = 0 (radius mm, angles in degrees)."""
 
-    radius: Finite
+    radius: PositiveMM
     angles_deg: list[Finite]
 
-    @model_validator(mode="after")
-    def _positive(self):
-        if self.radius <= 0:
-            raise ValueError(f"radius: must be > 0 mm, got {self.radius}")
-        return self
-
-    def rows(self) -> np.ndarray:
+    def positions(self) -> np.ndarray:
+        """The joint positions, shape (M, 3), mm."""
         ang = np.deg2rad(np.asarray(self.angles_deg, dtype=float))
         return np.column_stack(
             [self.radius * np.cos(ang), self.radius * np.sin(ang), np.zeros_like(ang)]
         )
 
 
-def _joint_set(n: int):
-    def check(v: Any) -> np.ndarray:
-        if isinstance(v, dict):
-            ring = Ring.model_validate(v)
-            if len(ring.angles_deg) != n:
-                raise ValueError(f"angles_deg: must have {n} angles, got {len(ring.angles_deg)}")
-            return ring.rows()
-        if isinstance(v, list | tuple):
-            if len(v) != n:
-                raise ValueError(f"must have {n} rows [x, y, z], got {len(v)}")
-            return np.array([_vector(3)(row) for row in v])
-        raise ValueError(f"must be a ring {{radius, angles_deg}} or {n} rows [x, y, z]")
-
-    return Annotated[Any, BeforeValidator(check)]
+class Ring6(Ring):
+    angles_deg: Annotated[list[Finite], _count(6, "angles")]
 
 
-Joints6 = _joint_set(6)
-Joints3 = _joint_set(3)
+class Ring3(Ring):
+    angles_deg: Annotated[list[Finite], _count(3, "angles")]
+
+
+def _joint_form(v: Any) -> str | None:
+    return "ring" if isinstance(v, dict) else "rows" if isinstance(v, list | tuple) else None
+
+
+def _joint_set(ring: type[Ring], n: int):
+    """A joint set: a ring ``{radius, angles_deg}`` or ``n`` explicit rows ``[x, y, z]``."""
+    rows = Annotated[list[Vec3], _count(n, "rows [x, y, z]")]
+    return Annotated[
+        Annotated[ring, Tag("ring")] | Annotated[rows, Tag("rows")],
+        Discriminator(
+            _joint_form,
+            custom_error_type="joint_set",
+            custom_error_message=f"must be a ring {{radius, angles_deg}} or {n} rows [x, y, z]",
+        ),
+    ]
+
+
+def _positions(joints: Ring | list) -> np.ndarray:
+    return joints.positions() if isinstance(joints, Ring) else np.asarray(joints, dtype=float)
+
+
+Joints6 = _joint_set(Ring6, 6)
+Joints3 = _joint_set(Ring3, 3)
 
 
 class HexapodSpec(_Strict):
     base_joints: Joints6
     platform_joints: Joints6
-    home_height: Finite
+    home_height: PositiveMM
 
 
 class TripodSpec(_Strict):
     lower_joints: Joints3
     upper_joints: Joints3
-    home_height: Finite
+    home_height: PositiveMM
 
 
 class LegsSpec(_Strict):
-    min: Nine
+    """Stroke limits of legs 1..9, mm (one number or nine)."""
+
+    min: Annotated[tuple[float, ...], BeforeValidator(_one_or_nine), _above(0.0, " mm")]
     max: Nine
 
-    @model_validator(mode="after")
-    def _ordered(self):
-        for k, (lo, hi) in enumerate(zip(self.min, self.max, strict=True)):
-            if lo >= hi:
-                raise ValueError(f"min >= max for leg {k + 1} ({lo} >= {hi} mm)")
-            if lo <= 0:
-                raise ValueError(f"min: must be > 0 mm, got {lo} for leg {k + 1}")
-        return self
-
-
-def _positive_nine(name: str, vals: tuple[float, ...] | None) -> None:
-    if vals is not None and min(vals) <= 0:
-        raise ValueError(f"{name}: must be > 0, got {min(vals)}")
+    @field_validator("max")
+    @classmethod
+    def _ordered(cls, v, info: ValidationInfo):
+        lo = info.data.get("min")
+        for k, hi in enumerate(v):
+            if lo is not None and lo[k] >= hi:
+                raise ValueError(f"min >= max for leg {k + 1} ({lo[k]} >= {hi} mm)")
+        return v
 
 
 class ActuatorSpec(_Strict):
-    v_max: Nine = Field(description="mm/s")
-    a_max: Nine = Field(description="mm/s^2")
-
-    @model_validator(mode="after")
-    def _positive(self):
-        _positive_nine("v_max", self.v_max)
-        _positive_nine("a_max", self.a_max)
-        return self
+    v_max: PositiveNine = Field(description="mm/s")
+    a_max: PositiveNine = Field(description="mm/s^2")
 
 
 class RobotSpec(_Strict):
@@ -168,21 +216,13 @@ class RobotSpec(_Strict):
     legs: LegsSpec
     actuators: ActuatorSpec
 
-    @model_validator(mode="after")
-    def _heights(self):
-        if self.hexapod.home_height <= 0:
-            raise ValueError(f"hexapod.home_height: must be > 0 mm, got {self.hexapod.home_height}")
-        if self.tripod.home_height <= 0:
-            raise ValueError(f"tripod.home_height: must be > 0 mm, got {self.tripod.home_height}")
-        return self
-
     def build(self) -> Robot:
         geo = Geometry(
-            base_joints=self.hexapod.base_joints,
-            platform_joints=self.hexapod.platform_joints,
+            base_joints=_positions(self.hexapod.base_joints),
+            platform_joints=_positions(self.hexapod.platform_joints),
             h_hex=self.hexapod.home_height,
-            lower_joints=self.tripod.lower_joints,
-            upper_joints=self.tripod.upper_joints,
+            lower_joints=_positions(self.tripod.lower_joints),
+            upper_joints=_positions(self.tripod.upper_joints),
             h_tri=self.tripod.home_height,
             tool_offset=np.asarray(self.tool_offset, dtype=float),
         )
@@ -197,43 +237,25 @@ class RobotSpec(_Strict):
 
 
 class MarginsSpec(_Strict):
-    det_hex_ratio: Finite = 0.1
-    det_tri_ratio: Finite = 0.1
-    stroke: Finite = Field(0.0, description="mm")
+    """Margins of the singularity-free condition: both ratios' lower bounds and the distance
+    of every leg from its stroke limits (mm)."""
 
-    @model_validator(mode="after")
-    def _non_negative(self):
-        for key in ("det_hex_ratio", "det_tri_ratio", "stroke"):
-            if getattr(self, key) < 0:
-                raise ValueError(f"{key}: must be >= 0, got {getattr(self, key)}")
-        return self
+    det_hex_ratio: NonNegative = 0.1
+    det_tri_ratio: NonNegative = 0.1
+    stroke: NonNegativeMM = Field(0.0, description="mm")
 
 
 class DetourSpec(_Strict):
-    max_offset: Finite = Field(20.0, description="mm, the paper's vartheta")
-    step: Finite = Field(1.0, description="mm, growth of the greedy detour per trial")
-
-    @model_validator(mode="after")
-    def _positive(self):
-        if self.max_offset < 0:
-            raise ValueError(f"max_offset: must be >= 0 mm, got {self.max_offset}")
-        if self.step <= 0:
-            raise ValueError(f"step: must be > 0 mm, got {self.step}")
-        return self
+    max_offset: NonNegativeMM = Field(20.0, description="mm, the paper's vartheta")
+    step: PositiveMM = Field(1.0, description="mm, growth of the greedy detour per trial")
 
 
 class TimingSpec(_Strict):
-    rate_hz: Finite = 100.0
-    v_max: Nine | None = None
-    a_max: Nine | None = None
+    """Control rate (Hz) and the actuator limits overriding the robot's (mm/s, mm/s^2)."""
 
-    @model_validator(mode="after")
-    def _positive(self):
-        if self.rate_hz <= 0:
-            raise ValueError(f"rate_hz: must be > 0, got {self.rate_hz}")
-        _positive_nine("v_max", self.v_max)
-        _positive_nine("a_max", self.a_max)
-        return self
+    rate_hz: Positive = 100.0
+    v_max: PositiveNine | None = None
+    a_max: PositiveNine | None = None
 
 
 class OptimalSpec(_Strict):
@@ -247,29 +269,38 @@ class OptimalSpec(_Strict):
     max_iter: int = Field(300, ge=1)
 
 
+def _ordered_pair(v: tuple[float, ...]) -> tuple[float, ...]:
+    if v[0] >= v[1]:
+        raise ValueError(f"min >= max ({v[0]} >= {v[1]})")
+    return v
+
+
 class ProblemSpec(_Strict):
     name: str | None = None
     robot: Annotated[Any, BeforeValidator(_robot_ref)]
     start: Vec6
     goal: Vec6
     samples: int = Field(101, ge=3, le=100_000)
+    # delta_bounds comes before delta: delta's validator reads it
+    delta_bounds: Annotated[
+        tuple[float, ...], BeforeValidator(_vector(2)), AfterValidator(_ordered_pair)
+    ] = (0.0, 1.0)
     delta: Three = (0.5, 0.5, 0.5)
-    delta_bounds: Annotated[tuple[float, ...], BeforeValidator(_vector(2))] = (0.0, 1.0)
     margins: MarginsSpec = MarginsSpec()
     detour: DetourSpec = DetourSpec()
     timing: TimingSpec = TimingSpec()
     objective: Literal["smooth", "margin", "fast"] = "smooth"
     optimal: OptimalSpec = OptimalSpec()
 
-    @model_validator(mode="after")
-    def _delta(self):
-        lo, hi = self.delta_bounds
-        if lo >= hi:
-            raise ValueError(f"delta_bounds: min >= max ({lo} >= {hi})")
-        for d in self.delta:
-            if not lo <= d <= hi:
-                raise ValueError(f"delta: {d} is outside delta_bounds [{lo}, {hi}]")
-        return self
+    @field_validator("delta")
+    @classmethod
+    def _within_bounds(cls, v, info: ValidationInfo):
+        bounds = info.data.get("delta_bounds")
+        if bounds is not None:
+            for d in v:
+                if not bounds[0] <= d <= bounds[1]:
+                    raise ValueError(f"{d} is outside delta_bounds [{bounds[0]}, {bounds[1]}]")
+        return v
 
 
 # --- the loaded forms -------------------------------------------------------------------------
@@ -277,7 +308,7 @@ class ProblemSpec(_Strict):
 
 @dataclass(frozen=True, eq=False)
 class Problem:
-    """A plan problem, validated (MODEL.md's problem file).
+    """A plan problem, validated (MODEL.md's problem file), its sections kept as they are.
 
     Attributes
     ----------
@@ -290,22 +321,18 @@ class Problem:
     delta : np.ndarray, shape (3,)
         The problem's split factor (z, alpha, beta).
     delta_bounds : tuple of float
-    margin_hex, margin_tri : float
-        Lower bounds on ``det_hex_ratio`` and ``det_tri_ratio``.
-    margin_stroke : float
-        Required distance of every leg from its stroke limits, mm.
-    max_offset : float
-        Largest detour from the nominal position, mm (the paper's vartheta).
-    detour_step : float
-        Growth of the greedy detour per trial, mm.
-    rate_hz : float
-        Control rate of written profiles, Hz.
-    v_max, a_max : np.ndarray, shape (9,)
-        Actuator limits in force (robot's, or the problem's ``timing`` override), mm/s, mm/s^2.
+    margins : MarginsSpec
+        ``det_hex_ratio``, ``det_tri_ratio`` (lower bounds of the ratios) and ``stroke`` (mm).
+    detour : DetourSpec
+        ``max_offset`` (mm, the paper's vartheta) and ``step`` (mm, the greedy detour's growth).
+    timing : TimingSpec
+        ``rate_hz`` and the problem's overrides of the actuator limits (see :attr:`v_max`).
     objective : str
     optimal : OptimalSpec
     source : str
         The file it came from (or ``"<inline>"``).
+    spec : ProblemSpec
+        The validated file, from which :meth:`replace` builds a changed copy.
     """
 
     name: str
@@ -315,47 +342,106 @@ class Problem:
     samples: int
     delta: np.ndarray
     delta_bounds: tuple[float, float]
-    margin_hex: float
-    margin_tri: float
-    margin_stroke: float
-    max_offset: float
-    detour_step: float
-    rate_hz: float
-    v_max: np.ndarray
-    a_max: np.ndarray
+    margins: MarginsSpec
+    detour: DetourSpec
+    timing: TimingSpec
     objective: str
     optimal: OptimalSpec
-    source: str = "<inline>"
+    source: str
+    spec: ProblemSpec
+
+    @property
+    def v_max(self) -> np.ndarray:
+        """Speed limits in force, shape (9,), mm/s: the problem's ``timing.v_max`` or the
+        robot's."""
+        return self.robot.v_max if self.timing.v_max is None else np.asarray(self.timing.v_max)
+
+    @property
+    def a_max(self) -> np.ndarray:
+        """Acceleration limits in force, shape (9,), mm/s^2."""
+        return self.robot.a_max if self.timing.a_max is None else np.asarray(self.timing.a_max)
 
     def replace(self, **changes) -> Problem:
-        """A copy with some fields changed (e.g. ``samples``)."""
-        return dataclasses.replace(self, **changes)
+        """A validated copy with some fields changed, e.g. ``replace(samples=11)``.
+
+        A section given as a mapping is merged into the current one:
+        ``replace(detour={"max_offset": 0.5})`` keeps ``detour.step``. The robot stays
+        unless ``robot=`` gives another :class:`Robot`.
+
+        Raises
+        ------
+        ProblemFileError
+            A changed value breaks the file contract; the message names the field.
+        """
+        robot = changes.pop("robot", self.robot)
+        if not isinstance(robot, Robot):
+            raise ProblemFileError(f"{self.source} (replace)", "robot", "must be a Robot")
+        data = self.spec.model_dump(exclude={"robot"})
+        data["name"] = self.name
+        for key, value in changes.items():
+            if isinstance(value, BaseModel):
+                value = value.model_dump()
+            elif isinstance(value, np.ndarray):
+                value = value.tolist()
+            if isinstance(value, Mapping) and isinstance(data.get(key), dict):
+                value = {**data[key], **value}
+            data[key] = value
+        data["robot"] = self.spec.robot
+        spec = _validate(ProblemSpec, data, f"{self.source} (replace)")
+        return _problem(spec, robot, self.source)
 
 
 def _format_loc(loc: tuple) -> str:
-    return ".".join(str(p) for p in loc if not (isinstance(p, str) and p.startswith("function-")))
+    return ".".join(str(p) for p in loc if p not in ("ring", "rows"))
 
 
-def _raise_from_validation(path: str, err: ValidationError, prefix: str = "") -> None:
-    first = err.errors()[0]
-    loc = _format_loc(first["loc"])
-    msg = first["msg"]
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, ") :]
-    # a model-level message "field: problem" refines the location
-    if ": " in msg and first["type"] == "value_error":
-        head, rest = msg.split(": ", 1)
-        if head.replace("_", "").isalnum() and " " not in head:
-            loc = f"{loc}.{head}" if loc else head
-            msg = rest
-    if first["type"] == "missing":
-        msg = "required field is missing"
-    elif first["type"] == "extra_forbidden":
-        msg = "unknown field"
-    elif first["type"] in ("model_type", "dict_type"):
-        msg = f"must be a mapping of fields, got {first.get('input')!r}"
-    field = f"{prefix}{loc}" if loc else prefix.rstrip(".")
-    raise ProblemFileError(path, field, msg) from None
+def _model_at(root: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
+    """The model class whose fields hold the last part of ``loc`` (for key suggestions)."""
+    model: type[BaseModel] | None = root
+    for part in loc[:-1]:
+        if part in ("ring", "rows") or model is None:
+            continue
+        field = model.model_fields.get(str(part))
+        model = None if field is None else _find_model(field.annotation)
+    return model
+
+
+def _find_model(tp) -> type[BaseModel] | None:
+    if isinstance(tp, type) and issubclass(tp, BaseModel):
+        return tp
+    for arg in typing.get_args(tp):
+        found = _find_model(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _message(root: type[BaseModel], err: dict) -> str:
+    kind = err["type"]
+    if kind == "missing":
+        return "required field is missing"
+    if kind == "extra_forbidden":
+        model = _model_at(root, err["loc"])
+        key = str(err["loc"][-1])
+        close = difflib.get_close_matches(key, list(model.model_fields) if model else [], n=1)
+        return f"unknown field {key!r}" + (f" (did you mean {close[0]!r}?)" if close else "")
+    if kind in ("model_type", "dict_type"):
+        return f"must be a mapping of fields, got {err.get('input')!r}"
+    msg = err["msg"]
+    return msg[len("Value error, ") :] if msg.startswith("Value error, ") else msg
+
+
+def _validate(model: type[BaseModel], data, source: str, prefix: str = ""):
+    """Validate ``data`` with a pydantic model; the first error (a mistyped key before the
+    field it leaves missing) becomes a ProblemFileError naming the dotted field."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        errors = err.errors()
+        first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+        loc = _format_loc(first["loc"])
+        field = f"{prefix}{loc}" if loc else prefix.rstrip(".")
+        raise ProblemFileError(source, field, _message(model, first)) from None
 
 
 def _read_yaml(path: Path) -> dict:
@@ -376,10 +462,7 @@ def _read_yaml(path: Path) -> dict:
 
 def robot_from_dict(data: dict, source: str = "<inline>", prefix: str = "") -> Robot:
     """Validate a robot mapping (MODEL.md's robot file) and build the :class:`Robot`."""
-    try:
-        spec = RobotSpec.model_validate(data)
-    except ValidationError as err:
-        _raise_from_validation(source, err, prefix)
+    spec = _validate(RobotSpec, data, source, prefix)
     with np.errstate(all="ignore"):
         robot = spec.build()
     for part, det in (("hexapod", robot.det_hex_home), ("tripod", robot.det_tri_home)):
@@ -404,14 +487,31 @@ def load_robot(path: str | Path) -> Robot:
     return robot_from_dict(_read_yaml(path), str(path))
 
 
+def _problem(spec: ProblemSpec, robot: Robot, source: str) -> Problem:
+    name = spec.name or (Path(source).stem if source != "<inline>" else "problem")
+    return Problem(
+        name=name,
+        robot=robot,
+        start=np.asarray(spec.start),
+        goal=np.asarray(spec.goal),
+        samples=spec.samples,
+        delta=np.asarray(spec.delta),
+        delta_bounds=(spec.delta_bounds[0], spec.delta_bounds[1]),
+        margins=spec.margins,
+        detour=spec.detour,
+        timing=spec.timing,
+        objective=spec.objective,
+        optimal=spec.optimal,
+        source=source,
+        spec=spec,
+    )
+
+
 def problem_from_dict(
     data: dict, source: str = "<inline>", base_dir: Path | None = None
 ) -> Problem:
     """Validate a problem mapping and build the :class:`Problem`."""
-    try:
-        spec = ProblemSpec.model_validate(data)
-    except ValidationError as err:
-        _raise_from_validation(source, err)
+    spec = _validate(ProblemSpec, data, source)
     if isinstance(spec.robot, str):
         robot_path = Path(spec.robot)
         if not robot_path.is_absolute():
@@ -423,29 +523,7 @@ def problem_from_dict(
         robot = load_robot(robot_path)
     else:
         robot = robot_from_dict(spec.robot, source, prefix="robot.")
-    v_max = np.asarray(spec.timing.v_max) if spec.timing.v_max is not None else robot.v_max
-    a_max = np.asarray(spec.timing.a_max) if spec.timing.a_max is not None else robot.a_max
-    name = spec.name or (Path(source).stem if source != "<inline>" else "problem")
-    return Problem(
-        name=name,
-        robot=robot,
-        start=np.asarray(spec.start),
-        goal=np.asarray(spec.goal),
-        samples=spec.samples,
-        delta=np.asarray(spec.delta),
-        delta_bounds=(spec.delta_bounds[0], spec.delta_bounds[1]),
-        margin_hex=spec.margins.det_hex_ratio,
-        margin_tri=spec.margins.det_tri_ratio,
-        margin_stroke=spec.margins.stroke,
-        max_offset=spec.detour.max_offset,
-        detour_step=spec.detour.step,
-        rate_hz=spec.timing.rate_hz,
-        v_max=v_max,
-        a_max=a_max,
-        objective=spec.objective,
-        optimal=spec.optimal,
-        source=source,
-    )
+    return _problem(spec, robot, source)
 
 
 def load_problem(path: str | Path) -> Problem:

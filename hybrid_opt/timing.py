@@ -247,10 +247,10 @@ def time_optimal_profile(
     duration = float(ts[-1])
     if not np.isfinite(duration) or duration <= 0:
         raise TimingError(f"TOPP-RA returned a non-finite duration for the {path.method} path")
-    if duration * problem.rate_hz > MAX_ROWS:
+    if duration * problem.timing.rate_hz > MAX_ROWS:
         raise TimingError(
             f"the {path.method} profile would last {duration:.3g} s, over {MAX_ROWS:,} control "
-            f"periods at {problem.rate_hz:g} Hz: the path or the limits are not sensible"
+            f"periods at {problem.timing.rate_hz:g} Hz: the path or the limits are not sensible"
         )
     if abs(duration - traj.duration) > 1e-9 * max(1.0, duration):
         raise TimingError("the constant-acceleration law disagrees with toppra's trajectory")
@@ -269,7 +269,7 @@ def time_optimal_profile(
     # A uniform stretch k maps the law's time tau to t = k tau and scales v by 1/k, a by 1/k^2,
     # so k is found on a fixed, dense grid of tau: 20x the control rate, every knot of the
     # law and the instant just before each knot (s'' jumps there).
-    n_dense = int(np.ceil(duration * problem.rate_hz * 20)) + 2
+    n_dense = int(np.ceil(duration * problem.timing.rate_hz * 20)) + 2
     taus = np.unique(
         np.clip(
             np.concatenate([np.linspace(0.0, duration, n_dense), ts, ts - 1e-9 * duration]),
@@ -280,7 +280,7 @@ def time_optimal_profile(
     vr, ar = ratios(taus, 1.0)
     need = max(vr, np.sqrt(ar))
     stretch = need * (1.0 + STRETCH_SAFETY) if need > 1.0 else 1.0
-    period = 1.0 / problem.rate_hz
+    period = 1.0 / problem.timing.rate_hz
     for _ in range(5):
         total = duration * stretch
         times = np.arange(0.0, total, period)

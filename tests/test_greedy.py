@@ -29,9 +29,12 @@ def test_suite_outcomes(tmp_path, name, method):
         return
     problem = ho.load_problem(PROBLEMS / name)
     chk = recheck_csv(problem, csv)
-    assert chk["min_stroke"] >= problem.margin_stroke - 1e-9
-    assert chk["min_hex"] >= problem.margin_hex and chk["min_tri"] >= problem.margin_tri
-    assert chk["max_offset"] <= problem.max_offset + 1e-9
+    assert chk["min_stroke"] >= problem.margins.stroke - 1e-9
+    assert (
+        chk["min_hex"] >= problem.margins.det_hex_ratio
+        and chk["min_tri"] >= problem.margins.det_tri_ratio
+    )
+    assert chk["max_offset"] <= problem.detour.max_offset + 1e-9
     lo, hi = problem.delta_bounds
     assert np.all((chk["deltas"] >= lo) & (chk["deltas"] <= hi))
     # the summary reports what the re-check finds (its grid is the same density)
@@ -69,7 +72,7 @@ def test_detour_case_has_a_sample_no_delta_repairs():
     assert res.certified and res.info["detour_samples"] > 0
     assert res.info["first_detour_u"] <= bad[0] + 1e-12
     m = res.metrics(problem)
-    assert 0 < m["max_offset"] <= problem.max_offset
+    assert 0 < m["max_offset"] <= problem.detour.max_offset
 
 
 def test_greedy_failure_names_u_and_reason():

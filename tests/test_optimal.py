@@ -13,7 +13,7 @@ from hybrid_opt.planners.optimal import plan_optimal
 
 
 def _with_options(problem, **opts):
-    return problem.replace(optimal=problem.optimal.model_copy(update=opts))
+    return problem.replace(optimal=opts)
 
 
 @pytest.mark.parametrize("name", sorted(SUITE))
@@ -27,9 +27,12 @@ def test_suite_outcomes_optimal(tmp_path, name):
         return
     problem = ho.load_problem(PROBLEMS / name)
     chk = recheck_csv(problem, csv, between=spline_between(summary))
-    assert chk["min_stroke"] >= problem.margin_stroke
-    assert chk["min_hex"] >= problem.margin_hex and chk["min_tri"] >= problem.margin_tri
-    assert chk["max_offset"] <= problem.max_offset
+    assert chk["min_stroke"] >= problem.margins.stroke
+    assert (
+        chk["min_hex"] >= problem.margins.det_hex_ratio
+        and chk["min_tri"] >= problem.margins.det_tri_ratio
+    )
+    assert chk["max_offset"] <= problem.detour.max_offset
     assert summary["ipopt_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     # rest to rest, start and goal kept: the offsets vanish at both ends
     assert csv["x"][0] == pytest.approx(problem.start[0]) and csv["x"][-1] == pytest.approx(
@@ -53,7 +56,7 @@ def test_detour_case_optimal_detours_smoothly():
     res = plan_optimal(problem)
     assert res.certified
     m = res.metrics(problem)
-    assert 0.5 < m["max_offset"] <= problem.max_offset  # it must leave the nominal path
+    assert 0.5 < m["max_offset"] <= problem.detour.max_offset  # it must leave the nominal path
     greedy = plan_greedy(problem).metrics(problem)
     assert m["max_delta_step"] < greedy["max_delta_step"]
     assert max(m["max_leg_step"]) < max(greedy["max_leg_step"])
@@ -71,7 +74,7 @@ def test_certification_rounds_add_points():
 
 
 def test_failure_reports_ipopt_and_where():
-    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(max_offset=0.5)
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(detour={"max_offset": 0.5})
     res = plan_optimal(problem)
     assert res.status == "failed" and not res.certified
     assert res.reason.startswith("IPOPT Infeasible_Problem_Detected")
@@ -142,7 +145,7 @@ def test_certification_checks_the_offset_bound():
     problem = ho.load_problem(PROBLEMS / "detour.yaml")
     res = plan_optimal(problem)
     assert res.certified
-    tight = problem.replace(max_offset=1.0)
+    tight = problem.replace(detour={"max_offset": 1.0})
     cert, _ = ho.certify(tight, res.path)
     assert not cert.certified
     assert "offset from the nominal path above detour.max_offset" in cert.reason()

@@ -53,7 +53,7 @@ BAD = [
     (_with("robot.legs.min", [200] * 8), "robot.legs.min", "must have 9 values"),
     (_with("goal", [100, 80, float("inf"), 0, 0, 0]), "goal", "finite"),
     (_with("margins.det_hex_ratio", float("nan")), "margins.det_hex_ratio", "finite"),
-    (_with("robot.legs", {"min": 300, "max": 250}), "robot.legs", "min >= max"),
+    (_with("robot.legs", {"min": 300, "max": 250}), "robot.legs.max", "min >= max"),
     (_with("delta_bounds", [0.8, 0.2]), "delta_bounds", "min >= max"),
     (
         _with("robot.hexapod.platform_joints", {"radius": 0, "angles_deg": [0] * 6}),
@@ -135,14 +135,18 @@ def test_both_joint_forms_and_per_leg_limits(tmp_path):
     assert p.robot.leg_max[8] == 330.0 and p.robot.v_max[7] == 20
     np.testing.assert_array_equal(p.v_max, 10.0)  # the problem's timing overrides the robot
     np.testing.assert_array_equal(p.a_max, 100.0)
-    assert p.rate_hz == 50
+    assert p.timing.rate_hz == 50
 
 
 def test_defaults_of_model_md(paper):
     assert paper.samples == 101 and paper.delta_bounds == (0.0, 1.0)
     np.testing.assert_array_equal(paper.delta, 0.5)
-    assert (paper.margin_hex, paper.margin_tri, paper.margin_stroke) == (0.1, 0.1, 0.0)
-    assert paper.max_offset == 20 and paper.objective == "smooth"
+    assert (paper.margins.det_hex_ratio, paper.margins.det_tri_ratio, paper.margins.stroke) == (
+        0.1,
+        0.1,
+        0.0,
+    )
+    assert paper.detour.max_offset == 20 and paper.objective == "smooth"
 
 
 _values = st.recursive(

@@ -51,7 +51,7 @@ def test_paper_profiles_honour_limits_and_rest(paper_run, paper, method):
     # rest to rest, from start to goal, one row per control period
     assert u[0] == 0 and u[-1] == pytest.approx(1.0, abs=1e-12)
     assert np.all(np.abs(v[0]) < 1e-9) and np.all(np.abs(v[-1]) < 1e-6)
-    np.testing.assert_allclose(np.diff(t)[:-1], 1 / paper.rate_hz, atol=1e-12)
+    np.testing.assert_allclose(np.diff(t)[:-1], 1 / paper.timing.rate_hz, atol=1e-12)
     assert np.all(np.diff(u) >= -1e-12)
     m = summary[method]
     assert m["duration_s"] == pytest.approx(t[-1])

@@ -90,8 +90,8 @@ def check_endpoint(
             if c:
                 counts[f"leg {k + 1} below its stroke limit"] = c
         for m, vals, eps in (
-            ("det_hex_ratio", chk.det_hex_ratio, problem.margin_hex),
-            ("det_tri_ratio", chk.det_tri_ratio, problem.margin_tri),
+            ("det_hex_ratio", chk.det_hex_ratio, problem.margins.det_hex_ratio),
+            ("det_tri_ratio", chk.det_tri_ratio, problem.margins.det_tri_ratio),
         ):
             c = int(np.sum(vals < eps))
             if c:

@@ -113,7 +113,7 @@ class _Walker:
             return None  # the start and the goal are kept: no detour there
         # detour: the previous via offset first (a detour in progress), then growing offsets
         cands = [self.offsets[k - 1]] if np.any(self.offsets[k - 1]) else []
-        cands += list(detour_offsets(self.problem.max_offset, self.problem.detour_step))
+        cands += list(detour_offsets(self.problem.detour.max_offset, self.problem.detour.step))
         for off in cands:
             d = self._try(k, off, self.ordered(prev_delta))
             if d is not None:
@@ -128,7 +128,7 @@ class _Walker:
         head = (
             f"at u = {self.u[k]:.3f} neither the serial method (Delta in "
             f"[{pb.delta_bounds[0]:g}, {pb.delta_bounds[1]:g}]) nor a detour up to "
-            f"{pb.max_offset:g} mm repairs the path"
+            f"{pb.detour.max_offset:g} mm repairs the path"
         )
         if chk.ok.any():
             d = self.grid[chk.ok][np.argmin(np.abs(self.grid[chk.ok] - prev_delta))]

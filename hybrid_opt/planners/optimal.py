@@ -226,15 +226,15 @@ class OptimalNLP:
         lo_d, hi_d = problem.delta_bounds
         ncd = st.n_delta * self.nd
         ncoff = st.n_off * 3
-        vmax_off = problem.max_offset
+        vmax_off = problem.detour.max_offset
         lbx = [np.full(ncd, lo_d), np.full(ncoff, -vmax_off)]
         ubx = [np.full(ncd, hi_d), np.full(ncoff, vmax_off)]
         lbg_link = [np.zeros(self.n_link)]
         robot = problem.robot
-        lo = robot.leg_min + problem.margin_stroke + BACKOFF["stroke"]
-        hi = robot.leg_max - problem.margin_stroke - BACKOFF["stroke"]
-        eh = problem.margin_hex + BACKOFF["ratio"]
-        et = problem.margin_tri + BACKOFF["ratio"]
+        lo = robot.leg_min + problem.margins.stroke + BACKOFF["stroke"]
+        hi = robot.leg_max - problem.margins.stroke - BACKOFF["stroke"]
+        eh = problem.margins.det_hex_ratio + BACKOFF["ratio"]
+        et = problem.margins.det_tri_ratio + BACKOFF["ratio"]
         inf = np.inf
         if st.objective == "margin":
             lbx.append([0.0])
@@ -277,7 +277,7 @@ class OptimalNLP:
                 problem.start,
                 problem.goal,
                 problem.v_max,
-                [max(problem.max_offset, 1.0)],
+                [max(problem.detour.max_offset, 1.0)],
             ]
         )
 
@@ -365,7 +365,9 @@ def _seed_from_path(path: PlannedPath, n_delta: int, n_off: int, nd: int, proble
     off = path.poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3]
     phi = offset_basis(u, n_off)
     c_off = np.clip(
-        np.linalg.lstsq(phi, off, rcond=None)[0], -problem.max_offset, problem.max_offset
+        np.linalg.lstsq(phi, off, rcond=None)[0],
+        -problem.detour.max_offset,
+        problem.detour.max_offset,
     )
     return c_delta, c_off
 
