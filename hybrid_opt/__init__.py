@@ -4,7 +4,7 @@ Units everywhere: mm, rad, s. Poses are ``[x, y, z, alpha, beta, gamma]`` of the
 relative to home, ``R = Rx(alpha) Ry(beta) Rz(gamma)`` (see MODEL.md).
 """
 
-from hybrid_opt.certify import Certificate, PlannedPath, PlanResult, certify
+from hybrid_opt.certify import Certificate, certify
 from hybrid_opt.errors import (
     HybridOptError,
     InputError,
@@ -14,12 +14,14 @@ from hybrid_opt.errors import (
 )
 from hybrid_opt.feasibility import PoseCheck, Violation, check_poses
 from hybrid_opt.kinematics.forward import ForwardResult, forward_kinematics
-from hybrid_opt.path import nominal_poses, sample_u, septic
+from hybrid_opt.path import PlannedPath, nominal_poses, sample_u, septic
+from hybrid_opt.pipeline import RunResult, run, timing_path
 from hybrid_opt.planners.endpoints import check_endpoints
 from hybrid_opt.planners.greedy import plan_greedy
 from hybrid_opt.planners.nominal import nominal_path, plan_nominal
 from hybrid_opt.planners.optimal import plan_optimal
 from hybrid_opt.problem import Problem, load_problem, load_robot
+from hybrid_opt.results import Metrics, PlanResult, Status
 from hybrid_opt.robot import Robot
 
 __version__ = "0.1.0"
@@ -29,7 +31,6 @@ __version__ = "0.1.0"
 _LAZY = {
     "Profile": "hybrid_opt.timing",
     "time_optimal_profile": "hybrid_opt.timing",
-    "timing_path": "hybrid_opt.timing",
 }
 
 
@@ -47,6 +48,7 @@ __all__ = [
     "HybridOptError",
     "InputError",
     "KinematicsError",
+    "Metrics",
     "PlanResult",
     "PlannedPath",
     "PoseCheck",
@@ -54,6 +56,8 @@ __all__ = [
     "ProblemFileError",
     "Profile",
     "Robot",
+    "RunResult",
+    "Status",
     "TimingError",
     "Violation",
     "certify",
@@ -67,6 +71,7 @@ __all__ = [
     "plan_greedy",
     "plan_nominal",
     "plan_optimal",
+    "run",
     "sample_u",
     "septic",
     "time_optimal_profile",

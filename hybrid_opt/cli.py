@@ -2,21 +2,24 @@
 
 Exit codes (MODEL.md): 0 a certified path (or, for ``check``, valid input); 3 no certified
 path (infeasible or failed; files are still written); 2 bad input or usage; 1 internal error.
+An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
-import tempfile
 import traceback
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hybrid_opt.errors import HybridOptError, InputError
+
+if TYPE_CHECKING:
+    from hybrid_opt.planners.endpoints import EndpointReport
+    from hybrid_opt.problem import Problem
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED = 0, 1, 2, 3
 
@@ -31,7 +34,7 @@ def _fmt(v, nd=3) -> str:
     )
 
 
-def _report_endpoint(problem, end) -> list[str]:
+def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
     chk = end.at_delta
     margin = chk.stroke_margin[0]
     k = int(np.argmin(margin))
@@ -95,22 +98,6 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
-def _run_methods(problem, method: str) -> dict:
-    """Run the requested planners. ``all``: nominal, greedy, optimal and, when the problem's
-    objective is not ``fast``, the optimal planner again with ``fast`` (``optimal_fast``)."""
-    from hybrid_opt.planners.greedy import plan_greedy
-    from hybrid_opt.planners.nominal import plan_nominal
-    from hybrid_opt.planners.optimal import plan_optimal
-
-    planners = {"nominal": plan_nominal, "greedy": plan_greedy, "optimal": plan_optimal}
-    if method != "all":
-        return {method: planners[method](problem)}
-    results = {name: fn(problem) for name, fn in planners.items()}
-    if problem.objective != "fast":
-        results["optimal_fast"] = plan_optimal(problem, objective="fast")
-    return results
-
-
 def _table(results: dict[str, dict]) -> str:
     rows = [
         ("certified", lambda m: "yes" if m["certified"] else "NO"),
@@ -148,6 +135,7 @@ def _table(results: dict[str, dict]) -> str:
 
 
 def cmd_solve(args) -> int:
+    from hybrid_opt import pipeline
     from hybrid_opt.problem import load_problem
 
     problem = load_problem(args.problem)
@@ -156,62 +144,28 @@ def cmd_solve(args) -> int:
     out = Path(args.out) if args.out else Path("out") / problem.name
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a directory")
-    results = _run_methods(problem, args.method)
-    metrics = {m: res.metrics(problem) for m, res in results.items()}
-    try:
-        _write_outputs(args, out, problem, results, metrics)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    outcome = pipeline.run(
+        problem, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
+    )
+    summaries = outcome.summaries()
     print(f"problem {problem.name}: results in {out}")
-    print(_table(metrics))
-    for m, res in results.items():
-        if not res.certified:
-            print(f"{m}: {res.status}: {res.reason}")
-        elif metrics[m].get("timing", "ok") != "ok":
-            print(f"{m}: {metrics[m]['timing']}")
+    print(_table(summaries))
+    for m, r in outcome.runs.items():
+        if not r.result.certified:
+            print(f"{m}: {r.result.status}: {r.result.reason}")
+        elif r.timing.attempted and r.timing.profile is None:
+            print(f"{m}: {r.timing.note}")
     decisive = "optimal" if args.method == "all" else args.method
-    return EXIT_OK if results[decisive].certified else EXIT_NOT_CERTIFIED
-
-
-def _write_outputs(args, out: Path, problem, results: dict, metrics: dict) -> None:
-    """Profiles (which add their durations to ``metrics``), CSV files, summary, figures.
-
-    Everything is written into a staging folder beside ``out`` and moved in only when all
-    of it is there, so a failure part-way leaves nothing half-written.
-    """
-    out.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
-    try:
-        _write_into(args, staging, problem, results, metrics)
-        out.mkdir(exist_ok=True)
-        for f in sorted(staging.iterdir()):
-            os.replace(f, out / f.name)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-
-
-def _write_into(args, out: Path, problem, results: dict, metrics: dict) -> None:
-    from hybrid_opt.output import write_path_csv, write_summary
-
-    profiles = {}
-    if not args.no_timing:
-        from hybrid_opt.timing import profile_results, write_profile_csv
-
-        profiles = profile_results(problem, results, metrics)
-    for res in results.values():
-        write_path_csv(out, problem, res.path)
-    for m, prof in profiles.items():
-        write_profile_csv(out, m, prof)
-    write_summary(out, problem.name, metrics)
-    if not args.no_plots:
-        from hybrid_opt.plotting import plot_results
-
-        plot_results(out, problem, results, profiles)
+    return EXIT_OK if outcome.runs[decisive].result.certified else EXIT_NOT_CERTIFIED
 
 
 def cmd_bench(args) -> int:
-    from hybrid_opt.bench import run_bench
-
+    try:
+        from hybrid_opt_bench import run_bench
+    except ImportError:  # the benchmarks are a separate package of the same distribution
+        raise InputError(
+            "bench: the benchmarks (package hybrid_opt_bench) are not installed"
+        ) from None
     return run_bench(args)
 
 
@@ -236,13 +190,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="override the problem's objective (optimal planner)",
     )
     s.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
-    s.add_argument("--no-timing", action="store_true", help="skip TOPP-RA profiles (and plots)")
+    s.add_argument(
+        "--no-timing", action="store_true", help="skip the TOPP-RA profiles (figures are kept)"
+    )
     s.set_defaults(func=cmd_solve)
     b = sub.add_parser("bench", help="benchmarks (speed targets of the issues)")
     b.add_argument(
         "which", nargs="?", default="kinematics", choices=["kinematics", "optimal", "timing", "all"]
     )
     b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
+    b.add_argument(
+        "--problems",
+        help="folder of the problem suite (default: the copy installed with the benchmarks)",
+    )
     b.set_defaults(func=cmd_bench)
     return p
 
@@ -254,10 +214,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except InputError as exc:
         print(f"hybrid-opt: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
+        return exc.exit_code
     except HybridOptError as exc:
         print(f"hybrid-opt: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return EXIT_NOT_CERTIFIED
+        return exc.exit_code
     except Exception:  # an internal error: a bug to report, so show where it happened
         traceback.print_exc()
         print(

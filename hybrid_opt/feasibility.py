@@ -1,19 +1,24 @@
 """The singularity-free condition (paper eq. 14 with margins) on batches of poses.
 
 A pose split by Delta is *singularity-free* for a problem when every leg is within its stroke
-limits less the stroke margin, ``det_hex_ratio >= margin_hex`` and
-``det_tri_ratio >= margin_tri``. :func:`check_poses` evaluates the condition and says, for
-each broken pose, which leg or measure breaks it and by how much.
+limits less the stroke margin, ``det_hex_ratio >= margins.det_hex_ratio``,
+``det_tri_ratio >= margins.det_tri_ratio``, and both ratios keep home's positive sign (which
+the margins imply unless a margin is 0). :func:`check_poses` evaluates the condition and
+says, for each broken pose, which leg or measure breaks it and by how much.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics.numeric import check_deltas
+from hybrid_opt.kinematics.numeric import as_deltas
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,8 @@ class Violation:
                 f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
                 f"{self.limit:.3f} mm)"
             )
+        elif self.limit == 0.0 and self.value <= 0.0:
+            what = f"{self.measure} not positive ({self.value:.4g}): home's sign is lost"
         else:
             what = f"{self.measure} below its margin ({self.value:.4f} < {self.limit:.4f})"
         if not where:
@@ -77,10 +84,16 @@ class Violation:
         }
 
 
-def violation_runs(measure: str, leg, values, limit: float, above: bool, u) -> list[Violation]:
+def violation_runs(
+    measure: str, leg, values, limit: float, above: bool, u, inclusive: bool = False
+) -> list[Violation]:
     """The runs of consecutive u where ``values`` breaks ``limit`` (``above``: values over it
-    break it; otherwise values under it), each with its worst point."""
-    bad = values > limit if above else values < limit
+    break it; otherwise values under it; ``inclusive``: the limit itself breaks it too), each
+    with its worst point."""
+    if above:
+        bad = values >= limit if inclusive else values > limit
+    else:
+        bad = values <= limit if inclusive else values < limit
     if not np.any(bad):
         return []
     idx = np.flatnonzero(bad)
@@ -126,7 +139,7 @@ class PoseCheck:
     margin_hex: float
     margin_tri: float
 
-    def rows(self, index) -> PoseCheck:
+    def take(self, index) -> PoseCheck:
         """The check of some of the poses (``index``: a slice or index array)."""
         return dataclasses.replace(
             self,
@@ -145,16 +158,33 @@ class PoseCheck:
         """Every broken part of the condition, grouped into runs of consecutive u."""
         n = self.legs.shape[0]
         u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
-        # (measure, leg, values, limit, above the limit is the breach)
-        tests = [("stroke_max", k + 1, self.legs[:, k], self.hi[k], True) for k in range(9)]
-        tests += [("stroke_min", k + 1, self.legs[:, k], self.lo[k], False) for k in range(9)]
+        # (measure, leg, values, limit, above the limit is the breach, the limit breaks too)
+        tests = [("stroke_max", k + 1, self.legs[:, k], self.hi[k], True, False) for k in range(9)]
         tests += [
-            ("det_hex_ratio", None, self.det_hex_ratio, self.margin_hex, False),
-            ("det_tri_ratio", None, self.det_tri_ratio, self.margin_tri, False),
+            ("stroke_min", k + 1, self.legs[:, k], self.lo[k], False, False) for k in range(9)
+        ]
+        # both ratios keep home's positive sign: with a zero margin, a zero ratio breaks it
+        tests += [
+            (
+                "det_hex_ratio",
+                None,
+                self.det_hex_ratio,
+                self.margin_hex,
+                False,
+                self.margin_hex <= 0,
+            ),
+            (
+                "det_tri_ratio",
+                None,
+                self.det_tri_ratio,
+                self.margin_tri,
+                False,
+                self.margin_tri <= 0,
+            ),
         ]
         out: list[Violation] = []
-        for measure, leg, values, limit, above in tests:
-            out += violation_runs(measure, leg, values, limit, above, u)
+        for measure, leg, values, limit, above, inclusive in tests:
+            out += violation_runs(measure, leg, values, limit, above, u, inclusive)
         out.sort(key=lambda v: (v.u_from, v.measure, v.leg or 0))
         return out
 
@@ -188,7 +218,7 @@ class PoseCheck:
         return np.minimum(self.legs - self.lo, self.hi - self.legs)
 
 
-def check_poses(problem, poses: np.ndarray, delta) -> PoseCheck:
+def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
     """Evaluate the singularity-free condition of a problem on poses (N, 6) split by delta.
 
     Parameters
@@ -200,7 +230,7 @@ def check_poses(problem, poses: np.ndarray, delta) -> PoseCheck:
     """
     robot = problem.robot
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    deltas = check_deltas(delta, poses.shape[0])
+    deltas = as_deltas(delta, poses.shape[0])
     ev = robot.evaluate(poses, deltas)
     lo = robot.leg_min + problem.margins.stroke
     hi = robot.leg_max - problem.margins.stroke

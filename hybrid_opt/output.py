@@ -12,8 +12,26 @@ import json
 import os
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from hybrid_opt.path import PlannedPath
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.timing import Profile
+
+__all__ = [
+    "PATH_COLUMNS",
+    "PROFILE_COLUMNS",
+    "csv_text",
+    "path_table",
+    "read_path_csv",
+    "write_atomic",
+    "write_path_csv",
+    "write_profile_csv",
+    "write_summary",
+]
 
 PATH_COLUMNS = (
     ["u", "x", "y", "z", "alpha", "beta", "gamma", "delta_z", "delta_alpha", "delta_beta"]
@@ -53,7 +71,7 @@ def csv_text(columns: list[str], rows: np.ndarray) -> str:
     return buf.getvalue()
 
 
-def path_rows(problem, path) -> np.ndarray:
+def path_table(problem: Problem, path: PlannedPath) -> np.ndarray:
     """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21)."""
     ev = problem.robot.evaluate(path.poses, path.deltas)
     return np.column_stack(
@@ -68,9 +86,17 @@ def path_rows(problem, path) -> np.ndarray:
     )
 
 
-def write_path_csv(directory: Path, problem, path) -> Path:
+def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path:
+    """Write ``<method>_path.csv`` (MODEL.md's columns, one row per planning sample)."""
     target = Path(directory) / f"{path.method}_path.csv"
-    write_atomic(target, csv_text(PATH_COLUMNS, path_rows(problem, path)))
+    write_atomic(target, csv_text(PATH_COLUMNS, path_table(problem, path)))
+    return target
+
+
+def write_profile_csv(directory: Path, method: str, prof: Profile) -> Path:
+    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2)."""
+    target = Path(directory) / f"{method}_profile.csv"
+    write_atomic(target, csv_text(PROFILE_COLUMNS, prof.table()))
     return target
 
 
@@ -95,6 +121,7 @@ def _jsonable(obj):
 
 
 def write_summary(directory: Path, problem_name: str, results: dict[str, dict]) -> Path:
+    """Write ``summary.json``: ``{"problem": name, "results": {method: {...}}}``."""
     target = Path(directory) / "summary.json"
     body = {"problem": problem_name, "results": results}
     write_atomic(target, json.dumps(_jsonable(body), indent=2) + "\n")

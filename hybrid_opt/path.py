@@ -1,10 +1,20 @@
-"""The paper's nominal path: a septic rest-to-rest polynomial (paper eqs. 15-17)."""
+"""Paths: the paper's nominal septic rest-to-rest polynomial (paper eqs. 15-17) and the
+planned paths that depart from it (:class:`PlannedPath`)."""
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hybrid_opt.errors import InputError
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+
+__all__ = ["PlannedPath", "nominal_poses", "offset_path", "sample_u", "septic"]
 
 
 def septic(u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -59,3 +69,73 @@ def nominal_poses(start, goal, u, order: int = 0) -> np.ndarray:
     if order == 0:
         out = out + start[None, :]
     return out
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A path as a planner defines it: samples and the continuous curve between them.
+
+    Attributes
+    ----------
+    method : str
+    u : np.ndarray, shape (N,)
+        Planning samples in [0, 1].
+    poses : np.ndarray, shape (N, 6)
+        End-effector poses at the samples, mm and rad.
+    deltas : np.ndarray, shape (N, 3)
+        Split factor (z, alpha, beta) at the samples.
+    curve : callable
+        ``curve(u) -> (poses (M, 6), deltas (M, 3))`` for any u in [0, 1]: the planner's own
+        interpolation, which certification samples densely.
+    derivatives : callable or None
+        ``derivatives(u) -> (q, dq/du, d2q/du2)``, each (M, 9) with ``q = [pose, delta]``
+        (mm, rad, 1), for paths that are twice differentiable in u; None for a path that is
+        not (the greedy one, linear between samples).
+    """
+
+    method: str
+    u: np.ndarray
+    poses: np.ndarray
+    deltas: np.ndarray
+    curve: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] = field(repr=False)
+    derivatives: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = field(
+        default=None, repr=False
+    )
+
+
+def offset_path(
+    problem: Problem, method: str, u, offset, delta, differentiable: bool = True
+) -> PlannedPath:
+    """A path that departs from the nominal septic path by a position offset, orientation
+    nominal, with a split factor along it.
+
+    Parameters
+    ----------
+    problem : Problem
+    method : str
+    u : np.ndarray, shape (N,)
+        Planning samples.
+    offset, delta : callable
+        ``offset(u, k)`` -> (M, 3) mm and ``delta(u, k)`` -> (M, 3): the k-th u-derivative
+        (k = 0, and 1, 2 when ``differentiable``).
+    """
+    u = np.asarray(u, dtype=float)
+
+    def curve(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses = nominal_poses(problem.start, problem.goal, uu)
+        poses[:, :3] += offset(uu, 0)
+        return poses, delta(uu, 0)
+
+    def derivatives(uu):
+        uu = np.asarray(uu, dtype=float)
+        poses, deltas = curve(uu)
+        out = [np.hstack([poses, deltas])]
+        for k in (1, 2):
+            dp = nominal_poses(problem.start, problem.goal, uu, k)
+            dp[:, :3] += offset(uu, k)
+            out.append(np.hstack([dp, delta(uu, k)]))
+        return tuple(out)
+
+    poses, deltas = curve(u)
+    return PlannedPath(method, u, poses, deltas, curve, derivatives if differentiable else None)

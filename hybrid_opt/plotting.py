@@ -7,12 +7,16 @@ back-end is chosen or changed for the caller and nothing needs a display.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from hybrid_opt.certify import dense_u
 from hybrid_opt.feasibility import check_poses
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
 
 STYLE = {"nominal": ":", "greedy": "--", "optimal": "-", "optimal_fast": "-."}
 COLOURS = {
@@ -39,7 +43,7 @@ def platform_centres(robot, poses, deltas) -> tuple[np.ndarray, np.ndarray]:
     return sp["p_a"], sp["p_a"] + sp["r_a"][:, :, 2] * lift[:, None]
 
 
-def plot_platforms(directory: Path, problem, results: dict) -> Path:
+def plot_platforms(directory: Path, problem: Problem, results: dict) -> Path:
     """The paper's Figures 3-8: platform A and platform E centres in x, y, z along u (mm)."""
     fig, axes = _subplots(2, 3, figsize=(13, 7), sharex=True)
     for method, res in results.items():
@@ -57,7 +61,7 @@ def plot_platforms(directory: Path, problem, results: dict) -> Path:
     return _save(fig, directory / "platforms.png")
 
 
-def plot_delta(directory: Path, problem, results: dict) -> Path:
+def plot_delta(directory: Path, problem: Problem, results: dict) -> Path:
     """The split factor Delta(u) (z, alpha, beta) of each method."""
     fig, ax = _subplots(figsize=(8, 4.5))
     for method, res in results.items():
@@ -86,7 +90,7 @@ def plot_delta(directory: Path, problem, results: dict) -> Path:
     return _save(fig, directory / "delta.png")
 
 
-def plot_measures(directory: Path, problem, results: dict) -> Path:
+def plot_measures(directory: Path, problem: Problem, results: dict) -> Path:
     """Both ratios and the smallest stroke margin along u, with the margins drawn."""
     fig, axes = _subplots(3, 1, figsize=(8, 9), sharex=True)
     for method, res in results.items():
@@ -109,7 +113,7 @@ def plot_measures(directory: Path, problem, results: dict) -> Path:
     return _save(fig, directory / "measures.png")
 
 
-def plot_profiles(directory: Path, problem, profiles: dict) -> Path | None:
+def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | None:
     """Actuator lengths, speeds and accelerations against time, with their limits."""
     if not profiles:
         return None
@@ -142,7 +146,7 @@ def plot_profiles(directory: Path, problem, profiles: dict) -> Path | None:
     return _save(fig, directory / "profiles.png")
 
 
-def plot_results(directory, problem, results: dict, profiles: dict) -> list[Path]:
+def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths."""
     directory = Path(directory)
     figs = [

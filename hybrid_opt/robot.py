@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 
 from hybrid_opt.kinematics.model import Geometry
-from hybrid_opt.kinematics.numeric import check_deltas, check_poses, evaluate_batch, split_batch
+from hybrid_opt.kinematics.numeric import as_deltas, as_poses, evaluate_batch, split_batch
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,8 +86,8 @@ class Robot:
 
     def _batch(self, poses, delta, need: str) -> dict[str, np.ndarray]:
         """Check poses and delta at the boundary, then evaluate (see ``evaluate_batch``)."""
-        p = check_poses(poses)
-        return evaluate_batch(self.geometry, p, check_deltas(delta, p.shape[0]), need)
+        p = as_poses(poses)
+        return evaluate_batch(self.geometry, p, as_deltas(delta, p.shape[0]), need)
 
     def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
         """The nine leg lengths, shape (N, 9), mm."""
@@ -123,8 +123,8 @@ class Robot:
             ``p_a`` (N, 3) mm, ``r_a`` (N, 3, 3), ``q_tri`` (N, 3) = (z_T mm, alpha_T rad,
             beta_T rad).
         """
-        p = check_poses(poses)
-        return split_batch(self.geometry, p, check_deltas(delta, p.shape[0]))
+        p = as_poses(poses)
+        return split_batch(self.geometry, p, as_deltas(delta, p.shape[0]))
 
     @cached_property
     def casadi_function(self):

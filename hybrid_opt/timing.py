@@ -4,10 +4,14 @@ The nine-actuator path ``l(s)``, s = u in [0, 1], is evaluated with exact deriva
 through the model (:meth:`Robot.leg_derivatives`); TOPP-RA finds the fastest rest-to-rest
 time law under per-actuator speed and acceleration limits, and toppra's
 ``ParametrizeConstAccel`` turns it into a trajectory. Before anything is written, the profile
-is verified: speeds and accelerations within the limits at every control period and at ten
-times the control rate (tolerance :data:`LIMIT_RTOL`; a uniform time stretch is applied if
-the constant-acceleration law overshoots between TOPP-RA's grid points, and reported), legs
-on the certified path, and a replay through forward kinematics.
+is verified: speeds and accelerations within the limits at every control period and on a
+dense grid of the law's time, 20 times the control rate plus the law's knots (tolerance
+:data:`LIMIT_RTOL`; a uniform time stretch is applied if the constant-acceleration law
+overshoots between TOPP-RA's grid points, and reported), legs on the certified path, and a
+replay through forward kinematics.
+
+Which path of a planner's result is timed (the greedy path is timed as its spline) is the
+pipeline's business (:mod:`hybrid_opt.pipeline`), not this module's.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import logging
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import toppra.algorithm as algo
@@ -22,10 +27,15 @@ import toppra.constraint as constraint
 from toppra.algorithm.algorithm import ParameterizationReturnCode
 from toppra.interpolator import AbstractGeometricPath
 
-from hybrid_opt.certify import PlannedPath, certify
 from hybrid_opt.errors import KinematicsError, TimingError
 from hybrid_opt.kinematics.forward import forward_kinematics
-from hybrid_opt.output import PROFILE_COLUMNS, csv_text, write_atomic
+from hybrid_opt.path import PlannedPath
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.robot import Robot
+
+__all__ = ["ActuatorPath", "Profile", "path_bounds", "replay", "time_optimal_profile"]
 
 #: TOPP-RA grid points along s: at least this many, and 8 per planning interval, so that the
 #: grid resolves the path's features (a coarser grid leaves overshoots between grid points
@@ -60,7 +70,7 @@ class ActuatorPath(AbstractGeometricPath):
         Must provide ``derivatives`` (twice differentiable in u).
     """
 
-    def __init__(self, robot, path: PlannedPath):
+    def __init__(self, robot: Robot, path: PlannedPath):
         if path.derivatives is None:
             raise TimingError(f"the {path.method} path is not twice differentiable in u")
         self.robot = robot
@@ -107,7 +117,7 @@ class Profile:
         Uniform time stretch applied after TOPP-RA so that the sampled profile honours the
         limits (1.0 when none was needed).
     max_speed_ratio, max_accel_ratio : float
-        Largest |v| / v_max and |a| / a_max found (control periods and 10x rate).
+        Largest |v| / v_max and |a| / a_max found (control periods and the dense grid).
     max_leg_error : float
         Largest distance of a profile leg from the certified path's leg at the same u, mm.
     replay_position_error, replay_angle_error : float
@@ -131,7 +141,7 @@ class Profile:
     replay_angle_error: float
     toppra_time_s: float
 
-    def rows(self) -> np.ndarray:
+    def table(self) -> np.ndarray:
         """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9."""
         return np.column_stack([self.t, self.u, self.legs, self.speeds, self.accels])
 
@@ -151,7 +161,9 @@ class Profile:
         }
 
 
-def path_bounds(robot, path: PlannedPath, v_max, a_max, n: int = 2001) -> tuple[float, float]:
+def path_bounds(
+    robot: Robot, path: PlannedPath, v_max, a_max, n: int = 2001
+) -> tuple[float, float]:
     """The naive duration (u = t / T) and the speed-limit lower bound, s."""
     u = np.linspace(0.0, 1.0, n)
     _, dl, ddl = robot.leg_derivatives(*path.derivatives(u))
@@ -189,7 +201,7 @@ def default_grid_points(samples: int) -> int:
 
 
 def time_optimal_profile(
-    problem, path: PlannedPath, grid_points: int | None = None, v_max=None, a_max=None
+    problem: Problem, path: PlannedPath, grid_points: int | None = None, v_max=None, a_max=None
 ) -> Profile:
     """TOPP-RA profile of a certified path, verified before it is returned.
 
@@ -354,7 +366,9 @@ def _still_profile(end_legs: np.ndarray) -> Profile:
     )
 
 
-def replay(robot, legs: np.ndarray, poses: np.ndarray, deltas: np.ndarray) -> tuple[float, float]:
+def replay(
+    robot: Robot, legs: np.ndarray, poses: np.ndarray, deltas: np.ndarray
+) -> tuple[float, float]:
     """Forward kinematics of a profile's legs, each row from the previous row's set-point (as
     a controller would), against the path's poses; returns the largest errors (mm, rad)."""
     guess = np.vstack([poses[:1], poses[:-1]])
@@ -376,112 +390,3 @@ def _quiet(fn, *args):
         return fn(*args)
     finally:
         tlog.setLevel(level)
-
-
-def timing_path(problem, result) -> tuple[PlannedPath | None, str]:
-    """The path to time for a planner's result, or None and why not.
-
-    Only certified results are timed. A greedy path (linear between samples) is timed as its
-    C2 spline interpolation, which is certified again first.
-    """
-    if not result.certified:
-        return None, f"not timed: the {result.method} path is not certified"
-    path = result.path
-    if path.derivatives is None:
-        from hybrid_opt.planners.greedy import smoothed_greedy_path
-
-        path = smoothed_greedy_path(problem, path)
-        cert, _ = certify(problem, path)
-        if not cert.certified:
-            return None, (
-                "not timed: the spline interpolation of the greedy samples is not "
-                f"singularity-free: {cert.reason()}"
-            )
-    return path, ""
-
-
-def profile_results(problem, results: dict, metrics: dict) -> dict[str, Profile]:
-    """Time every certified result and add its durations (or why not) to ``metrics``.
-
-    Returns the verified profiles by method.
-    """
-    profiles = {}
-    for method, res in results.items():
-        path, why = timing_path(problem, res)
-        m = metrics[method]
-        m.update(duration_s=None, duration_naive_s=None, duration_lower_bound_s=None)
-        if path is None:
-            m["timing"] = why
-            continue
-        try:
-            prof = time_optimal_profile(problem, path)
-        except TimingError as exc:
-            m["timing"] = f"not timed: {exc}"
-            continue
-        m.update(prof.summary())
-        m["timing"] = "ok"
-        profiles[method] = prof
-    return profiles
-
-
-def write_profile_csv(directory, method: str, prof: Profile):
-    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2)."""
-    target = directory / f"{method}_profile.csv"
-    write_atomic(target, csv_text(PROFILE_COLUMNS, prof.rows()))
-    return target
-
-
-def bench_timing(quick: bool = False) -> dict:
-    """TOPP-RA time for one nine-actuator path at 200 grid points, and ``solve --method all``
-    on the paper's example end to end."""
-    import subprocess
-    import sys
-    import tempfile
-
-    from hybrid_opt.bench import PROBLEMS
-    from hybrid_opt.planners.optimal import plan_optimal
-    from hybrid_opt.problem import load_problem
-
-    problem = load_problem(PROBLEMS / "paper.yaml")
-    res = plan_optimal(problem)
-    path, _ = timing_path(problem, res)
-    best = np.inf
-    for _ in range(3 if quick else 10):
-        prof = time_optimal_profile(problem, path, grid_points=200)
-        best = min(best, prof.toppra_time_s)
-    print(
-        f"TOPP-RA, one path of 9 actuators at 200 grid points: {best * 1e3:.1f} ms "
-        f"(target < 50 ms: {best / 0.05:.2f} of it); duration {prof.duration_s:.3f} s"
-    )
-    if quick:  # a smoke run (CI): no end-to-end subprocesses
-        return {"toppra_s": best}
-    paper = str(PROBLEMS / "paper.yaml")
-
-    def run(*cmd: str) -> float:
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, *cmd], check=False, capture_output=True)
-        return time.perf_counter() - t0
-
-    with tempfile.TemporaryDirectory() as tmp:
-        end_to_end = run("-m", "hybrid_opt.cli", "solve", paper, "--out", tmp)
-        no_plots = run("-m", "hybrid_opt.cli", "solve", paper, "--out", tmp, "--no-plots")
-        no_timing = run(
-            "-m", "hybrid_opt.cli", "solve", paper, "--out", tmp, "--no-timing", "--no-plots"
-        )
-    imports = run(
-        "-c",
-        "import hybrid_opt.cli, hybrid_opt.timing, hybrid_opt.plotting, "
-        "hybrid_opt.planners.optimal",
-    )
-    print(
-        f"`hybrid-opt solve problems/paper.yaml` end to end (nominal, greedy, optimal, "
-        f"optimal_fast, profiles, plots): {end_to_end:.2f} s; without plots {no_plots:.2f} s; "
-        f"planning only {no_timing:.2f} s; interpreter start-up and imports {imports:.2f} s"
-    )
-    return {
-        "toppra_s": best,
-        "end_to_end_s": end_to_end,
-        "no_plots_s": no_plots,
-        "planning_only_s": no_timing,
-        "imports_s": imports,
-    }

@@ -1,20 +1,54 @@
+"""Shared fixtures: the default robot, the paper's problem, one session run of the paper's
+example through the pipeline, the problem suite's expected outcomes, and a ``planner``
+fixture over the three planners (toppra's conftest pattern)."""
+
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import hybrid_opt as ho
+from hybrid_opt.cli import main
+from hybrid_opt.output import read_path_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "problems"
 REFERENCE = Path(__file__).resolve().parent / "reference"
 
+#: file -> {method: status}, from tests/suite.yaml
+SUITE: dict[str, dict[str, str]] = yaml.safe_load(
+    (Path(__file__).resolve().parent / "suite.yaml").read_text()
+)
+PLANNERS = ("nominal", "greedy", "optimal")
+
 
 def read_reference(name: str) -> dict[str, np.ndarray]:
     data = np.genfromtxt(REFERENCE / name, delimiter=",", names=True)
     return {k: np.asarray(data[k]) for k in data.dtype.names}
+
+
+def solve(tmp_path: Path, name: str, method: str) -> tuple[int, dict, dict]:
+    """``hybrid-opt solve`` of a suite problem with one method, no figures, no profiles:
+    the exit code, the method's summary and its path CSV."""
+    out = tmp_path / f"{Path(name).stem}-{method}"
+    rc = main(
+        [
+            "solve",
+            str(PROBLEMS / name),
+            "--method",
+            method,
+            "--out",
+            str(out),
+            "--no-plots",
+            "--no-timing",
+        ]
+    )
+    summary = json.loads((out / "summary.json").read_text())["results"][method]
+    return rc, summary, read_path_csv(out / f"{method}_path.csv")
 
 
 @pytest.fixture(scope="session")
@@ -25,3 +59,18 @@ def robot() -> ho.Robot:
 @pytest.fixture(scope="session")
 def paper() -> ho.Problem:
     return ho.load_problem(PROBLEMS / "paper.yaml")
+
+
+@pytest.fixture(scope="session")
+def paper_run(paper, tmp_path_factory):
+    """The paper's example, every method, timed, with figures, written once per session:
+    ``(outcome, out folder, summary["results"])``."""
+    out = tmp_path_factory.mktemp("paper")
+    outcome = ho.run(paper, "all", out=out)
+    return outcome, out, json.loads((out / "summary.json").read_text())["results"]
+
+
+@pytest.fixture(params=PLANNERS)
+def planner(request) -> str:
+    """Each planner's method name in turn."""
+    return request.param

@@ -2,31 +2,24 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from suite import spline_between
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.errors import TimingError
 from hybrid_opt.output import PROFILE_COLUMNS, read_path_csv
+from hybrid_opt.pipeline import timing_path
 from hybrid_opt.planners.greedy import plan_greedy
 from hybrid_opt.planners.nominal import nominal_path
 from hybrid_opt.planners.optimal import plan_optimal
-from hybrid_opt.timing import path_bounds, time_optimal_profile, timing_path
+from hybrid_opt.testing import spline_between
+from hybrid_opt.timing import path_bounds, time_optimal_profile
 
 TOL = 1e-9  # relative tolerance of the limit checks (hybrid_opt.timing.LIMIT_RTOL)
-
-
-@pytest.fixture(scope="module")
-def paper_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("paper")
-    rc = main(["solve", str(PROBLEMS / "paper.yaml"), "--out", str(out)])
-    return rc, out, json.loads((out / "summary.json").read_text())["results"]
 
 
 def _profile(out, method):
@@ -39,8 +32,8 @@ def _cols(prof, letter):
 
 @pytest.mark.parametrize("method", ["greedy", "optimal", "optimal_fast"])
 def test_paper_profiles_honour_limits_and_rest(paper_run, paper, method):
-    rc, out, summary = paper_run
-    assert rc == 0
+    outcome, out, summary = paper_run
+    assert outcome.runs[method].result.certified
     prof = _profile(out, method)
     assert list(prof) == PROFILE_COLUMNS
     t, u = prof["t"], prof["u"]

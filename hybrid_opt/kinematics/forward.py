@@ -22,7 +22,7 @@ from hybrid_opt.kinematics.model import (
     rot_y,
     tripod_leg_vectors,
 )
-from hybrid_opt.kinematics.numeric import check_deltas, check_poses, mat_array
+from hybrid_opt.kinematics.numeric import as_deltas, as_poses, mat_array
 
 
 @dataclass(frozen=True)
@@ -140,11 +140,11 @@ def forward_kinematics(
         another assembly mode); the message says which and by how much.
     """
     legs = np.atleast_2d(np.asarray(legs, dtype=float))
-    guess = check_poses(guess_poses)
+    guess = as_poses(guess_poses)
     if legs.shape != (guess.shape[0], 9):
         raise KinematicsError(f"legs must have shape ({guess.shape[0]}, 9), got {legs.shape}")
     geo = robot.geometry
-    sp = robot.split(guess, check_deltas(guess_delta, guess.shape[0]))
+    sp = robot.split(guess, as_deltas(guess_delta, guess.shape[0]))
     p, r, q = sp["p_a"].copy(), sp["r_a"].copy(), sp["q_tri"].copy()
 
     it_hex = 0

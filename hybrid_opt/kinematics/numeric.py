@@ -15,7 +15,7 @@ from hybrid_opt.kinematics.model import NUMPY_OPS, Geometry, inverse_kinematics,
 CHUNK = 8192
 
 
-def check_poses(poses: np.ndarray) -> np.ndarray:
+def as_poses(poses: np.ndarray) -> np.ndarray:
     """Coerce poses to a float array of shape (N, 6) and check they are finite.
 
     Parameters
@@ -36,7 +36,7 @@ def check_poses(poses: np.ndarray) -> np.ndarray:
     return arr
 
 
-def check_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
+def as_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
     """Broadcast a split factor to shape (n, 3) (columns: z, alpha, beta).
 
     Parameters

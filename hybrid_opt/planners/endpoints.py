@@ -11,17 +11,21 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hybrid_opt.feasibility import PoseCheck, check_poses
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
 
 #: Delta values scanned per freedom when looking for an admissible Delta at an end
 DELTA_GRID = 201
 DELTA_GRID_PER_FREEDOM = 21
 
 
-def delta_candidates(problem, per_freedom: bool = False) -> np.ndarray:
+def delta_candidates(problem: Problem, per_freedom: bool = False) -> np.ndarray:
     """Admissible split factors to scan, shape (M, 3), the problem's Delta first."""
     lo, hi = problem.delta_bounds
     if per_freedom:
@@ -76,7 +80,7 @@ def check_endpoint(
     cand = delta_candidates(problem, per_freedom)
     poses = np.repeat(np.asarray(pose, dtype=float)[None, :], len(cand), axis=0)
     chk = check_poses(problem, poses, cand)
-    at_delta = chk.rows(slice(0, 1))  # the candidates start with the problem's Delta
+    at_delta = chk.take(slice(0, 1))  # the candidates start with the problem's Delta
     hex_sign = 1 if np.any(chk.det_hex_ratio > 0) else -1
     tri_sign = 1 if np.any(chk.det_tri_ratio > 0) else -1
     reasons: list[str] = []
@@ -122,7 +126,7 @@ class Feasibility:
     reason: str
 
 
-def check_endpoints(problem, per_freedom: bool = False) -> Feasibility:
+def check_endpoints(problem: Problem, per_freedom: bool = False) -> Feasibility:
     """Check start and goal; decide whether no singularity-free path can exist.
 
     The scan covers ``DELTA_GRID`` scalar Deltas (or ``DELTA_GRID_PER_FREEDOM``^3 per-freedom

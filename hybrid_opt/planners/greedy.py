@@ -17,20 +17,45 @@ failure that names u and the reason.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.certify import DENSE_FACTOR, PlannedPath, PlanResult, certify, offset_path
+from hybrid_opt.certify import DENSE_FACTOR, certify
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.path import nominal_poses, sample_u
+from hybrid_opt.path import PlannedPath, nominal_poses, offset_path, sample_u
 from hybrid_opt.planners.endpoints import check_endpoints
 from hybrid_opt.planners.nominal import infeasible_result
+from hybrid_opt.results import PlannerInfo, PlanResult, Status
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+
+__all__ = [
+    "GreedyInfo",
+    "detour_offsets",
+    "piecewise_linear_path",
+    "plan_greedy",
+    "smoothed_greedy_path",
+]
 
 #: resolution of the serial search of Delta within delta_bounds
 DELTA_STEPS = 201
 
 
-def piecewise_linear_path(problem, method: str, u, offsets, deltas) -> PlannedPath:
+@dataclass(frozen=True)
+class GreedyInfo(PlannerInfo):
+    """What the greedy walk did: how many samples the serial method repaired, how many took a
+    detour, and the first u of each (None when there was none)."""
+
+    serial_repairs: int = 0
+    detour_samples: int = 0
+    first_repair_u: float | None = None
+    first_detour_u: float | None = None
+
+
+def piecewise_linear_path(problem: Problem, method: str, u, offsets, deltas) -> PlannedPath:
     """A path whose offsets (N, 3) mm and Deltas (N, 3) are linear between samples u (N,)."""
     u = np.asarray(u, dtype=float)
     offsets = np.asarray(offsets, dtype=float)
@@ -57,7 +82,7 @@ def detour_offsets(max_offset: float, step: float) -> np.ndarray:
 class _Walker:
     """State of the greedy walk: the accepted samples so far."""
 
-    def __init__(self, problem, u: np.ndarray):
+    def __init__(self, problem: Problem, u: np.ndarray):
         self.problem = problem
         self.u = u
         self.nominal = nominal_poses(problem.start, problem.goal, u)
@@ -145,7 +170,7 @@ class _Walker:
         return f"{head}: with the best Delta = {self.grid[best]:.3f} the pose breaks: {why}"
 
 
-def plan_greedy(problem) -> PlanResult:
+def plan_greedy(problem: Problem) -> PlanResult:
     """Run the paper's greedy planner; the result is certified only by the dense re-check."""
     t0 = time.perf_counter()
     feas = check_endpoints(problem)
@@ -169,30 +194,22 @@ def plan_greedy(problem) -> PlanResult:
     path = piecewise_linear_path(problem, "greedy", u, walker.offsets, deltas)
     cert, _ = certify(problem, path)
     elapsed = time.perf_counter() - t0
-    info = {
-        "serial_repairs": len(walker.serial_samples),
-        "detour_samples": len(walker.detour_samples),
-        "first_repair_u": walker.serial_samples[0] if walker.serial_samples else None,
-        "first_detour_u": walker.detour_samples[0] if walker.detour_samples else None,
-    }
+    info = GreedyInfo(
+        serial_repairs=len(walker.serial_samples),
+        detour_samples=len(walker.detour_samples),
+        first_repair_u=walker.serial_samples[0] if walker.serial_samples else None,
+        first_detour_u=walker.detour_samples[0] if walker.detour_samples else None,
+    )
     if failed_at is not None:
-        return PlanResult(
-            "greedy", "failed", walker.failure_reason(failed_at, prev), path, cert, elapsed, info
-        )
-    if not cert.certified:
-        return PlanResult(
-            "greedy",
-            "not_certified",
-            "dense re-check failed: " + cert.reason(),
-            path,
-            cert,
-            elapsed,
-            info,
-        )
-    return PlanResult("greedy", "certified", "", path, cert, elapsed, info)
+        status, reason = Status.FAILED, walker.failure_reason(failed_at, prev)
+    elif not cert.certified:
+        status, reason = Status.NOT_CERTIFIED, "dense re-check failed: " + cert.reason()
+    else:
+        status, reason = Status.CERTIFIED, ""
+    return PlanResult("greedy", status, reason, path, cert, elapsed, info)
 
 
-def smoothed_greedy_path(problem, path: PlannedPath) -> PlannedPath:
+def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     """The greedy samples joined by C2 cubic splines (zero slope at both ends), for timing.
 
     The greedy path itself is linear between samples, with kinks an actuator cannot follow

@@ -3,15 +3,24 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.certify import PlannedPath, PlanResult, certify, offset_path
-from hybrid_opt.path import sample_u
-from hybrid_opt.planners.endpoints import check_endpoints
+from hybrid_opt.certify import certify
+from hybrid_opt.path import PlannedPath, offset_path, sample_u
+from hybrid_opt.planners.endpoints import Feasibility, check_endpoints
+from hybrid_opt.results import PlannerInfo, PlanResult, Status
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+
+__all__ = ["infeasible_result", "nominal_path", "plan_nominal"]
 
 
-def nominal_path(problem, samples: int | None = None, method: str = "nominal") -> PlannedPath:
+def nominal_path(
+    problem: Problem, samples: int | None = None, method: str = "nominal"
+) -> PlannedPath:
     """The septic path (paper eqs. 15-17) at the problem's samples, constant Delta.
 
     ``method`` names the path (a planner that proves a problem infeasible returns it).
@@ -27,23 +36,25 @@ def nominal_path(problem, samples: int | None = None, method: str = "nominal") -
     return offset_path(problem, method, sample_u(samples or problem.samples), offset, deltas)
 
 
-def infeasible_result(problem, method: str, feas, t0: float, info: dict | None = None):
+def infeasible_result(
+    problem: Problem, method: str, feas: Feasibility, t0: float, info: PlannerInfo | None = None
+) -> PlanResult:
     """The result of a planner that found the problem proven infeasible before searching:
     the nominal path (certified against, for the record) and the proof as the reason."""
     path = nominal_path(problem, method=method)
     cert, _ = certify(problem, path)
     return PlanResult(
         method,
-        "infeasible",
+        Status.INFEASIBLE,
         "proven infeasible: " + feas.reason,
         path,
         cert,
         time.perf_counter() - t0,
-        info or {},
+        info or PlannerInfo(),
     )
 
 
-def plan_nominal(problem) -> PlanResult:
+def plan_nominal(problem: Problem) -> PlanResult:
     """Certify (or not) the nominal path; proven infeasibility is reported as such."""
     t0 = time.perf_counter()
     feas = check_endpoints(problem)
@@ -53,7 +64,7 @@ def plan_nominal(problem) -> PlanResult:
     cert, _ = certify(problem, path)
     elapsed = time.perf_counter() - t0
     if cert.certified:
-        status, reason = "certified", ""
+        status, reason = Status.CERTIFIED, ""
     else:
-        status, reason = "not_certified", "nominal path breaks: " + cert.reason()
+        status, reason = Status.NOT_CERTIFIED, "nominal path breaks: " + cert.reason()
     return PlanResult("nominal", status, reason, path, cert, elapsed)

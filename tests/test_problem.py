@@ -225,3 +225,25 @@ def test_singular_home_geometry_is_rejected(tmp_path):
     robot["hexapod"]["base_joints"] = {"radius": 130, "angles_deg": [0, 0, 120, 120, 240, 240]}
     with pytest.raises(ho.ProblemFileError, match=r"bot\.yaml: hexapod: the hexapod is singular"):
         ho.problem.robot_from_dict(robot, "bot.yaml")
+
+
+def test_typo_suggests_the_key_before_the_missing_field(tmp_path):
+    data = _with("robot.hexapod.home_hieght", 224)
+    del data["robot"]["hexapod"]["home_height"]
+    with pytest.raises(ho.ProblemFileError) as info:
+        ho.load_problem(_write(tmp_path, data))
+    assert info.value.field == "robot.hexapod.home_hieght"
+    assert info.value.message == "unknown field 'home_hieght' (did you mean 'home_height'?)"
+
+
+def test_replace_validates_and_merges_sections(paper):
+    tight = paper.replace(detour={"max_offset": 0.5}, samples=11)
+    assert tight.detour.max_offset == 0.5 and tight.detour.step == paper.detour.step
+    assert tight.samples == 11 and tight.robot is paper.robot and tight.name == paper.name
+    with pytest.raises(ho.ProblemFileError) as info:
+        paper.replace(detour={"max_offset": -1.0})
+    assert info.value.field == "detour.max_offset" and "must be >= 0" in info.value.message
+    with pytest.raises(ho.ProblemFileError, match=r"delta: 1\.5 is outside delta_bounds"):
+        paper.replace(delta=1.5)
+    with pytest.raises(ho.ProblemFileError, match="unknown field 'seeds'"):
+        paper.replace(optimal={"seeds": "greedy"})

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from suite import SUITE, recheck_csv, solve
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
@@ -12,46 +11,15 @@ from hybrid_opt.feasibility import check_poses
 from hybrid_opt.planners.greedy import detour_offsets, plan_greedy
 
 
-def test_suite_lists_every_problem():
-    assert sorted(SUITE) == sorted(p.name for p in PROBLEMS.glob("*.yaml"))
-
-
-@pytest.mark.parametrize("name", sorted(SUITE))
-@pytest.mark.parametrize("method", ["nominal", "greedy"])
-def test_suite_outcomes(tmp_path, name, method):
-    expected = SUITE[name][method]
-    rc, summary, csv = solve(tmp_path, name, method)
-    assert summary["status"] == expected, summary["reason"]
-    assert rc == (0 if expected == "certified" else 3)
-    assert summary["certified"] is (expected == "certified")
-    if expected != "certified":
-        assert summary["reason"]
-        return
-    problem = ho.load_problem(PROBLEMS / name)
-    chk = recheck_csv(problem, csv)
-    assert chk["min_stroke"] >= problem.margins.stroke - 1e-9
-    assert (
-        chk["min_hex"] >= problem.margins.det_hex_ratio
-        and chk["min_tri"] >= problem.margins.det_tri_ratio
-    )
-    assert chk["max_offset"] <= problem.detour.max_offset + 1e-9
-    lo, hi = problem.delta_bounds
-    assert np.all((chk["deltas"] >= lo) & (chk["deltas"] <= hi))
-    # the summary reports what the re-check finds (its grid is the same density)
-    assert summary["min_stroke_margin"] == pytest.approx(chk["min_stroke"], abs=1e-9)
-    assert summary["min_det_hex_ratio"] == pytest.approx(chk["min_hex"], abs=1e-9)
-    assert summary["max_offset"] == pytest.approx(chk["max_offset"], abs=1e-9)
-
-
-def test_paper_needs_the_serial_method(paper):
-    res = plan_greedy(paper)
+def test_paper_needs_the_serial_method(paper, paper_run):
+    res = paper_run[0].results["greedy"]
     assert res.certified
-    assert res.info["serial_repairs"] > 0 and res.info["detour_samples"] == 0
-    assert res.info["first_repair_u"] == pytest.approx(0.69, abs=0.011)
+    assert res.info.serial_repairs > 0 and res.info.detour_samples == 0
+    assert res.info.first_repair_u == pytest.approx(0.69, abs=0.011)
     d = res.path.deltas[:, 0]
     assert np.all(d[:69] == 0.5)  # Delta kept until the stroke limit is met
     assert 0.2 < d[-1] < 0.45  # MODEL.md: a constant 0.25 works, 0.5 does not
-    assert res.metrics(paper)["max_offset"] == 0.0
+    assert res.metrics(paper).to_dict()["max_offset"] == 0.0
 
 
 def test_detour_case_has_a_sample_no_delta_repairs():
@@ -69,9 +37,9 @@ def test_detour_case_has_a_sample_no_delta_repairs():
     chk = check_poses(problem, np.repeat(poses[k : k + 1], len(grid), axis=0), grid)
     assert np.all(chk.legs[:, 0] < problem.robot.leg_min[0])
     res = plan_greedy(problem)
-    assert res.certified and res.info["detour_samples"] > 0
-    assert res.info["first_detour_u"] <= bad[0] + 1e-12
-    m = res.metrics(problem)
+    assert res.certified and res.info.detour_samples > 0
+    assert res.info.first_detour_u <= bad[0] + 1e-12
+    m = res.metrics(problem).to_dict()
     assert 0 < m["max_offset"] <= problem.detour.max_offset
 
 

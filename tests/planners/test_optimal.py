@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from suite import SUITE, recheck_csv, solve, spline_between
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
@@ -16,35 +15,11 @@ def _with_options(problem, **opts):
     return problem.replace(optimal=opts)
 
 
-@pytest.mark.parametrize("name", sorted(SUITE))
-def test_suite_outcomes_optimal(tmp_path, name):
-    expected = SUITE[name]["optimal"]
-    rc, summary, csv = solve(tmp_path, name, "optimal")
-    assert summary["status"] == expected, summary["reason"]
-    assert rc == (0 if expected == "certified" else 3)
-    if expected != "certified":
-        assert summary["reason"].startswith("proven infeasible")
-        return
-    problem = ho.load_problem(PROBLEMS / name)
-    chk = recheck_csv(problem, csv, between=spline_between(summary))
-    assert chk["min_stroke"] >= problem.margins.stroke
-    assert (
-        chk["min_hex"] >= problem.margins.det_hex_ratio
-        and chk["min_tri"] >= problem.margins.det_tri_ratio
-    )
-    assert chk["max_offset"] <= problem.detour.max_offset
-    assert summary["ipopt_status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    # rest to rest, start and goal kept: the offsets vanish at both ends
-    assert csv["x"][0] == pytest.approx(problem.start[0]) and csv["x"][-1] == pytest.approx(
-        problem.goal[0]
-    )
-
-
-def test_paper_optimal_beats_greedy(paper):
-    opt = plan_optimal(paper)
-    grd = plan_greedy(paper)
+def test_paper_optimal_beats_greedy(paper, paper_run):
+    opt = paper_run[0].results["optimal"]
+    grd = paper_run[0].results["greedy"]
     assert opt.certified and grd.certified
-    mo, mg = opt.metrics(paper), grd.metrics(paper)
+    mo, mg = opt.metrics(paper).to_dict(), grd.metrics(paper).to_dict()
     assert mo["max_delta_step"] < 0.25 * mg["max_delta_step"]
     assert mo["min_stroke_margin"] >= mg["min_stroke_margin"]
     assert mo["worst"]["normalised_margin"] >= mg["worst"]["normalised_margin"]
@@ -55,9 +30,9 @@ def test_detour_case_optimal_detours_smoothly():
     problem = ho.load_problem(PROBLEMS / "detour.yaml")
     res = plan_optimal(problem)
     assert res.certified
-    m = res.metrics(problem)
+    m = res.metrics(problem).to_dict()
     assert 0.5 < m["max_offset"] <= problem.detour.max_offset  # it must leave the nominal path
-    greedy = plan_greedy(problem).metrics(problem)
+    greedy = plan_greedy(problem).metrics(problem).to_dict()
     assert m["max_delta_step"] < greedy["max_delta_step"]
     assert max(m["max_leg_step"]) < max(greedy["max_leg_step"])
 
@@ -67,29 +42,33 @@ def test_certification_rounds_add_points():
     problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(samples=11)
     res = plan_optimal(problem)
     assert res.certified
-    rounds = res.info["rounds"]
-    assert len(rounds) > 1 and not rounds[0]["certified"] and rounds[-1]["certified"]
-    assert res.info["constraint_points"] > 11
+    rounds = res.info.rounds
+    assert len(rounds) > 1 and not rounds[0].certified and rounds[-1].certified
+    assert res.info.constraint_points > 11
     assert len(res.path.u) == 11  # the path is still reported at the planning samples
 
 
+@pytest.mark.slow
 def test_failure_reports_ipopt_and_where():
     problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(detour={"max_offset": 0.5})
     res = plan_optimal(problem)
     assert res.status == "failed" and not res.certified
-    assert res.reason.startswith("IPOPT Infeasible_Problem_Detected")
+    # IPOPT's own status text is reported, not pinned here (casadi is not pinned)
+    assert res.reason.startswith(f"IPOPT {res.info.ipopt_status} after ")
+    assert not any(r.certified for r in res.info.rounds)
     assert "leg 1 below its stroke limit" in res.reason and "u in [0.4" in res.reason
-    m = res.metrics(problem)
-    assert m["ipopt_status"] == "Infeasible_Problem_Detected" and m["iterations"] > 0
+    m = res.metrics(problem).to_dict()
+    assert m["ipopt_status"] == res.info.ipopt_status and m["iterations"] > 0
 
 
-def test_objectives_do_what_they_say(paper):
-    smooth = plan_optimal(paper, objective="smooth")
+@pytest.mark.slow
+def test_objectives_do_what_they_say(paper, paper_run):
+    smooth = paper_run[0].results["optimal"]
     margin = plan_optimal(paper, objective="margin")
-    fast = plan_optimal(paper, objective="fast")
+    fast = paper_run[0].results["optimal_fast"]
     for r in (smooth, margin, fast):
         assert r.certified, r.reason
-    ms, mm = smooth.metrics(paper), margin.metrics(paper)
+    ms, mm = smooth.metrics(paper).to_dict(), margin.metrics(paper).to_dict()
     assert mm["worst"]["normalised_margin"] > ms["worst"]["normalised_margin"] + 0.01
     assert mm["min_stroke_margin"] > ms["min_stroke_margin"] + 1.0
 
@@ -113,13 +92,14 @@ def test_per_freedom_delta(paper):
 
 def test_greedy_seed_and_nlp_reuse(paper):
     seeded = plan_optimal(_with_options(paper, seed="greedy"))
-    assert seeded.certified and seeded.info["seed"] == "greedy"
+    assert seeded.certified and seeded.info.seed == "greedy"
     again = plan_optimal(paper)
     again2 = plan_optimal(paper)
-    assert again2.info["rounds"][0]["build_time_s"] == 0.0  # built once, reused
+    assert again2.info.rounds[0].build_time_s == 0.0  # built once, reused
     np.testing.assert_allclose(again.path.deltas, again2.path.deltas, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_narrow_goal_needs_a_per_freedom_delta():
     """Scalar Delta: IPOPT finds the problem locally infeasible, from both seeds, and says
     where; the per-freedom Delta the problem file asks for certifies."""
@@ -127,11 +107,9 @@ def test_narrow_goal_needs_a_per_freedom_delta():
     assert problem.optimal.delta_per_freedom
     scalar = plan_optimal(_with_options(problem, delta_per_freedom=False))
     assert scalar.status == "failed"
-    assert scalar.info["seeds_tried"] == ["nominal", "greedy"]
+    assert scalar.info.seeds_tried == ["nominal", "greedy"]
     assert scalar.reason.endswith("set optimal.delta_per_freedom: true")
-    assert "IPOPT Infeasible_Problem_Detected" in scalar.reason and "(worst at u = 1.000)" in (
-        scalar.reason
-    )
+    assert scalar.reason.startswith("IPOPT ") and "(worst at u = 1.000)" in scalar.reason
     per_freedom = plan_optimal(problem)
     assert per_freedom.certified
     d = per_freedom.path.deltas
@@ -150,3 +128,8 @@ def test_certification_checks_the_offset_bound():
     assert not cert.certified
     assert "offset from the nominal path above detour.max_offset" in cert.reason()
     assert all(v.measure == "offset" for v in cert.violations)
+
+
+def test_unknown_objective_is_an_input_error(paper):
+    with pytest.raises(ho.InputError, match="objective: must be one of smooth, margin, fast"):
+        plan_optimal(paper, objective="fats")

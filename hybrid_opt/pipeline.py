@@ -1,0 +1,256 @@
+"""One pipeline from a problem to its outputs: plan, certify, time, write.
+
+:func:`run` plans a problem with the requested methods (the :data:`PLANNERS` registry),
+times every certified path with TOPP-RA and returns a :class:`RunResult`; :func:`write`
+stages its files (summary.json, the CSVs, the figures) and moves them in when all are
+there. The command line, the examples and batch runs all go through here.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from hybrid_opt.certify import certify
+from hybrid_opt.errors import InputError, TimingError
+from hybrid_opt.output import write_path_csv, write_profile_csv, write_summary
+from hybrid_opt.path import PlannedPath
+from hybrid_opt.planners.greedy import plan_greedy, smoothed_greedy_path
+from hybrid_opt.planners.nominal import plan_nominal
+from hybrid_opt.planners.optimal import plan_optimal
+from hybrid_opt.results import Metrics, PlanResult
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.timing import Profile
+
+__all__ = [
+    "PLANNERS",
+    "MethodRun",
+    "RunResult",
+    "TimingOutcome",
+    "UnknownMethodError",
+    "methods_for",
+    "run",
+    "time_result",
+    "timing_path",
+    "write",
+]
+
+Planner = Callable[["Problem"], PlanResult]
+
+#: the planners by method name; ``all`` runs nominal, greedy, optimal and optimal_fast
+PLANNERS: dict[str, Planner] = {
+    "nominal": plan_nominal,
+    "greedy": plan_greedy,
+    "optimal": plan_optimal,
+    "optimal_fast": partial(plan_optimal, objective="fast"),
+}
+
+
+class UnknownMethodError(InputError):
+    """A method name that is not in :data:`PLANNERS` (nor ``all``)."""
+
+
+def methods_for(problem: Problem, methods: str | Iterable[str] = "all") -> list[str]:
+    """The method names a request stands for, in order.
+
+    ``all`` is nominal, greedy, optimal and, when the problem's objective is not already
+    ``fast``, ``optimal_fast`` (the optimal planner with ``objective: fast``).
+
+    Raises
+    ------
+    UnknownMethodError
+    """
+    names = [methods] if isinstance(methods, str) else list(methods)
+    out: list[str] = []
+    for name in names:
+        if name == "all":
+            out += ["nominal", "greedy", "optimal"]
+            if problem.objective != "fast":
+                out.append("optimal_fast")
+        elif name in PLANNERS:
+            out.append(name)
+        else:
+            known = ", ".join([*PLANNERS, "all"])
+            raise UnknownMethodError(f"method: unknown method {name!r} (known: {known})")
+    return list(dict.fromkeys(out))
+
+
+@dataclass(frozen=True)
+class TimingOutcome:
+    """Whether a result was timed: the verified profile, or why not.
+
+    Attributes
+    ----------
+    attempted : bool
+        False when timing was not asked for (``--no-timing``).
+    profile : Profile or None
+        The verified TOPP-RA profile; None when not timed (``note`` says why).
+    note : str
+        ``"ok"`` or ``"not timed: ..."``.
+    """
+
+    attempted: bool
+    profile: Profile | None = None
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The timing entries of ``summary.json`` (durations None when not timed)."""
+        out: dict[str, Any] = {
+            "duration_s": None,
+            "duration_naive_s": None,
+            "duration_lower_bound_s": None,
+        }
+        if self.profile is not None:
+            out.update(self.profile.summary())
+        if self.attempted:
+            out["timing"] = self.note
+        return out
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """One method's result, its metrics and its timing."""
+
+    result: PlanResult
+    metrics: Metrics
+    timing: TimingOutcome
+
+    def summary(self) -> dict[str, Any]:
+        """``summary.json``'s ``results[method]``."""
+        return {**self.metrics.to_dict(), **self.timing.to_dict()}
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of :func:`run`: every method's result, metrics and timing, in order."""
+
+    problem: Problem
+    runs: dict[str, MethodRun] = field(default_factory=dict)
+
+    @property
+    def results(self) -> dict[str, PlanResult]:
+        return {m: r.result for m, r in self.runs.items()}
+
+    @property
+    def profiles(self) -> dict[str, Profile]:
+        return {m: r.timing.profile for m, r in self.runs.items() if r.timing.profile}
+
+    def summaries(self) -> dict[str, dict[str, Any]]:
+        return {m: r.summary() for m, r in self.runs.items()}
+
+
+def timing_path(problem: Problem, result: PlanResult) -> tuple[PlannedPath | None, str]:
+    """The path to time for a planner's result, or None and why not.
+
+    Only certified results are timed. A greedy path (linear between samples) is timed as its
+    C2 spline interpolation (:func:`~hybrid_opt.planners.greedy.smoothed_greedy_path`),
+    which is certified again first.
+    """
+    if not result.certified:
+        return None, f"not timed: the {result.method} path is not certified"
+    path = result.path
+    if path.derivatives is None:
+        path = smoothed_greedy_path(problem, path)
+        cert, _ = certify(problem, path)
+        if not cert.certified:
+            return None, (
+                "not timed: the spline interpolation of the greedy samples is not "
+                f"singularity-free: {cert.reason()}"
+            )
+    return path, ""
+
+
+def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
+    """Time a result with TOPP-RA (verified), or say why it is not timed."""
+    from hybrid_opt.timing import time_optimal_profile  # toppra is slow to import
+
+    path, why = timing_path(problem, result)
+    if path is None:
+        return TimingOutcome(True, None, why)
+    try:
+        profile = time_optimal_profile(problem, path)
+    except TimingError as exc:
+        return TimingOutcome(True, None, f"not timed: {exc}")
+    return TimingOutcome(True, profile, "ok")
+
+
+def run(
+    problem: Problem,
+    methods: str | Iterable[str] = "all",
+    *,
+    timing: bool = True,
+    out: str | Path | None = None,
+    plots: bool = True,
+) -> RunResult:
+    """Plan, certify and (``timing``) time a problem with each method; with ``out``, write
+    the outputs there too (:func:`write`, ``plots`` for the figures).
+
+    Raises
+    ------
+    UnknownMethodError
+        A method not in :data:`PLANNERS`.
+    """
+    names = methods_for(problem, methods)
+    runs = {}
+    for name in names:
+        result = PLANNERS[name](problem)
+        timed = time_result(problem, result) if timing else TimingOutcome(False)
+        runs[name] = MethodRun(result, result.metrics(problem), timed)
+    outcome = RunResult(problem, runs)
+    if out is not None:
+        write(outcome, out, plots=plots)
+    return outcome
+
+
+def write(outcome: RunResult, out: str | Path, *, plots: bool = True) -> Path:
+    """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
+    ``<method>_profile.csv`` and (``plots``) the figures.
+
+    Everything is written into a staging folder beside ``out`` and moved in only when all of
+    it is there, so a failure part-way leaves nothing half-written. Files of an earlier run
+    that this one does not write stay as they were.
+
+    Raises
+    ------
+    InputError
+        ``out`` exists and is not a directory, or cannot be written.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a directory")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    try:
+        _write_into(staging, outcome, plots)
+        out.mkdir(exist_ok=True)
+        for f in sorted(staging.iterdir()):
+            os.replace(f, out / f.name)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return out
+
+
+def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
+    problem = outcome.problem
+    for res in outcome.results.values():
+        write_path_csv(directory, problem, res.path)
+    for method, prof in outcome.profiles.items():
+        write_profile_csv(directory, method, prof)
+    write_summary(directory, problem.name, outcome.summaries())
+    if plots:
+        from hybrid_opt.plotting import plot_results
+
+        plot_results(directory, problem, outcome.results, outcome.profiles)
