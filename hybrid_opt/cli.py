@@ -8,6 +8,8 @@ An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
 import traceback
 from pathlib import Path
@@ -15,7 +17,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.errors import HybridOptError, InputError
+from hybrid_opt import __version__
+from hybrid_opt.errors import HybridOptError, InputError, Interrupted
+from hybrid_opt.interrupts import handle_signals
+from hybrid_opt.names import default_out_dir
 
 if TYPE_CHECKING:
     from hybrid_opt.planners.endpoints import EndpointReport
@@ -141,9 +146,12 @@ def cmd_solve(args) -> int:
     problem = load_problem(args.problem)
     if args.objective:
         problem = problem.replace(objective=args.objective)
-    out = Path(args.out) if args.out else Path("out") / problem.name
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+    out = Path(args.out) if args.out else default_out_dir(problem.name)
+    try:
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out {out}: exists and is not a directory")
+    except OSError as exc:  # a name too long, a link loop...
+        raise InputError(f"--out {str(out)[:200]}: unusable: {exc.strerror or exc}") from None
     outcome = pipeline.run(
         problem, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
     )
@@ -169,11 +177,14 @@ def cmd_bench(args) -> int:
     return run_bench(args)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The top-level parser and each command's own parser (for its usage in errors)."""
     p = argparse.ArgumentParser(
         prog="hybrid-opt",
         description="Singularity-free, time-optimal path planning for a hexapod carrying a tripod.",
     )
+    p.add_argument("--version", action="version", version=f"hybrid-opt {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser(
         "check", help="validate a problem and report its start, goal and nominal path"
@@ -183,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("solve", help="plan, certify and time a path")
     s.add_argument("problem", help="problem YAML file")
     s.add_argument("--method", default="all", choices=["nominal", "greedy", "optimal", "all"])
-    s.add_argument("--out", help="output directory (default out/<problem name>)")
+    s.add_argument("--out", help="output directory (default out/<a safe slug of the problem name>)")
     s.add_argument(
         "--objective",
         choices=["smooth", "margin", "fast"],
@@ -204,26 +215,59 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder of the problem suite (default: the copy installed with the benchmarks)",
     )
     b.set_defaults(func=cmd_bench)
-    return p
+    return p, {"check": c, "solve": s, "bench": b}
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    parser, commands = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the command's own usage, not the top level's
+        commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
-        return args.func(args)
+        with handle_signals():
+            return args.func(args)
+    except Interrupted as exc:
+        _say(f"hybrid-opt: {exc}: stopped; the earlier outputs are as they were")
+        return exc.exit_code
+    except KeyboardInterrupt:  # raised before our handler was in place
+        _say("hybrid-opt: interrupted by SIGINT: stopped")
+        return 128 + signal.SIGINT
+    except BrokenPipeError:  # `hybrid-opt check p.yaml | head -1`: the reader has gone
+        _silence_stdout()
+        return 128 + signal.SIGPIPE
     except InputError as exc:
-        print(f"hybrid-opt: error: {exc}", file=sys.stderr)
+        _say(f"hybrid-opt: error: {exc}")
         return exc.exit_code
     except HybridOptError as exc:
-        print(f"hybrid-opt: {type(exc).__name__}: {exc}", file=sys.stderr)
+        _say(f"hybrid-opt: {type(exc).__name__}: {exc}")
         return exc.exit_code
-    except Exception:  # an internal error: a bug to report, so show where it happened
-        traceback.print_exc()
-        print(
-            "hybrid-opt: internal error (please report it with the problem file)", file=sys.stderr
+    except Exception as exc:  # an internal error: a bug to report
+        if args.debug:
+            traceback.print_exc()
+        text = " ".join(str(exc).split())[:300]
+        hint = "" if args.debug else "; run with --debug for the traceback"
+        _say(
+            f"hybrid-opt: internal error: {type(exc).__name__}: {text}{hint} (please report it "
+            "with the problem file)"
         )
         return EXIT_INTERNAL
+
+
+def _say(line: str) -> None:
+    """One line on stderr (a closed stderr is ignored: there is no one to tell)."""
+    try:
+        print(line, file=sys.stderr)
+    except (BrokenPipeError, OSError):
+        pass
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush stays quiet."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -46,3 +46,23 @@ class TimingError(HybridOptError):
 
 class KinematicsError(HybridOptError):
     """Forward kinematics did not converge from the given initial guess."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT, SIGTERM or SIGHUP).
+
+    A ``KeyboardInterrupt``, so that no ``except Exception`` swallows it; a solver stopped
+    by it never yields a result. The CLI exits with ``128 + signum`` (130 for SIGINT, 143
+    for SIGTERM) and leaves the earlier outputs as they were.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = int(signum)
+        self.exit_code = 128 + self.signum
+        try:
+            self.signame = signal.Signals(self.signum).name
+        except ValueError:
+            self.signame = f"signal {self.signum}"
+        super().__init__(f"interrupted by {self.signame}")

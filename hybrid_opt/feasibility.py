@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics.numeric import as_deltas
+from hybrid_opt.kinematics.numeric import DELTA_SLACK, as_deltas
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -28,7 +28,8 @@ class Violation:
     Attributes
     ----------
     measure : str
-        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"`` or
+        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"``,
+        ``"delta_min"`` / ``"delta_max"`` (the split factor outside ``delta_bounds``) or
         ``"offset"`` (position offset from the nominal path above ``detour.max_offset``).
     leg : int or None
         Leg 1..9 for a stroke violation.
@@ -64,6 +65,9 @@ class Violation:
                 f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
                 f"{self.limit:.3f} mm)"
             )
+        elif self.measure in ("delta_max", "delta_min"):
+            side = "above" if self.measure == "delta_max" else "below"
+            what = f"Delta {side} delta_bounds ({self.value:.4f} vs {self.limit:.4f})"
         elif self.limit == 0.0 and self.value <= 0.0:
             what = f"{self.measure} not positive ({self.value:.4g}): home's sign is lost"
         else:
@@ -126,7 +130,11 @@ class PoseCheck:
     stroke_margin : np.ndarray, shape (N, 9)
         Distance of each leg to its nearer limit, mm (negative outside).
     ok : np.ndarray of bool, shape (N,)
-        True where the pose is singularity-free with the problem's margins.
+        True where the pose is singularity-free with the problem's margins and its split
+        factor within ``delta_bounds``.
+    deltas : np.ndarray, shape (N, 3)
+    delta_bounds : tuple of float
+        The bounds the split factor must keep (with a rounding slack).
     """
 
     legs: np.ndarray
@@ -138,6 +146,8 @@ class PoseCheck:
     hi: np.ndarray
     margin_hex: float
     margin_tri: float
+    deltas: np.ndarray
+    delta_bounds: tuple[float, float]
 
     def take(self, index) -> PoseCheck:
         """The check of some of the poses (``index``: a slice or index array)."""
@@ -148,6 +158,7 @@ class PoseCheck:
             det_tri_ratio=self.det_tri_ratio[index],
             stroke_margin=self.stroke_margin[index],
             ok=self.ok[index],
+            deltas=self.deltas[index],
         )
 
     @property
@@ -181,6 +192,12 @@ class PoseCheck:
                 False,
                 self.margin_tri <= 0,
             ),
+        ]
+        # the split factor within delta_bounds (a spline between samples can overshoot)
+        d_lo, d_hi = self.delta_bounds
+        tests += [
+            ("delta_max", None, self.deltas.max(axis=1), d_hi, True, False),
+            ("delta_min", None, self.deltas.min(axis=1), d_lo, False, False),
         ]
         out: list[Violation] = []
         for measure, leg, values, limit, above, inclusive in tests:
@@ -230,8 +247,9 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
     """
     robot = problem.robot
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    deltas = as_deltas(delta, poses.shape[0])
-    ev = robot.evaluate(poses, deltas)
+    deltas = as_deltas(delta, poses.shape[0], bounded=False)
+    ev = robot.evaluate(poses, deltas, any_delta=True)
+    d_lo, d_hi = problem.delta_bounds[0] - DELTA_SLACK, problem.delta_bounds[1] + DELTA_SLACK
     lo = robot.leg_min + problem.margins.stroke
     hi = robot.leg_max - problem.margins.stroke
     legs = ev["legs"]
@@ -243,6 +261,7 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
         & (rt >= problem.margins.det_tri_ratio)
         & (rh > 0)
         & (rt > 0)
+        & np.all((deltas >= d_lo) & (deltas <= d_hi), axis=1)
     )
     return PoseCheck(
         legs=legs,
@@ -254,4 +273,6 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
         hi=hi,
         margin_hex=problem.margins.det_hex_ratio,
         margin_tri=problem.margins.det_tri_ratio,
+        deltas=deltas,
+        delta_bounds=(d_lo, d_hi),
     )

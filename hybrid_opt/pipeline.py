@@ -8,9 +8,6 @@ there. The command line, the examples and batch runs all go through here.
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import partial
@@ -25,6 +22,7 @@ from hybrid_opt.planners.greedy import plan_greedy, smoothed_greedy_path
 from hybrid_opt.planners.nominal import plan_nominal
 from hybrid_opt.planners.optimal import plan_optimal
 from hybrid_opt.results import Metrics, PlanResult
+from hybrid_opt.staging import write_staged
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -210,37 +208,21 @@ def run(
     return outcome
 
 
-def write(outcome: RunResult, out: str | Path, *, plots: bool = True) -> Path:
+def write(outcome: RunResult, out: str | Path, *, plots: bool = True, wait_s: float = 60.0) -> Path:
     """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
     ``<method>_profile.csv`` and (``plots``) the figures.
 
-    Everything is written into a staging folder beside ``out`` and moved in only when all of
-    it is there, so a failure part-way leaves nothing half-written. Files of an earlier run
-    that this one does not write stay as they were.
+    The files are staged on ``out``'s own file system and switched in at once
+    (:func:`hybrid_opt.staging.write_staged`): a failure, an interrupt or a kill at any
+    instant leaves the earlier run or this one, whole; another run writing the same folder
+    is waited for (``wait_s``). Files of an earlier run that this one does not write stay.
 
     Raises
     ------
     InputError
-        ``out`` exists and is not a directory, or cannot be written.
+        ``out`` exists and is not a directory, cannot be written, or is busy.
     """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
-    try:
-        _write_into(staging, outcome, plots)
-        out.mkdir(exist_ok=True)
-        for f in sorted(staging.iterdir()):
-            os.replace(f, out / f.name)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return out
+    return write_staged(out, lambda staging: _write_into(staging, outcome, plots), wait_s=wait_s)
 
 
 def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:

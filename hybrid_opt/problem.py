@@ -1,16 +1,24 @@
 """Robot and problem files (MODEL.md, "Files and commands"): strict validation and loading.
 
-Files are read with ``yaml.safe_load`` and validated with pydantic v2. Every bound sits on
-its pydantic field, so pydantic itself names the field of an error; any error becomes a
-:class:`~hybrid_opt.errors.ProblemFileError` whose one-line message names the file and the
-dotted field, e.g. ``problems/x.yaml: margins.det_hex_ratio: must be a finite number``. A
-mistyped key is named with the closest valid key (``did you mean 'home_height'?``).
+Files are read with :func:`hybrid_opt.safe_yaml.load_yaml_file` (at most 10 MB, UTF-8, YAML
+1.2 numbers; anchors, aliases, duplicate keys, deep nesting and Python tags refused) and
+validated with pydantic v2. Every bound sits on its pydantic field, so pydantic itself names
+the field of an error; any error becomes a :class:`~hybrid_opt.errors.ProblemFileError`
+whose one-line message names the file and the dotted field, e.g.
+``problems/x.yaml: margins.det_hex_ratio: must be a finite number``. A mistyped key is named
+with the closest valid key (``did you mean 'home_height'?``).
+
+Limits that keep a valid-looking file from running for hours or out of memory are part of
+the contract (:data:`LIMITS`): samples, the greedy detour's grid, the control rate, the size
+of poses and of the name.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
+import os
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -18,7 +26,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 from pydantic import (
     AfterValidator,
     BaseModel,
@@ -35,8 +42,10 @@ from pydantic import (
 from hybrid_opt.errors import ProblemFileError
 from hybrid_opt.kinematics.model import Geometry
 from hybrid_opt.robot import Robot
+from hybrid_opt.safe_yaml import load_yaml_file
 
 __all__ = [
+    "LIMITS",
     "DetourSpec",
     "MarginsSpec",
     "OptimalSpec",
@@ -49,6 +58,17 @@ __all__ = [
     "problem_from_dict",
     "robot_from_dict",
 ]
+
+#: what a problem file may ask for on this machine (README, "Limits")
+LIMITS = {
+    "samples": 2001,  # ~6 s per planner at 2001 (the paper uses 101)
+    "detour_sizes": 1000,  # detour.max_offset / detour.step: 6 via points per size and sample
+    "max_offset_mm": 1000.0,
+    "rate_hz": 10_000.0,
+    "position_mm": 10_000.0,  # |x|, |y|, |z| of a pose
+    "angle_rad": 2 * math.pi,  # |alpha|, |beta|, |gamma| of a pose
+    "name_chars": 200,
+}
 
 # --- field types ------------------------------------------------------------------------------
 
@@ -85,9 +105,41 @@ def _scalar_or_three(v: Any) -> tuple[float, ...]:
 
 
 def _robot_ref(v: Any) -> str | dict:
-    if isinstance(v, str | dict):
+    if isinstance(v, dict):
         return v
-    raise ValueError(f"must be a robot file path or a robot mapping, got {v!r}")
+    if isinstance(v, str):
+        if not v or len(v) > 4096 or any(ord(c) < 32 for c in v):
+            raise ValueError("must be a robot file path (1-4096 characters, no control characters)")
+        return v
+    raise ValueError(f"must be a robot file path or a robot mapping, got {_short(v)}")
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _name(v: Any) -> str:
+    if not isinstance(v, str):
+        raise ValueError(f"must be a string, got {_short(v)}")
+    if not v.strip():
+        raise ValueError("must not be empty")
+    if len(v) > LIMITS["name_chars"]:
+        raise ValueError(f"must have at most {LIMITS['name_chars']} characters, got {len(v)}")
+    if any(ord(c) < 32 or ord(c) == 127 for c in v):
+        raise ValueError("must not contain control characters (newline, NUL, ...)")
+    return v
+
+
+def _pose(v: Any) -> tuple[float, ...]:
+    pose = _vector(6)(v)
+    lim_p, lim_a = LIMITS["position_mm"], LIMITS["angle_rad"]
+    if max(abs(x) for x in pose[:3]) > lim_p or max(abs(a) for a in pose[3:]) > lim_a:
+        raise ValueError(
+            f"must be within +-{lim_p:g} mm and +-{lim_a:.4g} rad (mm and rad: check the "
+            f"units), got {list(pose)}"
+        )
+    return pose
 
 
 def _above(limit: float, unit: str = "", strict: bool = True):
@@ -118,7 +170,8 @@ PositiveMM = Annotated[float, BeforeValidator(_finite), _above(0.0, " mm")]
 NonNegative = Annotated[float, BeforeValidator(_finite), _above(0.0, strict=False)]
 NonNegativeMM = Annotated[float, BeforeValidator(_finite), _above(0.0, " mm", strict=False)]
 Vec3 = Annotated[tuple[float, ...], BeforeValidator(_vector(3))]
-Vec6 = Annotated[tuple[float, ...], BeforeValidator(_vector(6))]
+Pose = Annotated[tuple[float, ...], BeforeValidator(_pose)]
+Name = Annotated[str, BeforeValidator(_name)]
 Nine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine)]
 PositiveNine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine), _above(0.0)]
 Three = Annotated[tuple[float, ...], BeforeValidator(_scalar_or_three)]
@@ -209,7 +262,7 @@ class ActuatorSpec(_Strict):
 
 
 class RobotSpec(_Strict):
-    name: str = "robot"
+    name: Name = "robot"
     hexapod: HexapodSpec
     tripod: TripodSpec
     tool_offset: Vec3 = (0.0, 0.0, 0.0)
@@ -246,14 +299,27 @@ class MarginsSpec(_Strict):
 
 
 class DetourSpec(_Strict):
-    max_offset: NonNegativeMM = Field(20.0, description="mm, the paper's vartheta")
+    max_offset: Annotated[
+        float, BeforeValidator(_finite), _above(0.0, " mm", strict=False), Field(le=1000.0)
+    ] = Field(20.0, description="mm, the paper's vartheta")
     step: PositiveMM = Field(1.0, description="mm, growth of the greedy detour per trial")
+
+    @field_validator("step")
+    @classmethod
+    def _grid(cls, v, info: ValidationInfo):
+        offset = info.data.get("max_offset")
+        if offset is not None and offset / v > LIMITS["detour_sizes"]:
+            raise ValueError(
+                f"max_offset / step = {offset / v:.3g} detour sizes (6 via points each, at every "
+                f"sample) is over the limit of {LIMITS['detour_sizes']}: take a larger step"
+            )
+        return v
 
 
 class TimingSpec(_Strict):
     """Control rate (Hz) and the actuator limits overriding the robot's (mm/s, mm/s^2)."""
 
-    rate_hz: Positive = 100.0
+    rate_hz: Annotated[float, BeforeValidator(_finite), _above(0.0), Field(le=10_000.0)] = 100.0
     v_max: PositiveNine | None = None
     a_max: PositiveNine | None = None
 
@@ -272,15 +338,17 @@ class OptimalSpec(_Strict):
 def _ordered_pair(v: tuple[float, ...]) -> tuple[float, ...]:
     if v[0] >= v[1]:
         raise ValueError(f"min >= max ({v[0]} >= {v[1]})")
+    if v[0] < 0.0 or v[1] > 1.0:
+        raise ValueError(f"must lie within [0, 1] (the split factor's range), got {list(v)}")
     return v
 
 
 class ProblemSpec(_Strict):
-    name: str | None = None
+    name: Name | None = None
     robot: Annotated[Any, BeforeValidator(_robot_ref)]
-    start: Vec6
-    goal: Vec6
-    samples: int = Field(101, ge=3, le=100_000)
+    start: Pose
+    goal: Pose
+    samples: int = Field(101, ge=3, le=2001)
     # delta_bounds comes before delta: delta's validator reads it
     delta_bounds: Annotated[
         tuple[float, ...], BeforeValidator(_vector(2)), AfterValidator(_ordered_pair)
@@ -347,8 +415,26 @@ class Problem:
     timing: TimingSpec
     objective: str
     optimal: OptimalSpec
-    source: str
-    spec: ProblemSpec
+    source: str = "<inline>"
+    spec: ProblemSpec = dataclasses.field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        """Validate every field as a problem file's (a hand-built or replaced problem too)
+        and normalise it: poses and Delta become float arrays, sections pydantic models."""
+        label = "Problem" if self.source == "<inline>" else f"Problem of {self.source}"
+        if not isinstance(self.robot, Robot):
+            raise ProblemFileError(label, "robot", "must be a Robot (see hybrid_opt.load_robot)")
+        data = {key: _plain(getattr(self, key)) for key in _SPEC_FIELDS}
+        data["robot"] = "<Robot>"  # the robot object was validated when it was built
+        spec = _validate(ProblemSpec, data, label)
+        set_ = object.__setattr__
+        set_(self, "spec", spec)
+        set_(self, "start", np.asarray(spec.start))
+        set_(self, "goal", np.asarray(spec.goal))
+        set_(self, "delta", np.asarray(spec.delta))
+        set_(self, "delta_bounds", (spec.delta_bounds[0], spec.delta_bounds[1]))
+        for key in ("name", "samples", "margins", "detour", "timing", "objective", "optimal"):
+            set_(self, key, getattr(spec, key))
 
     @property
     def v_max(self) -> np.ndarray:
@@ -365,30 +451,51 @@ class Problem:
         """A validated copy with some fields changed, e.g. ``replace(samples=11)``.
 
         A section given as a mapping is merged into the current one:
-        ``replace(detour={"max_offset": 0.5})`` keeps ``detour.step``. The robot stays
-        unless ``robot=`` gives another :class:`Robot`.
+        ``replace(detour={"max_offset": 0.5})`` keeps ``detour.step``.
 
         Raises
         ------
         ProblemFileError
-            A changed value breaks the file contract; the message names the field.
+            A changed value breaks the file contract, or names no field; the message names
+            the field.
         """
-        robot = changes.pop("robot", self.robot)
-        if not isinstance(robot, Robot):
-            raise ProblemFileError(f"{self.source} (replace)", "robot", "must be a Robot")
-        data = self.spec.model_dump(exclude={"robot"})
-        data["name"] = self.name
-        for key, value in changes.items():
-            if isinstance(value, BaseModel):
-                value = value.model_dump()
-            elif isinstance(value, np.ndarray):
-                value = value.tolist()
-            if isinstance(value, Mapping) and isinstance(data.get(key), dict):
-                value = {**data[key], **value}
-            data[key] = value
-        data["robot"] = self.spec.robot
-        spec = _validate(ProblemSpec, data, f"{self.source} (replace)")
-        return _problem(spec, robot, self.source)
+        label = "Problem" if self.source == "<inline>" else f"Problem of {self.source}"
+        known = {f.name for f in dataclasses.fields(self) if f.init}
+        for key, value in list(changes.items()):
+            if key not in known:
+                close = difflib.get_close_matches(key, sorted(known), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ProblemFileError(label, key, f"unknown field {key!r}{hint}")
+            current = getattr(self, key)
+            if isinstance(value, Mapping) and isinstance(current, BaseModel):
+                changes[key] = {**current.model_dump(), **value}
+        return dataclasses.replace(self, **changes)
+
+
+_SPEC_FIELDS = (
+    "name",
+    "start",
+    "goal",
+    "samples",
+    "delta_bounds",
+    "delta",
+    "margins",
+    "detour",
+    "timing",
+    "objective",
+    "optimal",
+)
+
+
+def _plain(value):
+    """A field's value as a file would hold it (for validation)."""
+    if isinstance(value, BaseModel):
+        return value.model_dump()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def _format_loc(loc: tuple) -> str:
@@ -445,19 +552,7 @@ def _validate(model: type[BaseModel], data, source: str, prefix: str = ""):
 
 
 def _read_yaml(path: Path) -> dict:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProblemFileError(str(path), "", f"cannot read file: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ProblemFileError(str(path), "", f"not valid YAML{where}") from None
-    if not isinstance(data, dict):
-        raise ProblemFileError(str(path), "", "must be a YAML mapping of fields")
-    return data
+    return load_yaml_file(path)
 
 
 def robot_from_dict(data: dict, source: str = "<inline>", prefix: str = "") -> Robot:
@@ -490,7 +585,7 @@ def load_robot(path: str | Path) -> Robot:
 def _problem(spec: ProblemSpec, robot: Robot, source: str) -> Problem:
     name = spec.name or (Path(source).stem if source != "<inline>" else "problem")
     return Problem(
-        name=name,
+        name=name or "problem",
         robot=robot,
         start=np.asarray(spec.start),
         goal=np.asarray(spec.goal),
@@ -503,7 +598,6 @@ def _problem(spec: ProblemSpec, robot: Robot, source: str) -> Problem:
         objective=spec.objective,
         optimal=spec.optimal,
         source=source,
-        spec=spec,
     )
 
 
@@ -516,11 +610,11 @@ def problem_from_dict(
         robot_path = Path(spec.robot)
         if not robot_path.is_absolute():
             robot_path = (base_dir or Path.cwd()) / robot_path
-        if not robot_path.is_file():
+        if not os.path.lexists(robot_path):
             raise ProblemFileError(
                 source, "robot", f"robot file {spec.robot!r} not found (looked for {robot_path})"
             )
-        robot = load_robot(robot_path)
+        robot = load_robot(robot_path)  # a folder, FIFO or link loop is named as such
     else:
         robot = robot_from_dict(spec.robot, source, prefix="robot.")
     return _problem(spec, robot, source)
@@ -535,4 +629,5 @@ def load_problem(path: str | Path) -> Problem:
         Bad input; the one-line message names the file and the field.
     """
     path = Path(path)
-    return problem_from_dict(_read_yaml(path), str(path), base_dir=path.parent)
+    # the robot is found beside the problem file itself, not beside a symbolic link to it
+    return problem_from_dict(_read_yaml(path), str(path), base_dir=path.resolve().parent)

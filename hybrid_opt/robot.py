@@ -63,7 +63,7 @@ class Robot:
 
     # --- batched kinematics ---------------------------------------------------------------
 
-    def evaluate(self, poses, delta=0.5) -> dict[str, np.ndarray]:
+    def evaluate(self, poses, delta=0.5, *, any_delta: bool = False) -> dict[str, np.ndarray]:
         """Legs and both ratios at once.
 
         Parameters
@@ -71,23 +71,33 @@ class Robot:
         poses : array_like, shape (N, 6)
             End-effector poses relative to home, mm and rad.
         delta : float or array_like, shape (N,) or (N, 3)
+            In [0, 1].
+        any_delta : bool
+            Evaluate a split factor outside [0, 1] too (certification does, to report a
+            curve whose Delta overshoots its bounds as a violation rather than an error).
 
         Returns
         -------
         dict
             ``legs`` (N, 9) mm, ``det_hex_ratio`` (N,), ``det_tri_ratio`` (N,).
         """
-        out = self._batch(poses, delta, "det")
+        out = self._batch(poses, delta, "det", bounded=not any_delta)
         return {
             "legs": out["legs"],
             "det_hex_ratio": out["det_hex"] / self.det_hex_home,
             "det_tri_ratio": out["det_tri"] / self.det_tri_home,
         }
 
-    def _batch(self, poses, delta, need: str) -> dict[str, np.ndarray]:
-        """Check poses and delta at the boundary, then evaluate (see ``evaluate_batch``)."""
+    def _batch(self, poses, delta, need: str, bounded: bool = True) -> dict[str, np.ndarray]:
+        """Check poses and delta at the boundary, then evaluate (see ``evaluate_batch``).
+
+        Raises
+        ------
+        InputError
+            Poses or delta not real, finite and of a known shape; delta outside [0, 1].
+        """
         p = as_poses(poses)
-        return evaluate_batch(self.geometry, p, as_deltas(delta, p.shape[0]), need)
+        return evaluate_batch(self.geometry, p, as_deltas(delta, p.shape[0], bounded), need)
 
     def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
         """The nine leg lengths, shape (N, 9), mm."""

@@ -27,7 +27,7 @@ import toppra.constraint as constraint
 from toppra.algorithm.algorithm import ParameterizationReturnCode
 from toppra.interpolator import AbstractGeometricPath
 
-from hybrid_opt.errors import KinematicsError, TimingError
+from hybrid_opt.errors import InputError, KinematicsError, TimingError
 from hybrid_opt.kinematics.forward import forward_kinematics
 from hybrid_opt.path import PlannedPath
 
@@ -49,8 +49,12 @@ LIMIT_RTOL = 1e-9
 STRETCH_SAFETY = 1e-6
 #: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
 S_RATE_CAP = 50.0
-#: the longest profile written, in control periods
-MAX_ROWS = 10_000_000
+#: the longest profile written, in control periods (e.g. 500 s at 100 Hz): the verification
+#: evaluates 20 points per period, and a longer profile takes minutes on this machine; a
+#: profile estimated longer is refused before TOPP-RA runs (a unit mistake in v_max, often)
+MAX_ROWS = 50_000
+#: points evaluated at once by the dense check (bounds its memory to ~100 MB)
+DENSE_CHUNK = 100_000
 #: the replay must reproduce the path's pose within these (mm, rad)
 REPLAY_TOL = (1e-6, 1e-8)
 
@@ -195,6 +199,19 @@ def _eval_law(grid, sd, ts, acc, t):
     return np.clip(s, 0.0, 1.0), np.maximum(v, 0.0), acc[k]
 
 
+def _limits(name: str, value) -> np.ndarray:
+    """Actuator limits as an array (9,) of positive finite numbers (mm/s or mm/s^2)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise InputError(f"{name}: must be real numbers, got {raw.dtype}")
+    arr = np.broadcast_to(raw.astype(float), (9,)) if raw.size in (1, 9) else None
+    if arr is None or raw.ndim > 1:
+        raise InputError(f"{name}: must be one number or nine, got shape {raw.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InputError(f"{name}: must be positive and finite, got {arr.tolist()}")
+    return np.array(arr)
+
+
 def default_grid_points(samples: int) -> int:
     """TOPP-RA grid points for a path planned at ``samples`` samples."""
     return max(GRID_POINTS, GRID_PER_INTERVAL * (samples - 1) + 1)
@@ -222,8 +239,14 @@ def time_optimal_profile(
         verification.
     """
     robot = problem.robot
-    v_max = np.asarray(problem.v_max if v_max is None else v_max, dtype=float)
-    a_max = np.asarray(problem.a_max if a_max is None else a_max, dtype=float)
+    v_max = _limits("v_max", problem.v_max if v_max is None else v_max)
+    a_max = _limits("a_max", problem.a_max if a_max is None else a_max)
+    if grid_points is not None and (
+        isinstance(grid_points, bool)
+        or not isinstance(grid_points, int | np.integer)
+        or not 2 <= grid_points <= 100_001
+    ):
+        raise InputError(f"grid_points: must be an integer in [2, 100001], got {grid_points!r}")
     actuators = ActuatorPath(robot, path)
     # one sampling of the path serves the no-motion test and both reference durations
     u = np.linspace(0.0, 1.0, 2001)
@@ -231,6 +254,14 @@ def time_optimal_profile(
     if np.max(np.abs(legs0 - legs0[0])) < STILL_MM:
         return _still_profile(legs0[-1])
     naive, lower = _bounds(u, dl0, ddl0, v_max, a_max)
+    rate_hz = problem.timing.rate_hz
+    if lower * rate_hz > MAX_ROWS:  # before TOPP-RA and before anything is allocated
+        raise TimingError(
+            f"the {path.method} profile would have at least {lower * rate_hz:,.0f} rows (it "
+            f"lasts at least {lower:.4g} s at the speed limits, at {rate_hz:g} Hz): over the "
+            f"limit of {MAX_ROWS:,}; check the units of v_max (mm/s) and a_max (mm/s^2), or "
+            "lower timing.rate_hz"
+        )
     t0 = time.perf_counter()
     s_cap = S_RATE_CAP / max(lower, 1e-9)
     vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
@@ -275,8 +306,12 @@ def time_optimal_profile(
         return s, legs, v, a
 
     def ratios(times: np.ndarray, stretch: float) -> tuple[float, float]:
-        _, _, v, a = sample(times, stretch)
-        return float(np.max(np.abs(v) / v_max)), float(np.max(np.abs(a) / a_max))
+        vr = ar = 0.0
+        for k in range(0, len(times), DENSE_CHUNK):
+            _, _, v, a = sample(times[k : k + DENSE_CHUNK], stretch)
+            vr = max(vr, float(np.max(np.abs(v) / v_max)))
+            ar = max(ar, float(np.max(np.abs(a) / a_max)))
+        return vr, ar
 
     # A uniform stretch k maps the law's time tau to t = k tau and scales v by 1/k, a by 1/k^2,
     # so k is found on a fixed, dense grid of tau: 20x the control rate, every knot of the

@@ -15,8 +15,8 @@ def test_a_zero_ratio_breaks_the_condition_at_zero_margins(paper, monkeypatch):
     robot = problem.robot
     real = type(robot).evaluate
 
-    def singular_second(self, poses, delta=0.5):
-        out = real(self, poses, delta)
+    def singular_second(self, poses, delta=0.5, **kwargs):
+        out = real(self, poses, delta, **kwargs)
         out["det_hex_ratio"][1] = 0.0  # the second pose sits on a singularity
         out["det_tri_ratio"][2] = 0.0  # the third on a tripod singularity
         return out
@@ -36,3 +36,17 @@ def test_margins_bound_the_ratios(paper):
     strict = paper.replace(margins={"det_hex_ratio": 1.01})  # home's ratio is 1
     assert ok and not check_poses(strict, home, 0.5).ok[0]
     assert isinstance(ho.Violation, type)
+
+
+def test_delta_outside_its_bounds_breaks_the_condition(paper):
+    """A curve whose Delta overshoots delta_bounds between samples (a spline can) is not
+    singularity-free there, and the violation says so; the robot's API refuses such a
+    Delta outright, certification evaluates it to report it."""
+    narrow = paper.replace(delta_bounds=(0.2, 0.8))
+    deltas = np.array([0.5, 0.85, 0.1])
+    chk = check_poses(narrow, np.zeros((3, 6)), deltas)
+    assert chk.ok.tolist() == [True, False, False]
+    text = " ".join(v.describe() for v in chk.violations(np.array([0.0, 0.5, 1.0])))
+    assert "Delta above delta_bounds" in text and "Delta below delta_bounds" in text
+    with_slack = check_poses(narrow, np.zeros((1, 6)), 0.8 + 1e-12)  # rounding is not a breach
+    assert with_slack.ok[0]

@@ -103,7 +103,7 @@ def test_bad_robot_file_is_named(tmp_path):
     [
         ("start: [1, 2\n", "not valid YAML"),
         ("- 1\n- 2\n", "must be a YAML mapping"),
-        ("!!python/object:os.system {}\n", "not valid YAML"),
+        ("!!python/object:os.system {}\n", "unsupported YAML tag !!python/object"),
     ],
 )
 def test_not_yaml(tmp_path, text, words):

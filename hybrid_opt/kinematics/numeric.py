@@ -15,18 +15,33 @@ from hybrid_opt.kinematics.model import NUMPY_OPS, Geometry, inverse_kinematics,
 CHUNK = 8192
 
 
+def _real(value, what: str) -> np.ndarray:
+    """``value`` as a float array, refusing what numpy would silently coerce (complex numbers
+    lose their imaginary part, strings like "0.5" parse)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise InputError(f"{what} must be real numbers, got an array of {raw.dtype}")
+    return raw.astype(float)
+
+
 def as_poses(poses: np.ndarray) -> np.ndarray:
     """Coerce poses to a float array of shape (N, 6) and check they are finite.
 
     Parameters
     ----------
     poses : array_like, shape (6,) or (N, 6)
+        Real numbers (mm, rad).
 
     Returns
     -------
     np.ndarray, shape (N, 6)
+
+    Raises
+    ------
+    InputError
+        Not real numbers, another shape, or not finite.
     """
-    arr = np.asarray(poses, dtype=float)
+    arr = _real(poses, "poses")
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 6:
@@ -36,7 +51,12 @@ def as_poses(poses: np.ndarray) -> np.ndarray:
     return arr
 
 
-def as_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
+#: rounding slack of the [0, 1] check of a split factor (a spline within its control points'
+#: bounds may evaluate to 1 + 2e-16)
+DELTA_SLACK = 1e-9
+
+
+def as_deltas(delta: float | np.ndarray, n: int, bounded: bool = True) -> np.ndarray:
     """Broadcast a split factor to shape (n, 3) (columns: z, alpha, beta).
 
     Parameters
@@ -44,10 +64,19 @@ def as_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
     delta : float or array_like, shape (n,), (n, 3) or (1, 3)
         A shape (n,) array is one scalar split factor per pose (also when n == 3); give a
         per-freedom split factor as shape (n, 3) or (1, 3).
+        Real numbers in [0, 1] (the share of z, alpha, beta the hexapod takes).
     n : int
         Number of poses.
+    bounded : bool
+        Refuse values outside [0, 1] (less :data:`DELTA_SLACK`); certification turns this
+        off and reports such values as a violation of ``delta_bounds`` instead.
+
+    Raises
+    ------
+    InputError
+        Not real numbers, another shape, not finite or outside [0, 1].
     """
-    arr = np.asarray(delta, dtype=float)
+    arr = _real(delta, "delta")
     if arr.ndim == 0:
         out = np.full((n, 3), float(arr))
     elif arr.ndim == 1 and arr.shape[0] == n:
@@ -60,6 +89,8 @@ def as_deltas(delta: float | np.ndarray, n: int) -> np.ndarray:
         raise InputError(f"delta must be a scalar, shape ({n},) or ({n}, 3), got shape {arr.shape}")
     if not np.all(np.isfinite(out)):
         raise InputError("delta must be finite")
+    if bounded and (np.any(out < -DELTA_SLACK) or np.any(out > 1.0 + DELTA_SLACK)):
+        raise InputError(f"delta must lie in [0, 1], got values in [{out.min():g}, {out.max():g}]")
     return out
 
 

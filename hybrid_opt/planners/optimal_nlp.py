@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
+from hybrid_opt.interrupts import raise_if_stopped
 from hybrid_opt.path import septic
 from hybrid_opt.planners.splines import bspline_basis, offset_basis
 
@@ -366,12 +367,22 @@ class OptimalNLP:
         )
 
     def solve(self, problem: Problem, seed: Seed) -> IpoptRun:
-        """Run IPOPT on ``problem`` from ``seed`` (the lifted Z follow from its splines)."""
+        """Run IPOPT on ``problem`` from ``seed`` (the lifted Z follow from its splines).
+
+        Raises
+        ------
+        Interrupted
+            A signal (SIGINT, or one :func:`~hybrid_opt.interrupts.handle_signals` catches)
+            stopped the solve.
+        """
         d = self.declaration
         t0 = time.perf_counter()
         sol = self.solver(x0=d.initial(seed), p=self.params(problem), **d.bounds(problem))
         elapsed = time.perf_counter() - t0
         stats = self.solver.stats()
+        # a signal stops IPOPT early with a status, not an exception: raise it again, so that
+        # an interrupted solve never yields a path (let alone a certified one)
+        raise_if_stopped(str(stats.get("return_status", "")))
         return IpoptRun(
             values=d.unpack(np.asarray(sol["x"]).ravel()),
             f=float(sol["f"]),
