@@ -56,16 +56,11 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
     else:
         why = "; ".join(v.describe(where=False) for v in chk.violations())
         lines.append(f"  singularity-free at this delta: NO ({why})")
-        if end.feasible:
-            fd = end.feasible_deltas
-            lines.append(
-                f"  singularity-free for {len(fd)} scanned Deltas (z, alpha, beta), e.g. "
-                f"{_fmt(fd[0])}"
-            )
-        else:
-            lines.append(
-                "  singularity-free for no admissible Delta: " + "; ".join(end.reasons[:3])
-            )
+    adm = end.admissible
+    scope = "scalar Delta" if adm.bounds.shape[0] == 1 else "per-freedom Delta"
+    lines.append(f"  {scope} proven singularity-free: {end.intervals()}")
+    if not end.feasible:
+        lines.append(f"  {adm.reason()}")
     return lines
 
 
@@ -80,15 +75,22 @@ def cmd_check(args) -> int:
         f"problem {problem.name} ({problem.source}), robot {problem.robot.name}, "
         f"{problem.samples} samples"
     )
-    # scan per-freedom Deltas when the problem asks the optimal planner for them
-    feas = check_endpoints(problem, per_freedom=problem.optimal.delta_per_freedom)
+    # the admissible Delta sets at both ends, proven; per freedom too when the scalar set is
+    # empty at an end and the optimal planner may use one (auto), or is told to (true)
+    choice = problem.optimal.delta_per_freedom
+    feas = check_endpoints(problem, per_freedom=choice is True)
+    if choice == "auto" and not (feas.start.feasible and feas.goal.feasible):
+        scalar, feas = feas, check_endpoints(problem, per_freedom=True)
+        for end in (scalar.start, scalar.goal):
+            print("\n".join(_report_endpoint(problem, end)))
+        print("per-freedom Delta (the optimal planner's fallback):")
     for end in (feas.start, feas.goal):
         print("\n".join(_report_endpoint(problem, end)))
     path = nominal_path(problem)
     cert, _ = certify(problem, path)
     head = (
         f"nominal path (septic, constant delta {_fmt(problem.delta)}, "
-        f"{cert.n_checked} dense points):"
+        f"{cert.n_checked} dense points, then proven for every u):"
     )
     if cert.certified:
         print(
@@ -98,6 +100,8 @@ def cmd_check(args) -> int:
         print(f"{head} NOT singularity-free:")
         for v in cert.violations:
             print(f"  {v.describe()}")
+        if not cert.violations:
+            print(f"  {cert.reason()}")
     if feas.proven_infeasible:
         print(f"proven infeasible: {feas.reason}")
     return EXIT_OK

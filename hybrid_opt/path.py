@@ -12,6 +12,7 @@ import numpy as np
 from hybrid_opt.errors import InputError
 
 if TYPE_CHECKING:
+    from hybrid_opt.enclosure import PathEnclosure
     from hybrid_opt.problem import Problem
 
 __all__ = ["PlannedPath", "nominal_poses", "offset_path", "sample_u", "septic"]
@@ -91,6 +92,10 @@ class PlannedPath:
         ``derivatives(u) -> (q, dq/du, d2q/du2)``, each (M, 9) with ``q = [pose, delta]``
         (mm, rad, 1), for paths that are twice differentiable in u; None for a path that is
         not (the greedy one, linear between samples).
+    enclosure : PathEnclosure or None
+        The same curve as polynomial pieces (:mod:`hybrid_opt.enclosure`), which
+        certification's interval proof bounds over every interval of u; a path without one
+        cannot be certified.
     """
 
     method: str
@@ -101,10 +106,17 @@ class PlannedPath:
     derivatives: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = field(
         default=None, repr=False
     )
+    enclosure: PathEnclosure | None = field(default=None, repr=False)
 
 
 def offset_path(
-    problem: Problem, method: str, u, offset, delta, differentiable: bool = True
+    problem: Problem,
+    method: str,
+    u,
+    offset,
+    delta,
+    differentiable: bool = True,
+    enclosure: PathEnclosure | None = None,
 ) -> PlannedPath:
     """A path that departs from the nominal septic path by a position offset, orientation
     nominal, with a split factor along it.
@@ -118,6 +130,8 @@ def offset_path(
     offset, delta : callable
         ``offset(u, k)`` -> (M, 3) mm and ``delta(u, k)`` -> (M, 3): the k-th u-derivative
         (k = 0, and 1, 2 when ``differentiable``).
+    enclosure : PathEnclosure, optional
+        The same offset and Delta as polynomial pieces, for the interval proof.
     """
     u = np.asarray(u, dtype=float)
 
@@ -138,4 +152,6 @@ def offset_path(
         return tuple(out)
 
     poses, deltas = curve(u)
-    return PlannedPath(method, u, poses, deltas, curve, derivatives if differentiable else None)
+    return PlannedPath(
+        method, u, poses, deltas, curve, derivatives if differentiable else None, enclosure
+    )

@@ -327,7 +327,7 @@ class TimingSpec(_Strict):
 class OptimalSpec(_Strict):
     """Options of the optimal planner (not in MODEL.md; see the README)."""
 
-    delta_per_freedom: bool = False
+    delta_per_freedom: bool | Literal["auto"] = "auto"
     delta_control_points: int = Field(8, ge=4, le=40)
     offset_control_points: int = Field(10, ge=9, le=40)
     seed: Literal["nominal", "greedy"] = "nominal"

@@ -61,7 +61,9 @@ class Metrics:
     """Summary figures of a planned path (MODEL.md ``summary.json``); mm, rad, s.
 
     The minima and ``max_offset`` are over the certificate's dense grid; the steps are
-    between consecutive planning samples.
+    between consecutive planning samples; ``certificate`` is the proof over every u
+    (:meth:`hybrid_opt.certify.Certificate.summary`); ``delta_mode`` is ``scalar`` or
+    ``per_freedom``.
     """
 
     status: Status
@@ -78,6 +80,8 @@ class Metrics:
     dense_points_checked: int
     worst: dict
     violations: list[dict]
+    certificate: dict = field(default_factory=dict)
+    delta_mode: str = "scalar"
     info: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -137,5 +141,22 @@ class PlanResult:
             dense_points_checked=c.n_checked,
             worst=c.worst,
             violations=[v.to_dict() for v in c.violations[:20]],
-            info=self.info.to_dict(),
+            certificate=c.summary(),
+            delta_mode=self.delta_mode,
+            info={k: v for k, v in self.info.to_dict().items() if k != "delta_mode"},
         )
+
+    @property
+    def delta_mode(self) -> str:
+        """``scalar`` or ``per_freedom``: the split factor the planner used (its proof's
+        scope, for a problem proven infeasible)."""
+        mode = getattr(self.info, "delta_mode", None)
+        if mode:
+            return mode
+        enc = self.path.enclosure
+        scalar = (
+            enc.scalar_delta
+            if enc is not None
+            else bool(np.all(self.path.deltas == self.path.deltas[:, :1]))
+        )
+        return "scalar" if scalar else "per_freedom"

@@ -1,40 +1,51 @@
-"""Checks of the start and the goal before any planning, and the sign argument.
+"""Checks of the start and the goal before any planning, and the sign argument, as proofs.
 
-A singularity-free path needs ``det_hex_ratio >= eps > 0`` and ``det_tri_ratio >= eps > 0``
-at both of its ends. If at an end one of the ratios is negative for every admissible Delta,
-the determinant must pass through zero on the way (MODEL.md): no singularity-free path
-exists, whatever the planner. More generally, an end that is singularity-free for no
-admissible Delta makes the problem infeasible.
+A singularity-free path needs both ends singularity-free. At each end the set of split
+factors that make it so is found by interval branch and bound over the whole Delta set
+(:func:`hybrid_opt.proof.delta_admissible_set`: the interval ``delta_bounds`` for a scalar
+Delta, the box ``delta_bounds^3`` for a per-freedom one). A problem is *proven infeasible*
+only by a proof, and its reason states the proof's scope:
+
+- an end at which the set is proven empty (every Delta of the scope breaks a named margin);
+- the sign argument (MODEL.md): a ratio proven negative at an end for every Delta of the
+  scope; if it is proven positive at the other end, every path between them crosses
+  ``det = 0``.
+
+A narrow admissible window is found (its boxes are proven admissible), never proven away;
+what the search cannot decide at its resolution is left undecided, which proves nothing.
 """
 
 from __future__ import annotations
 
-import itertools
-from dataclasses import dataclass
+import dataclasses
+from collections import OrderedDict
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hybrid_opt.feasibility import PoseCheck, check_poses
+from hybrid_opt.proof import DeltaSet, SignProof, delta_admissible_set, prove_ratio_negative
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
 
-#: Delta values scanned per freedom when looking for an admissible Delta at an end
-DELTA_GRID = 201
-DELTA_GRID_PER_FREEDOM = 21
+__all__ = [
+    "EndpointReport",
+    "Feasibility",
+    "check_endpoint",
+    "check_endpoints",
+    "scalar_verdict",
+    "scope_of",
+]
 
 
-def delta_candidates(problem: Problem, per_freedom: bool = False) -> np.ndarray:
-    """Admissible split factors to scan, shape (M, 3), the problem's Delta first."""
+def scope_of(problem: Problem, per_freedom: bool) -> str:
+    """``scalar Delta in [0, 1]`` or ``(Delta_z, Delta_alpha, Delta_beta) in [0, 1]^3``."""
     lo, hi = problem.delta_bounds
     if per_freedom:
-        g = np.linspace(lo, hi, DELTA_GRID_PER_FREEDOM)
-        grid = np.array(list(itertools.product(g, g, g)))
-    else:
-        g = np.linspace(lo, hi, DELTA_GRID)
-        grid = np.repeat(g[:, None], 3, axis=1)
-    return np.vstack([problem.delta[None, :], grid])
+        return f"(Delta_z, Delta_alpha, Delta_beta) in [{lo:g}, {hi:g}]^3"
+    return f"scalar Delta in [{lo:g}, {hi:g}]"
 
 
 @dataclass(frozen=True)
@@ -48,21 +59,19 @@ class EndpointReport:
     pose : np.ndarray, shape (6,)
     at_delta : PoseCheck
         The condition at the problem's Delta.
-    feasible_deltas : np.ndarray, shape (K, 3)
-        Scanned admissible Deltas that make the end singularity-free (may be empty).
-    hex_sign, tri_sign : int
-        +1 if the ratio is positive for some scanned Delta, -1 if negative for all of them.
-    reasons : list of str
-        Why no scanned Delta works (the leg or measure each candidate breaks most often).
+    admissible : DeltaSet
+        The split factors proven to make the end singularity-free (boxes), those proven not
+        to, and the undecided rest.
+    signs : dict of str to SignProof
+        The sign argument for ``det_hex_ratio`` and ``det_tri_ratio``, made when no Delta is
+        proven admissible (empty otherwise: a proven-admissible Delta has both ratios > 0).
     """
 
     name: str
     pose: np.ndarray
     at_delta: PoseCheck
-    feasible_deltas: np.ndarray
-    hex_sign: int
-    tri_sign: int
-    reasons: list[str]
+    admissible: DeltaSet
+    signs: dict[str, SignProof] = field(default_factory=dict)
 
     @property
     def ok_at_delta(self) -> bool:
@@ -70,90 +79,170 @@ class EndpointReport:
 
     @property
     def feasible(self) -> bool:
-        return len(self.feasible_deltas) > 0
+        """Some Delta is proven to make this end singularity-free."""
+        return self.admissible.feasible
+
+    def sign(self, measure: str) -> int:
+        """+1: the ratio is positive for some Delta (proven); -1: negative for every Delta of
+        the scope (proven); 0: undecided."""
+        if self.feasible:
+            return 1
+        proof = self.signs.get(measure)
+        return 0 if proof is None else proof.sign
+
+    def nearest(self, delta) -> np.ndarray | None:
+        """The proven-admissible Delta nearest ``delta`` (shape (1,) or (3,)), or None."""
+        d = np.asarray(delta, dtype=float)
+        return self.admissible.nearest(d[: self.admissible.bounds.shape[0]])
+
+    def intervals(self) -> str:
+        """The admissible set in words: ``[0.025, 0.040]`` intervals for a scalar Delta, a
+        count and volume of boxes per freedom."""
+        adm = self.admissible
+        if not adm.feasible:
+            return "none proven"
+        if adm.bounds.shape[0] == 1:
+            return ", ".join(f"[{b[0, 0]:.4f}, {b[0, 1]:.4f}]" for b in adm.admissible[:8]) + (
+                f" and {len(adm.admissible) - 8} more" if len(adm.admissible) > 8 else ""
+            )
+        box = adm.admissible[0]
+        return (
+            f"{len(adm.admissible)} box(es) proven, e.g. z [{box[0, 0]:.3f}, {box[0, 1]:.3f}] x "
+            f"alpha [{box[1, 0]:.3f}, {box[1, 1]:.3f}] x beta [{box[2, 0]:.3f}, "
+            f"{box[2, 1]:.3f}]" + ("" if adm.measure("undecided") == 0 else " (search stopped)")
+        )
 
 
 def check_endpoint(
-    problem, name: str, pose: np.ndarray, per_freedom: bool = False
+    problem: Problem, name: str, pose: np.ndarray, per_freedom: bool = False
 ) -> EndpointReport:
-    """Check one end at the problem's Delta and over a grid of admissible Deltas."""
-    cand = delta_candidates(problem, per_freedom)
-    poses = np.repeat(np.asarray(pose, dtype=float)[None, :], len(cand), axis=0)
-    chk = check_poses(problem, poses, cand)
-    at_delta = chk.take(slice(0, 1))  # the candidates start with the problem's Delta
-    hex_sign = 1 if np.any(chk.det_hex_ratio > 0) else -1
-    tri_sign = 1 if np.any(chk.det_tri_ratio > 0) else -1
-    reasons: list[str] = []
-    if not chk.ok.any():
-        counts: dict[str, int] = {}
-        for k in range(9):
-            c = int(np.sum(chk.legs[:, k] > chk.hi[k]))
-            if c:
-                counts[f"leg {k + 1} above its stroke limit"] = c
-            c = int(np.sum(chk.legs[:, k] < chk.lo[k]))
-            if c:
-                counts[f"leg {k + 1} below its stroke limit"] = c
-        for m, vals, eps in (
-            ("det_hex_ratio", chk.det_hex_ratio, problem.margins.det_hex_ratio),
-            ("det_tri_ratio", chk.det_tri_ratio, problem.margins.det_tri_ratio),
-        ):
-            c = int(np.sum(vals < eps))
-            if c:
-                counts[f"{m} below its margin {eps:g} (best {np.max(vals):.4f})"] = c
-        total = len(cand)
-        reasons = [
-            f"{what} for {c}/{total} Deltas"
-            for what, c in sorted(counts.items(), key=lambda kv: -kv[1])
-        ]
-    return EndpointReport(
-        name=name,
-        pose=np.asarray(pose, dtype=float),
-        at_delta=at_delta,
-        feasible_deltas=cand[chk.ok],
-        hex_sign=hex_sign,
-        tri_sign=tri_sign,
-        reasons=reasons,
+    """Check one end at the problem's Delta, and prove which Deltas make it singularity-free
+    (a scalar Delta: the whole interval mapped; per freedom: until a box is proven, or, if
+    none is, the whole box searched)."""
+    robot, m = problem.robot, problem.margins
+    pose = np.asarray(pose, dtype=float)
+    at_delta = check_poses(problem, pose[None, :], problem.delta[None, :])
+    limits = {
+        "lo_legs": robot.leg_min + m.stroke,
+        "hi_legs": robot.leg_max - m.stroke,
+        "eps_hex": m.det_hex_ratio,
+        "eps_tri": m.det_tri_ratio,
+    }
+    dset = delta_admissible_set(
+        robot,
+        pose,
+        **limits,
+        delta_bounds=problem.delta_bounds,
+        per_freedom=per_freedom,
+        stop_when_feasible=per_freedom,
     )
+    signs = {}
+    if not dset.feasible:
+        for measure in ("det_hex_ratio", "det_tri_ratio"):
+            signs[measure] = prove_ratio_negative(
+                robot, pose, measure, delta_bounds=problem.delta_bounds, per_freedom=per_freedom
+            )
+    return EndpointReport(name, pose, at_delta, dset, signs)
 
 
 @dataclass(frozen=True)
 class Feasibility:
-    """Both ends checked, and whether the problem is proven infeasible (and why)."""
+    """Both ends checked, and whether the problem is proven infeasible (and why).
+
+    Attributes
+    ----------
+    start, goal : EndpointReport
+    proven_infeasible : bool
+        Proven: no singularity-free path exists for any Delta of ``scope``.
+    reason : str
+        The proof, stating its scope.
+    per_freedom : bool
+    scope : str
+        E.g. ``scalar Delta in [0, 1]``.
+    """
 
     start: EndpointReport
     goal: EndpointReport
     proven_infeasible: bool
     reason: str
+    per_freedom: bool
+    scope: str
+
+
+_CACHE: OrderedDict = OrderedDict()
+_CACHE_SIZE = 32
 
 
 def check_endpoints(problem: Problem, per_freedom: bool = False) -> Feasibility:
-    """Check start and goal; decide whether no singularity-free path can exist.
+    """Check start and goal; prove whether no singularity-free path can exist.
 
-    The scan covers ``DELTA_GRID`` scalar Deltas (or ``DELTA_GRID_PER_FREEDOM``^3 per-freedom
-    ones) in ``delta_bounds``, plus the problem's own Delta.
+    The result is cached per problem object and scope (every planner asks the same).
     """
+    key = (id(problem), bool(per_freedom))
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    feas = _check_endpoints(problem, bool(per_freedom))
+    _CACHE[key] = (problem, feas)
+    while len(_CACHE) > _CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return feas
+
+
+def _check_endpoints(problem: Problem, per_freedom: bool) -> Feasibility:
     s = check_endpoint(problem, "start", problem.start, per_freedom)
     g = check_endpoint(problem, "goal", problem.goal, per_freedom)
+    scope = scope_of(problem, per_freedom)
     reasons = []
-    for measure in ("hex", "tri"):
-        ss, gs = getattr(s, f"{measure}_sign"), getattr(g, f"{measure}_sign")
-        if ss != gs:
-            neg = "start" if ss < 0 else "goal"
-            pos = "goal" if ss < 0 else "start"
-            reasons.append(
-                f"det_{measure}_ratio changes sign between start and goal (negative at the {neg} "
-                f"for every admissible Delta, positive at the {pos}): every path crosses "
-                f"det = 0, a singularity"
-            )
-        elif ss < 0:
-            reasons.append(
-                f"det_{measure}_ratio is negative at both ends for every admissible Delta: "
-                "both lie beyond a singularity from home's assembly mode"
-            )
+    for measure in ("det_hex_ratio", "det_tri_ratio"):
+        ss, gs = s.sign(measure), g.sign(measure)
+        if -1 in (ss, gs):
+            neg = [e.name for e, sign in ((s, ss), (g, gs)) if sign < 0]
+            pos = [e.name for e, sign in ((s, ss), (g, gs)) if sign > 0]
+            if pos:
+                reasons.append(
+                    f"{measure} changes sign between start and goal (proven negative at the "
+                    f"{neg[0]} for every {scope}, positive at the {pos[0]}): every path "
+                    "crosses det = 0, a singularity"
+                )
+            else:
+                where = " and ".join(neg)
+                reasons.append(
+                    f"{measure} is proven negative at the {where} for every {scope}: beyond "
+                    "a singularity from home's assembly mode"
+                )
     for end in (s, g):
-        if not end.feasible:
-            reasons.append(
-                f"the {end.name} is singularity-free for no admissible Delta: "
-                + ", ".join(end.reasons[:6])
+        if end.admissible.proven_empty and not any(end.name in r for r in reasons):
+            parts = ", ".join(
+                f"{what} on {100 * share:.1f} %"
+                for what, share in end.admissible.exclusion_summary().items()
             )
-    return Feasibility(start=s, goal=g, proven_infeasible=bool(reasons), reason="; ".join(reasons))
+            reasons.append(
+                f"the {end.name} breaks the singularity-free condition for every {scope} "
+                f"(proven): {parts}"
+            )
+    return Feasibility(
+        start=s,
+        goal=g,
+        proven_infeasible=bool(reasons),
+        reason="; ".join(reasons),
+        per_freedom=per_freedom,
+        scope=scope,
+    )
+
+
+def scalar_verdict(problem: Problem) -> Feasibility:
+    """The endpoint check of a planner with a scalar Delta (nominal, greedy). When it proves
+    the problem infeasible, the per-freedom Delta set is searched too: the verdict then
+    covers every per-freedom Delta, or says that a per-freedom Delta is not ruled out."""
+    feas = check_endpoints(problem, per_freedom=False)
+    if not feas.proven_infeasible:
+        return feas
+    full = check_endpoints(problem, per_freedom=True)
+    if full.proven_infeasible:
+        return full
+    return dataclasses.replace(
+        feas,
+        reason=feas.reason + "; a per-freedom Delta is not ruled out (the optimal planner "
+        "tries one)",
+    )

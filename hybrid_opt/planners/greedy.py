@@ -23,9 +23,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify import DENSE_FACTOR, certify
+from hybrid_opt.enclosure import PathEnclosure, PPolyPiece
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import PlannedPath, nominal_poses, offset_path, sample_u
-from hybrid_opt.planners.endpoints import check_endpoints
+from hybrid_opt.planners.endpoints import scalar_verdict
 from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
@@ -46,9 +47,11 @@ DELTA_STEPS = 201
 
 @dataclass(frozen=True)
 class GreedyInfo(PlannerInfo):
-    """What the greedy walk did: how many samples the serial method repaired, how many took a
-    detour, and the first u of each (None when there was none)."""
+    """What the greedy walk did: how many segments the interval proof rejected (the walk
+    resumed there), how many samples the serial method repaired, how many took a detour,
+    and the first u of each (None when there was none)."""
 
+    proof_rejections: int = 0
     serial_repairs: int = 0
     detour_samples: int = 0
     first_repair_u: float | None = None
@@ -67,7 +70,16 @@ def piecewise_linear_path(problem: Problem, method: str, u, offsets, deltas) -> 
 
         return f
 
-    return offset_path(problem, method, u, linear(offsets), linear(deltas), differentiable=False)
+    scalar = bool(np.all(deltas == deltas[:, :1]))
+    enclosure = PathEnclosure(
+        problem.start,
+        problem.goal,
+        PPolyPiece.linear(u, deltas[:, :1] if scalar else deltas),
+        PPolyPiece.linear(u, offsets),
+    )
+    return offset_path(
+        problem, method, u, linear(offsets), linear(deltas), False, enclosure=enclosure
+    )
 
 
 def detour_offsets(max_offset: float, step: float) -> np.ndarray:
@@ -93,6 +105,22 @@ class _Walker:
         self.sub = np.linspace(0.0, 1.0, DENSE_FACTOR + 1)[1:]  # segment points, end included
         self.serial_samples: list[float] = []
         self.detour_samples: list[float] = []
+        #: sample -> (offset, Delta) choices whose segment the interval proof rejected
+        self.banned: dict[int, list[tuple[np.ndarray, float]]] = {}
+
+    def walk(self, start: int, prev: float) -> tuple[int | None, float]:
+        """Walk from sample ``start`` (the samples before it kept); returns the sample that
+        could not be repaired (or None) and the last Delta."""
+        keep = self.u[start] if start < len(self.u) else np.inf
+        self.serial_samples = [x for x in self.serial_samples if x < keep]
+        self.detour_samples = [x for x in self.detour_samples if x < keep]
+        for k in range(start, len(self.u)):
+            found = self.step(k, prev)
+            if found is None:
+                return k, prev
+            self.offsets[k], self.deltas[k] = found
+            prev = found[1]
+        return None, prev
 
     def _try(self, k: int, offset: np.ndarray, deltas: np.ndarray) -> float | None:
         """The first Delta of ``deltas`` (ordered by preference) that makes sample k and its
@@ -102,6 +130,9 @@ class _Walker:
         pose[:3] += offset
         chk = check_poses(pb, np.repeat(pose[None], len(deltas), axis=0), deltas)
         good = deltas[chk.ok]
+        for off, d in self.banned.get(k, []):  # segments the proof could not certify
+            if np.array_equal(off, offset):
+                good = good[good != d]
         if len(good) == 0:
             return None
         if k == 0:
@@ -170,31 +201,45 @@ class _Walker:
         return f"{head}: with the best Delta = {self.grid[best]:.3f} the pose breaks: {why}"
 
 
+#: how often the walk may resume after the interval proof rejects one of its segments
+PROOF_RETRIES = 50
+
+
 def plan_greedy(problem: Problem) -> PlanResult:
-    """Run the paper's greedy planner; the result is certified only by the dense re-check."""
+    """Run the paper's greedy planner; the result is certified by :func:`certify`.
+
+    Each accepted segment passes the dense check during the walk; the walked path is then
+    proven for every u, and a segment the proof rejects (a breach between the dense
+    points) is banned and the walk resumes from its sample with the next candidate, so the
+    walk never keeps a segment it cannot prove.
+    """
     t0 = time.perf_counter()
-    feas = check_endpoints(problem)
+    feas = scalar_verdict(problem)
     if feas.proven_infeasible:
         return infeasible_result(problem, "greedy", feas, t0)
     u = sample_u(problem.samples)
     walker = _Walker(problem, u)
-    prev = float(np.mean(problem.delta))
-    failed_at = None
-    for k in range(len(u)):
-        found = walker.step(k, prev)
-        if found is None:
-            failed_at = k
+    start, prev, retries = 0, float(np.mean(problem.delta)), 0
+    while True:
+        failed_at, prev = walker.walk(start, prev)
+        if failed_at is not None:
+            # the best the planner had: accepted samples, then the last Delta on the path
+            walker.deltas[failed_at:] = prev
+        deltas = np.repeat(walker.deltas[:, None], 3, axis=1)
+        path = piecewise_linear_path(problem, "greedy", u, walker.offsets, deltas)
+        cert, _ = certify(problem, path)
+        if failed_at is not None or cert.certified or cert.violations or cert.proof is None:
             break
-        walker.offsets[k], walker.deltas[k] = found
-        prev = found[1]
-    if failed_at is not None:
-        # the best the planner had: accepted samples, then the last Delta on the nominal path
-        walker.deltas[failed_at:] = prev
-    deltas = np.repeat(walker.deltas[:, None], 3, axis=1)
-    path = piecewise_linear_path(problem, "greedy", u, walker.offsets, deltas)
-    cert, _ = certify(problem, path)
+        spots = [s for s in cert.proof.unproven] or None
+        if spots is None or retries >= PROOF_RETRIES:
+            break
+        # the segment [u_{k-1}, u_k] holding the first unproven spot: ban its choice at k
+        k = int(np.clip(np.searchsorted(u, spots[0].u_lo, side="right"), 1, len(u) - 1))
+        walker.banned.setdefault(k, []).append((walker.offsets[k].copy(), walker.deltas[k]))
+        start, prev, retries = k, float(walker.deltas[k - 1]), retries + 1
     elapsed = time.perf_counter() - t0
     info = GreedyInfo(
+        proof_rejections=retries,
         serial_repairs=len(walker.serial_samples),
         detour_samples=len(walker.detour_samples),
         first_repair_u=walker.serial_samples[0] if walker.serial_samples else None,
@@ -202,8 +247,13 @@ def plan_greedy(problem: Problem) -> PlanResult:
     )
     if failed_at is not None:
         status, reason = Status.FAILED, walker.failure_reason(failed_at, prev)
+        if walker.banned.get(failed_at):
+            reason += (
+                f" ({len(walker.banned[failed_at])} choice(s) here passed the dense check but "
+                "the interval proof found their segment breaking the condition between points)"
+            )
     elif not cert.certified:
-        status, reason = Status.NOT_CERTIFIED, "dense re-check failed: " + cert.reason()
+        status, reason = Status.NOT_CERTIFIED, "certification failed: " + cert.reason()
     else:
         status, reason = Status.CERTIFIED, ""
     return PlanResult("greedy", status, reason, path, cert, elapsed, info)
@@ -222,5 +272,14 @@ def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     u = path.u
     nominal = nominal_poses(problem.start, problem.goal, u)
     so = CubicSpline(u, path.poses[:, :3] - nominal[:, :3], bc_type="clamped")
-    sd = CubicSpline(u, path.deltas, bc_type="clamped")
-    return offset_path(problem, path.method, u, so, sd)
+    scalar = bool(np.all(path.deltas == path.deltas[:, :1]))
+    sd = CubicSpline(u, path.deltas[:, :1] if scalar else path.deltas, bc_type="clamped")
+
+    def delta(uu, k):
+        d = sd(uu, k)
+        return np.repeat(d, 3, axis=1) if scalar else d
+
+    enclosure = PathEnclosure(
+        problem.start, problem.goal, PPolyPiece.from_ppoly(sd), PPolyPiece.from_ppoly(so)
+    )
+    return offset_path(problem, path.method, u, so, delta, enclosure=enclosure)

@@ -8,8 +8,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify import certify
+from hybrid_opt.enclosure import ConstantPiece, PathEnclosure
 from hybrid_opt.path import PlannedPath, offset_path, sample_u
-from hybrid_opt.planners.endpoints import Feasibility, check_endpoints
+from hybrid_opt.planners.endpoints import Feasibility, scalar_verdict
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:
@@ -33,7 +34,12 @@ def nominal_path(
     def deltas(uu, k):
         return np.tile(delta if k == 0 else np.zeros(3), (len(uu), 1))
 
-    return offset_path(problem, method, sample_u(samples or problem.samples), offset, deltas)
+    scalar = bool(np.all(delta == delta[0]))
+    enclosure = PathEnclosure(
+        problem.start, problem.goal, ConstantPiece(delta[:1] if scalar else delta)
+    )
+    u = sample_u(samples or problem.samples)
+    return offset_path(problem, method, u, offset, deltas, enclosure=enclosure)
 
 
 def infeasible_result(
@@ -57,7 +63,7 @@ def infeasible_result(
 def plan_nominal(problem: Problem) -> PlanResult:
     """Certify (or not) the nominal path; proven infeasibility is reported as such."""
     t0 = time.perf_counter()
-    feas = check_endpoints(problem)
+    feas = scalar_verdict(problem)
     if feas.proven_infeasible:
         return infeasible_result(problem, "nominal", feas, t0)
     path = nominal_path(problem)

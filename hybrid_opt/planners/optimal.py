@@ -10,6 +10,7 @@ nominal seed, the planner tries again from the greedy path.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify import Certificate, certify
+from hybrid_opt.enclosure import BumpPiece, PathEnclosure, PPolyPiece
 from hybrid_opt.errors import InputError
 from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import PlannedPath, nominal_poses, offset_path, sample_u
@@ -61,10 +63,12 @@ class SolveRound:
 
 @dataclass(frozen=True)
 class ObjectiveInfo(PlannerInfo):
-    """The objective the optimal planner was asked for (all it reports for a problem proven
-    infeasible before any solve)."""
+    """The objective the optimal planner was asked for and the split factor it used
+    (``delta_mode``: ``scalar`` or ``per_freedom``): all it reports for a problem proven
+    infeasible before any solve."""
 
     objective: str = "smooth"
+    delta_mode: str = "scalar"
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,8 @@ class OptimalInfo(ObjectiveInfo):
     constraint_points: int = 0
     c_delta: list = field(default_factory=list)
     c_off: list = field(default_factory=list)
+    #: with ``delta_per_freedom: auto``, what the scalar Delta gave before the per-freedom one
+    scalar_attempt: str = ""
 
 
 @dataclass(frozen=True)
@@ -111,12 +117,23 @@ def spline_path(
         d = delta_fn(uu, k)
         return d if d.shape[1] == 3 else np.repeat(d, 3, axis=1)
 
-    return offset_path(problem, method, sample_u(samples or problem.samples), offset_fn, delta)
+    enclosure = PathEnclosure(
+        problem.start,
+        problem.goal,
+        PPolyPiece.from_control_points(np.asarray(c_delta, dtype=float)),
+        BumpPiece(PPolyPiece.from_control_points(np.asarray(c_off, dtype=float))),
+    )
+    u = sample_u(samples or problem.samples)
+    return offset_path(problem, method, u, offset_fn, delta, enclosure=enclosure)
 
 
 def plan_optimal(problem: Problem, objective: str | None = None) -> PlanResult:
-    """Solve the optimal planner's NLP and certify its path; re-solve with added points if
-    the dense re-check fails between samples.
+    """Solve the optimal planner's NLP and certify its path; re-solve with added points where
+    certification fails (the dense check, or the proof between its points).
+
+    ``optimal.delta_per_freedom: auto`` (the default) tries the paper's scalar Delta first
+    and, if that is proven infeasible at an end or gives no certified path (IPOPT failing
+    from both seeds), a per-freedom Delta; ``true`` / ``false`` use one of them only.
 
     Parameters
     ----------
@@ -130,32 +147,63 @@ def plan_optimal(problem: Problem, objective: str | None = None) -> PlanResult:
         An unknown objective.
     """
     t0 = time.perf_counter()
-    opt = problem.optimal
     objective = objective or problem.objective
     if objective not in OBJECTIVES:
         raise InputError(f"objective: must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
     method = "optimal" if objective == problem.objective else f"optimal_{objective}"
-    feas = check_endpoints(problem, per_freedom=opt.delta_per_freedom)
-    if feas.proven_infeasible:
-        return infeasible_result(problem, method, feas, t0, ObjectiveInfo(objective))
-    nd = 3 if opt.delta_per_freedom else 1
+    choice = problem.optimal.delta_per_freedom
+    modes = [False, True] if choice == "auto" else [bool(choice)]
+    notes: list[str] = []
+    result = None
+    for per_freedom in modes:
+        mode = "per_freedom" if per_freedom else "scalar"
+        feas = check_endpoints(problem, per_freedom=per_freedom)
+        if feas.proven_infeasible:
+            info = ObjectiveInfo(objective, mode)
+            result = infeasible_result(problem, method, feas, t0, info)
+        else:
+            result = _plan(problem, objective, method, per_freedom, feas, t0)
+            if result.certified:
+                break
+        notes.append(f"{mode} Delta: {result.status}: {result.reason}")
+    if len(notes) > 1 and result.status is not Status.INFEASIBLE:  # say what each mode gave
+        reason = "; then ".join(notes)
+        result = dataclasses.replace(result, reason=reason)
+    elif len(notes) == 1 and len(modes) > 1 and result.certified:
+        result = dataclasses.replace(
+            result, info=dataclasses.replace(result.info, scalar_attempt=notes[0])
+        )
+    if choice is False and result.status is Status.FAILED:
+        result = dataclasses.replace(
+            result,
+            reason=result.reason
+            + "; a per-freedom Delta may get through: set optimal.delta_per_freedom: auto",
+        )
+    return dataclasses.replace(result, solve_time_s=time.perf_counter() - t0)
+
+
+def _plan(
+    problem: Problem, objective: str, method: str, per_freedom: bool, feas: Feasibility, t0
+) -> PlanResult:
+    """The rounds from each seed (the requested one, then the greedy path's if IPOPT fails
+    from the nominal seed) with a scalar or per-freedom Delta."""
+    opt = problem.optimal
+    nd = 3 if per_freedom else 1
     rounds: list[SolveRound] = []
-    # the requested seed first; if IPOPT fails from the nominal seed, the greedy path's
     seeds = [opt.seed] + (["greedy"] if opt.seed == "nominal" else [])
     tried = []
     for seed in seeds:
         tried.append(seed)
-        out = _solve_rounds(problem, objective, method, _seed(problem, seed, feas, nd))
+        out = _solve_rounds(problem, objective, method, _seed(problem, seed, feas, nd), per_freedom)
         rounds += out.rounds
         if out.status is not Status.FAILED:
             break
     reason = out.reason
     if out.status is Status.FAILED and len(seeds) > 1:
         reason += f" (from each seed: {', '.join(seeds)})"
-    if out.status is Status.FAILED and not opt.delta_per_freedom:
-        reason += "; a per-freedom Delta may get through: set optimal.delta_per_freedom: true"
     info = OptimalInfo(
         objective=objective,
+        delta_mode="per_freedom" if per_freedom else "scalar",
         seed=opt.seed,
         rounds=rounds,
         seeds_tried=tried,
@@ -195,16 +243,31 @@ def _seed(problem: Problem, seed: str, feas: Feasibility, nd: int) -> Seed:
         return _seed_from_path(
             g.path, opt.delta_control_points, opt.offset_control_points, nd, problem
         )
-    ends = []
-    for end in (feas.start, feas.goal):
-        cand = end.feasible_deltas[:, :nd]
-        ends.append(cand[np.argmin(np.linalg.norm(cand - problem.delta[:nd], axis=1))])
+    ends = [_inside(end, problem.delta[:nd], problem) for end in (feas.start, feas.goal)]
     w = np.linspace(0.0, 1.0, opt.delta_control_points)[:, None]
     c_delta = (1 - w) * ends[0][None, :] + w * ends[1][None, :]
     return Seed(c_delta, np.zeros((opt.offset_control_points, 3)))
 
 
-def _solve_rounds(problem: Problem, objective: str, method: str, seed: Seed) -> _Outcome:
+def _inside(end, delta: np.ndarray, problem: Problem) -> np.ndarray:
+    """The proven-admissible Delta nearest ``delta`` at an end, moved up to 0.005 of the
+    Delta range into its box (a seed on the boundary of the admissible set is a poor start),
+    or ``delta`` itself when none is proven (the solve then says where it breaks)."""
+    adm = end.admissible
+    near = end.nearest(delta)
+    if near is None:
+        return np.asarray(delta, dtype=float)
+    boxes = adm.admissible
+    k = int(np.argmin([np.sum((np.clip(near, b[:, 0], b[:, 1]) - near) ** 2) for b in boxes]))
+    box = boxes[k]
+    lo, hi = problem.delta_bounds
+    pad = np.minimum(0.005 * (hi - lo), 0.25 * (box[:, 1] - box[:, 0]))
+    return np.clip(near, box[:, 0] + pad, box[:, 1] - pad)
+
+
+def _solve_rounds(
+    problem: Problem, objective: str, method: str, seed: Seed, per_freedom: bool
+) -> _Outcome:
     """Solve, certify, add the points where the dense re-check fails, re-solve."""
     opt = problem.optimal
     points = sample_u(problem.samples)
@@ -216,7 +279,7 @@ def _solve_rounds(problem: Problem, objective: str, method: str, seed: Seed) -> 
             tuple(np.round(points, 12)),
             opt.delta_control_points,
             opt.offset_control_points,
-            opt.delta_per_freedom,
+            per_freedom,
             objective,
             opt.max_iter,
         )
@@ -244,10 +307,11 @@ def _solve_rounds(problem: Problem, objective: str, method: str, seed: Seed) -> 
             reason = (
                 f"IPOPT {run.status} after {run.iterations} iterations"
                 + (f"; still violated: {viol}" if viol else "")
-                + ("; dense re-check: " + cert.reason() if not cert.certified else "")
+                + ("; certification: " + cert.reason() if not cert.certified else "")
             )
             return _Outcome(Status.FAILED, reason, path, cert, seed, points, rounds)
-        new = [v.u_worst for v in cert.violations]
+        # where the dense check broke, or where the proof failed between its points
+        new = [v.u_worst for v in cert.violations] + cert.unproven_u()
         points = np.unique(np.concatenate([points, np.round(new, 12)]))
-    reason = "dense re-check failed: " + cert.reason()
+    reason = "certification failed: " + cert.reason()
     return _Outcome(Status.NOT_CERTIFIED, reason, path, cert, seed, points, rounds)

@@ -383,8 +383,16 @@ class OptimalNLP:
         # a signal stops IPOPT early with a status, not an exception: raise it again, so that
         # an interrupted solve never yields a path (let alone a certified one)
         raise_if_stopped(str(stats.get("return_status", "")))
+        values = d.unpack(np.asarray(sol["x"]).ravel())
+        # IPOPT may leave a variable past its bound by its bound_relax_factor (1e-8): the
+        # control points are put back within delta_bounds and the offset bound, so the path
+        # reported (and certified) keeps them exactly
+        lo, hi = problem.delta_bounds
+        values["c_delta"] = np.clip(values["c_delta"], lo, hi)
+        bound = problem.detour.max_offset
+        values["c_off"] = np.clip(values["c_off"], -bound, bound)
         return IpoptRun(
-            values=d.unpack(np.asarray(sol["x"]).ravel()),
+            values=values,
             f=float(sol["f"]),
             time_s=elapsed,
             status=str(stats.get("return_status", "unknown")),

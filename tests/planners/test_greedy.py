@@ -67,7 +67,9 @@ def test_start_out_of_stroke_names_legs():
     problem = ho.load_problem(PROBLEMS / "start_out_of_stroke.yaml")
     res = plan_greedy(problem)
     assert res.status == "infeasible"
-    assert "start is singularity-free for no admissible Delta" in res.reason
+    # proven for the scalar Delta of the greedy and, then, for every per-freedom Delta
+    scope = "for every (Delta_z, Delta_alpha, Delta_beta) in [0, 1]^3 (proven)"
+    assert f"the start breaks the singularity-free condition {scope}" in res.reason
     assert "leg 7 below its stroke limit" in res.reason
 
 

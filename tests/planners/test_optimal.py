@@ -50,7 +50,9 @@ def test_certification_rounds_add_points():
 
 @pytest.mark.slow
 def test_failure_reports_ipopt_and_where():
-    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(detour={"max_offset": 0.5})
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(
+        detour={"max_offset": 0.5}, optimal={"delta_per_freedom": False}
+    )
     res = plan_optimal(problem)
     assert res.status == "failed" and not res.certified
     # IPOPT's own status text is reported, not pinned here (casadi is not pinned)
@@ -108,7 +110,7 @@ def test_narrow_goal_needs_a_per_freedom_delta():
     scalar = plan_optimal(_with_options(problem, delta_per_freedom=False))
     assert scalar.status == "failed"
     assert scalar.info.seeds_tried == ["nominal", "greedy"]
-    assert scalar.reason.endswith("set optimal.delta_per_freedom: true")
+    assert scalar.reason.endswith("set optimal.delta_per_freedom: auto")
     assert scalar.reason.startswith("IPOPT ") and "(worst at u = 1.000)" in scalar.reason
     per_freedom = plan_optimal(problem)
     assert per_freedom.certified
@@ -133,3 +135,16 @@ def test_certification_checks_the_offset_bound():
 def test_unknown_objective_is_an_input_error(paper):
     with pytest.raises(ho.InputError, match="objective: must be one of smooth, margin, fast"):
         plan_optimal(paper, objective="fats")
+
+
+def test_auto_mode_rescues_a_scalar_failure_with_a_per_freedom_delta():
+    """With the default delta_per_freedom: auto, the detour problem with a 0.5 mm offset
+    bound (the scalar NLP fails: see above) certifies with a per-freedom Delta, and says
+    what the scalar attempt gave."""
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(detour={"max_offset": 0.5})
+    assert problem.optimal.delta_per_freedom == "auto"
+    res = plan_optimal(problem)
+    assert res.certified, res.reason
+    assert res.metrics(problem).delta_mode == "per_freedom"
+    assert res.info.scalar_attempt.startswith("scalar Delta: failed: IPOPT ")
+    assert res.metrics(problem).certificate["proven"] is True
