@@ -38,6 +38,7 @@ def problems_dir(given: str | None = None) -> Path:
 
 def run_bench(args) -> int:
     """Run the benchmarks ``args.which`` names (``hybrid-opt bench``); returns 0."""
+    from hybrid_opt_bench.certify import bench_certify
     from hybrid_opt_bench.kinematics import bench_kinematics, report_kinematics
     from hybrid_opt_bench.optimal import bench_optimal
     from hybrid_opt_bench.timing import bench_timing
@@ -48,6 +49,8 @@ def run_bench(args) -> int:
     print(f"(OMP_NUM_THREADS={threads}; run with OMP_NUM_THREADS=1 for one core)")
     if which in ("kinematics", "all"):
         report_kinematics(bench_kinematics(problems, args.quick))
+    if which in ("certify", "all"):
+        bench_certify(problems, args.quick)
     if which in ("optimal", "all"):
         bench_optimal(problems, args.quick)
     if which in ("timing", "all"):

@@ -211,7 +211,10 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     s.set_defaults(func=cmd_solve)
     b = sub.add_parser("bench", help="benchmarks (speed targets of the issues)")
     b.add_argument(
-        "which", nargs="?", default="kinematics", choices=["kinematics", "optimal", "timing", "all"]
+        "which",
+        nargs="?",
+        default="kinematics",
+        choices=["kinematics", "certify", "optimal", "timing", "all"],
     )
     b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
     b.add_argument(
