@@ -55,4 +55,13 @@ def run_bench(args) -> int:
         bench_optimal(problems, args.quick)
     if which in ("timing", "all"):
         bench_timing(problems, args.quick)
+    if which in ("jerk", "all"):
+        from hybrid_opt_bench.jerk import bench_jerk
+
+        bench_jerk(problems, args.quick)
+    if which in ("batch", "all"):
+        from hybrid_opt_bench.batch import bench_batch, bench_workspace
+
+        bench_workspace(problems, args.quick)
+        bench_batch(problems, args.quick)
     return 0

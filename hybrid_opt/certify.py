@@ -18,7 +18,7 @@ import numpy as np
 
 from hybrid_opt.feasibility import PoseCheck, Violation, check_poses, violation_runs
 from hybrid_opt.kinematics.numeric import DELTA_SLACK
-from hybrid_opt.path import PlannedPath, nominal_poses
+from hybrid_opt.path import PlannedPath
 from hybrid_opt.proof import PathProof, prove_path
 
 if TYPE_CHECKING:
@@ -144,9 +144,7 @@ def certify(
     u = dense_u(len(path.u), factor)
     poses, deltas = path.curve(u)
     chk = check_poses(problem, poses, deltas)
-    offset = np.linalg.norm(
-        poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3], axis=1
-    )
+    offset = np.linalg.norm(poses[:, :3] - problem.nominal.poses(u)[:, :3], axis=1)
     # 1e-9 mm: the offset of a path at max_offset is computed, not exact
     off_viol = violation_runs("offset", None, offset, problem.detour.max_offset + 1e-9, True, u)
     violations = sorted(chk.violations(u) + off_viol, key=lambda v: (v.u_from, v.measure))
@@ -180,6 +178,11 @@ def prove(problem: Problem, path: PlannedPath, u_edges: np.ndarray) -> PathProof
     """The interval proof of a path's singularity-free condition and offset bound for every u
     of ``[u_edges[0], u_edges[-1]]`` (see :func:`hybrid_opt.proof.prove_path`)."""
     robot, m = problem.robot, problem.margins
+    with np.errstate(invalid="ignore", over="ignore"):  # inf * 0 is "no information" here
+        return _prove(problem, path, u_edges, robot, m)
+
+
+def _prove(problem: Problem, path: PlannedPath, u_edges, robot, m) -> PathProof:
     return prove_path(
         robot,
         path.enclosure,

@@ -19,7 +19,7 @@ import numpy as np
 
 from hybrid_opt import __version__
 from hybrid_opt.errors import HybridOptError, InputError, Interrupted
-from hybrid_opt.interrupts import handle_signals
+from hybrid_opt.interrupts import handle_signals, pending
 from hybrid_opt.names import default_out_dir
 
 if TYPE_CHECKING:
@@ -64,13 +64,39 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
     return lines
 
 
+def _check_task(task) -> int:
+    """``check`` of a task: every waypoint (the admissible Delta set proven at each) and
+    each segment's nominal path."""
+    from hybrid_opt.certify import certify
+    from hybrid_opt.planners.endpoints import check_endpoint
+    from hybrid_opt.planners.nominal import nominal_path
+
+    first = task.segments[0]
+    print(
+        f"task {task.name} ({task.source}), robot {first.robot.name}, {len(task.waypoints)} "
+        f"waypoints, {len(task.segments)} segments"
+    )
+    for i, w in enumerate(task.waypoints):
+        kind = f"stop, dwell {w.dwell:g} s" if w.stop else "pass-through"
+        end = check_endpoint(first, f"waypoint {i} ({kind})", np.asarray(w.pose))
+        print("\n".join(_report_endpoint(first, end)))
+    for k, seg in enumerate(task.segments):
+        cert, _ = certify(seg, nominal_path(seg))
+        verdict = "singularity-free" if cert.certified else "NOT singularity-free: " + cert.reason()
+        print(f"{task.segment_label(k)}, nominal path: {verdict}")
+    return EXIT_OK
+
+
 def cmd_check(args) -> int:
     from hybrid_opt.certify import certify
     from hybrid_opt.planners.endpoints import check_endpoints
     from hybrid_opt.planners.nominal import nominal_path
-    from hybrid_opt.problem import load_problem
+    from hybrid_opt.task import load_task
 
-    problem = load_problem(args.problem)
+    task = load_task(args.problem)
+    if not task.is_single:
+        return _check_task(task)
+    problem = task.segments[0]
     print(
         f"problem {problem.name} ({problem.source}), robot {problem.robot.name}, "
         f"{problem.samples} samples"
@@ -145,9 +171,12 @@ def _table(results: dict[str, dict]) -> str:
 
 def cmd_solve(args) -> int:
     from hybrid_opt import pipeline
-    from hybrid_opt.problem import load_problem
+    from hybrid_opt.task import load_task
 
-    problem = load_problem(args.problem)
+    task = load_task(args.problem)
+    if not task.is_single:
+        return _solve_task(args, task)
+    problem = task.segments[0]
     if args.objective:
         problem = problem.replace(objective=args.objective)
     out = Path(args.out) if args.out else default_out_dir(problem.name)
@@ -167,8 +196,43 @@ def cmd_solve(args) -> int:
             print(f"{m}: {r.result.status}: {r.result.reason}")
         elif r.timing.attempted and r.timing.profile is None:
             print(f"{m}: {r.timing.note}")
+    if args.video:  # after the run is written: a slow extra that never loses it
+        from hybrid_opt.views.video import write_video
+
+        print(write_video(outcome, out)[1])
     decisive = "optimal" if args.method == "all" else args.method
     return EXIT_OK if outcome.runs[decisive].result.certified else EXIT_NOT_CERTIFIED
+
+
+def _solve_task(args, task) -> int:
+    """``solve`` of a task of several segments (or with dwells): one motion, one folder."""
+    import dataclasses
+
+    from hybrid_opt.task_pipeline import run_task
+
+    if args.objective:
+        segs = tuple(s.replace(objective=args.objective) for s in task.segments)
+        task = dataclasses.replace(task, segments=segs)
+    out = Path(args.out) if args.out else default_out_dir(task.name)
+    outcome = run_task(
+        task, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
+    )
+    summaries = outcome.summaries()
+    print(f"task {task.name}: {len(task.segments)} segments, results in {out}")
+    print(_table(summaries))
+    for m, s in summaries.items():
+        if not s["certified"]:
+            print(f"{m}: {s['status']}: {s['reason']}")
+    decisive = "optimal" if args.method == "all" else args.method
+    return EXIT_OK if outcome.certified(decisive) else EXIT_NOT_CERTIFIED
+
+
+def cmd_view(args) -> int:
+    from hybrid_opt.views import open_report
+
+    report, opened = open_report(args.outdir, browser=not args.no_browser)
+    print(f"opened {report}" if opened else str(report))
+    return EXIT_OK
 
 
 def cmd_bench(args) -> int:
@@ -179,6 +243,74 @@ def cmd_bench(args) -> int:
             "bench: the benchmarks (package hybrid_opt_bench) are not installed"
         ) from None
     return run_bench(args)
+
+
+def cmd_batch(args) -> int:
+    from hybrid_opt.batch import run_batch  # imports Dask only when a cluster is used
+
+    methods = [m.strip() for m in args.method.split(",") if m.strip()]
+    summary = run_batch(
+        args.inputs,
+        args.out,
+        methods=methods,
+        timing=not args.no_timing,
+        plots=not args.no_plots,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+    )
+    print(summary.line())
+    return summary.exit_code
+
+
+def cmd_workspace(args) -> int:
+    from hybrid_opt.workspace import run_workspace
+
+    result = run_workspace(
+        args.source,
+        args.grid,
+        args.out,
+        orientation=args.orientation,
+        delta_mode=args.delta,
+        n_deltas=args.deltas,
+        workers=args.workers,
+        plots=not args.no_plots,
+    )
+    print(result.line())
+    return EXIT_OK
+
+
+def _add_batch_parsers(sub) -> dict[str, argparse.ArgumentParser]:
+    bt = sub.add_parser("batch", help="plan many problems (Dask; results.csv, summary.json)")
+    bt.add_argument("inputs", nargs="+", help="problem files, folders of them or glob patterns")
+    bt.add_argument("--out", required=True, help="batch folder (DIR/<name>/ per problem)")
+    bt.add_argument(
+        "--method", default="all", help="nominal, greedy, optimal, optimal_fast or all; a,b,..."
+    )
+    who = bt.add_mutually_exclusive_group()
+    who.add_argument(
+        "--workers", type=int, help="local worker processes (default: cores; 0: in this process)"
+    )
+    who.add_argument(
+        "--scheduler", help="address of a Dask scheduler (default $DASK_SCHEDULER_ADDRESS)"
+    )
+    bt.add_argument("--no-timing", action="store_true", help="skip the TOPP-RA profiles")
+    bt.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    bt.add_argument("--resume", action="store_true", help="skip the problems results.csv holds")
+    bt.set_defaults(func=cmd_batch)
+    ws = sub.add_parser("workspace", help="map the singularity-free workspace over a pose grid")
+    ws.add_argument("source", help="robot or problem YAML file (margins from a problem)")
+    ws.add_argument(
+        "--grid", nargs="+", required=True, help="axis=lo:hi:n (x, y, z mm; alpha, beta, gamma)"
+    )
+    ws.add_argument("--orientation", default="0,0,0", help="alpha,beta,gamma in rad (0,0,0)")
+    ws.add_argument("--delta", choices=["scalar", "per-freedom"], default="scalar")
+    ws.add_argument("--deltas", type=int, help="Delta grid values (scalar 21; per freedom 6 each)")
+    ws.add_argument("--workers", type=int, help="processes (default: cores; 0: this one)")
+    ws.add_argument("--out", required=True, help="output folder")
+    ws.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    ws.set_defaults(func=cmd_workspace)
+    return {"batch": bt, "workspace": ws}
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
@@ -208,13 +340,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     s.add_argument(
         "--no-timing", action="store_true", help="skip the TOPP-RA profiles (figures are kept)"
     )
+    s.add_argument(
+        "--video", action="store_true", help="also write animation.mp4 (or .gif), optimal path"
+    )
     s.set_defaults(func=cmd_solve)
     b = sub.add_parser("bench", help="benchmarks (speed targets of the issues)")
     b.add_argument(
         "which",
         nargs="?",
         default="kinematics",
-        choices=["kinematics", "certify", "optimal", "timing", "all"],
+        choices=["kinematics", "certify", "optimal", "timing", "jerk", "batch", "all"],
     )
     b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
     b.add_argument(
@@ -222,7 +357,11 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         help="folder of the problem suite (default: the copy installed with the benchmarks)",
     )
     b.set_defaults(func=cmd_bench)
-    return p, {"check": c, "solve": s, "bench": b}
+    v = sub.add_parser("view", help="open a finished run's report.html (no re-planning)")
+    v.add_argument("outdir", help="a solve's output folder")
+    v.add_argument("--no-browser", action="store_true", help="only print the report's path")
+    v.set_defaults(func=cmd_view)
+    return p, {"check": c, "solve": s, "bench": b, "view": v, **_add_batch_parsers(sub)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -232,7 +371,15 @@ def main(argv: list[str] | None = None) -> int:
         commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         with handle_signals():
-            return args.func(args)
+            try:
+                return args.func(args)
+            except Exception:
+                # a signal handler raising inside a C extension (CasADi, during TOPP-RA) can
+                # surface as another exception (SystemError): it is the interrupt
+                stopped = pending()
+                if stopped is not None:
+                    raise stopped from None
+                raise
     except Interrupted as exc:
         _say(f"hybrid-opt: {exc}: stopped; the earlier outputs are as they were")
         return exc.exit_code

@@ -59,7 +59,9 @@ __all__ = [
     "PathBox",
     "PathEnclosure",
     "Piece",
+    "ProductPiece",
     "clamped_uniform_knots",
+    "polynomial_piece",
     "septic_enclosure",
 ]
 
@@ -427,6 +429,37 @@ class BumpPiece(Piece):
         return val, der
 
 
+class ProductPiece(Piece):
+    """``factor(u) * inner(u)``, the factor one column (broadcast over the inner's columns):
+    a task segment's offset ``phi(u) B(u) @ C``, phi also zero at its pass-through waypoints.
+    """
+
+    def __init__(self, factor: Piece, inner: Piece):
+        if factor.columns != 1:
+            raise InputError("the factor of a product piece has one column")
+        self.factor = factor
+        self.inner = inner
+        self.columns = inner.columns
+
+    @property
+    def breakpoints(self) -> np.ndarray:
+        return np.union1d(self.factor.breakpoints, self.inner.breakpoints)
+
+    def enclose(self, a, b) -> tuple[Interval, Interval]:
+        f, df = self.factor.enclose(a, b)
+        v, d = self.inner.enclose(a, b)
+        shape = v.lo.shape
+        f, df = f.broadcast_to(shape), df.broadcast_to(shape)
+        return v * f, v * df + d * f
+
+
+def polynomial_piece(coefficients) -> PPolyPiece:
+    """A polynomial on [0, 1] from its float coefficients, lowest power first (numpy's
+    ``Polynomial.coef``), one column: the float coefficients are the function, exactly."""
+    c = np.asarray(coefficients, dtype=float)[::-1]
+    return PPolyPiece(np.array([0.0, 1.0]), Interval.point(c[:, None, None]))
+
+
 @dataclass(frozen=True)
 class PathBox:
     """Enclosures of a path over M intervals of u.
@@ -457,9 +490,12 @@ class PathEnclosure:
         3 numbers make a :class:`ConstantPiece`.
     offset : Piece or None
         The position offset (3 columns, mm); None for none.
+    nominal : Piece or None
+        The nominal poses (6 columns) when they are not the septic from start to goal (a
+        task segment through pass-through waypoints).
     """
 
-    def __init__(self, start, goal, delta, offset: Piece | None = None):
+    def __init__(self, start, goal, delta, offset: Piece | None = None, nominal=None):
         self.start = np.asarray(start, dtype=float).reshape(6)
         self.goal = np.asarray(goal, dtype=float).reshape(6)
         if not (np.all(np.isfinite(self.start)) and np.all(np.isfinite(self.goal))):
@@ -470,6 +506,9 @@ class PathEnclosure:
         if offset is not None and offset.columns != 3:
             raise InputError("the offset must have 3 columns (x, y, z)")
         self.offset = offset
+        if nominal is not None and nominal.columns != 6:
+            raise InputError("the nominal poses must have 6 columns")
+        self.nominal = nominal
         self._span = Interval.point(self.goal) - Interval.point(self.start)
 
     @property
@@ -478,6 +517,8 @@ class PathEnclosure:
         parts = [self.delta.breakpoints]
         if self.offset is not None:
             parts.append(self.offset.breakpoints)
+        if self.nominal is not None:
+            parts.append(self.nominal.breakpoints)
         return np.unique(np.concatenate(parts))
 
     @property
@@ -495,9 +536,12 @@ class PathEnclosure:
         """
         a, b = _check_u(a, b)
         m = len(a)
-        s, ds = septic_enclosure(a, b)
-        pose = self._span[None, :] * s.expand() + self.start[None, :]
-        dpose = self._span[None, :] * ds.expand()
+        if self.nominal is not None:
+            pose, dpose = self.nominal.enclose(a, b)
+        else:
+            s, ds = septic_enclosure(a, b)
+            pose = self._span[None, :] * s.expand() + self.start[None, :]
+            dpose = self._span[None, :] * ds.expand()
         if self.offset is not None:
             off, doff = self.offset.enclose(a, b)
         else:

@@ -13,7 +13,7 @@ from contextlib import contextmanager
 
 from hybrid_opt.errors import Interrupted
 
-__all__ = ["STOPPED_STATUSES", "blocked", "handle_signals", "raise_if_stopped"]
+__all__ = ["STOPPED_STATUSES", "blocked", "handle_signals", "pending", "raise_if_stopped"]
 
 #: IPOPT statuses CasADi returns when a Python exception (an interrupt) stopped the solve
 STOPPED_STATUSES = frozenset({"NonIpopt_Exception_Thrown", "User_Requested_Stop"})
@@ -42,6 +42,7 @@ def handle_signals() -> Iterator[None]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        _received.clear()  # a signal of this block must not stop a later one
 
 
 def raise_if_stopped(status: str) -> None:
@@ -53,8 +54,15 @@ def raise_if_stopped(status: str) -> None:
         With the signal received (SIGINT when none was recorded: Python's own SIGINT
         handler raised the ``KeyboardInterrupt``).
     """
-    if status in STOPPED_STATUSES or _received:
+    if status in STOPPED_STATUSES:
         raise Interrupted(_received[-1] if _received else signal.SIGINT)
+
+
+def pending() -> Interrupted | None:
+    """The interrupt of a signal received in the current :func:`handle_signals` block, if
+    any (a handler raising inside a C extension can surface as another exception: the CLI
+    asks this to report it as the interrupt it was)."""
+    return Interrupted(_received[-1]) if _received else None
 
 
 @contextmanager

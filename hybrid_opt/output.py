@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from hybrid_opt.timing import Profile
 
 __all__ = [
+    "JERK_COLUMNS",
     "PATH_COLUMNS",
     "PROFILE_COLUMNS",
     "csv_text",
@@ -44,6 +45,8 @@ PROFILE_COLUMNS = (
     + [f"v{i}" for i in range(1, 10)]
     + [f"a{i}" for i in range(1, 10)]
 )
+#: the jerk columns of a jerk-limited profile (mm/s^3), after PROFILE_COLUMNS
+JERK_COLUMNS = [f"j{i}" for i in range(1, 10)]
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -94,9 +97,12 @@ def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path
 
 
 def write_profile_csv(directory: Path, method: str, prof: Profile) -> Path:
-    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2)."""
+    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2, and j1..j9 mm/s^3
+    when the profile is jerk-limited)."""
     target = Path(directory) / f"{method}_profile.csv"
-    write_atomic(target, csv_text(PROFILE_COLUMNS, prof.table()))
+    jerks = getattr(prof, "jerks", None) is not None
+    columns = PROFILE_COLUMNS + JERK_COLUMNS if jerks else PROFILE_COLUMNS
+    write_atomic(target, csv_text(columns, prof.table()))
     return target
 
 

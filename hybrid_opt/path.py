@@ -91,7 +91,8 @@ class PlannedPath:
     derivatives : callable or None
         ``derivatives(u) -> (q, dq/du, d2q/du2)``, each (M, 9) with ``q = [pose, delta]``
         (mm, rad, 1), for paths that are twice differentiable in u; None for a path that is
-        not (the greedy one, linear between samples).
+        not (the greedy one, linear between samples). ``derivatives(u, 3)`` adds
+        ``d3q/du3`` for the jerk stage (:mod:`hybrid_opt.jerk`).
     enclosure : PathEnclosure or None
         The same curve as polynomial pieces (:mod:`hybrid_opt.enclosure`), which
         certification's interval proof bounds over every interval of u; a path without one
@@ -137,16 +138,17 @@ def offset_path(
 
     def curve(uu):
         uu = np.asarray(uu, dtype=float)
-        poses = nominal_poses(problem.start, problem.goal, uu)
+        poses = problem.nominal.poses(uu)
         poses[:, :3] += offset(uu, 0)
         return poses, delta(uu, 0)
 
-    def derivatives(uu):
+    def derivatives(uu, order: int = 2):
+        # order 3 (the jerk stage, issue 11) adds d3q/du3: offset(u, 3), delta(u, 3)
         uu = np.asarray(uu, dtype=float)
         poses, deltas = curve(uu)
         out = [np.hstack([poses, deltas])]
-        for k in (1, 2):
-            dp = nominal_poses(problem.start, problem.goal, uu, k)
+        for k in range(1, order + 1):
+            dp = problem.nominal.poses(uu, k)
             dp[:, :3] += offset(uu, k)
             out.append(np.hstack([dp, delta(uu, k)]))
         return tuple(out)

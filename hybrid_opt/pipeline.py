@@ -66,9 +66,16 @@ def methods_for(problem: Problem, methods: str | Iterable[str] = "all") -> list[
     ------
     UnknownMethodError
     """
-    names = [methods] if isinstance(methods, str) else list(methods)
+    if isinstance(methods, str):
+        names = [methods]
+    elif isinstance(methods, Iterable) and not isinstance(methods, bytes | bytearray):
+        names = list(methods)
+    else:
+        raise UnknownMethodError(f"method: must be a name or a list of names, got {methods!r}")
     out: list[str] = []
     for name in names:
+        if not isinstance(name, str):
+            raise UnknownMethodError(f"method: must be a name, got {name!r}")
         if name == "all":
             out += ["nominal", "greedy", "optimal"]
             if problem.objective != "fast":
@@ -236,3 +243,6 @@ def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
         from hybrid_opt.plotting import plot_results
 
         plot_results(directory, problem, outcome.results, outcome.profiles)
+        from hybrid_opt.views import write_views  # animation.html, report.html (never raises)
+
+        write_views(directory, outcome)

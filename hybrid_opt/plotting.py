@@ -6,6 +6,7 @@ back-end is chosen or changed for the caller and nothing needs a display.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,6 +18,21 @@ from hybrid_opt.feasibility import check_poses
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
+
+
+def _literal_text(fn):
+    """Draw with ``$`` taken literally: a problem's name is text, not TeX (a name with an odd
+    number of ``$`` made matplotlib's mathtext fail after the whole plan)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        import matplotlib
+
+        with matplotlib.rc_context({"text.parse_math": False}):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
 
 STYLE = {"nominal": ":", "greedy": "--", "optimal": "-", "optimal_fast": "-."}
 COLOURS = {
@@ -114,12 +130,15 @@ def plot_measures(directory: Path, problem: Problem, results: dict) -> Path:
 
 
 def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | None:
-    """Actuator lengths, speeds and accelerations against time, with their limits."""
+    """Actuator lengths, speeds and accelerations against time, with their limits; a jerk
+    row when a profile is jerk-limited (issue 11)."""
     if not profiles:
         return None
     methods = list(profiles)
+    jerk = any(getattr(p, "jerks", None) is not None for p in profiles.values())
+    rows = 4 if jerk else 3
     fig, axes = _subplots(
-        3, len(methods), figsize=(6 * len(methods), 9), squeeze=False, sharey="row"
+        rows, len(methods), figsize=(6 * len(methods), 3 * rows), squeeze=False, sharey="row"
     )
     robot = problem.robot
     for c, method in enumerate(methods):
@@ -137,15 +156,23 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
                 axes[row, c].axhline(lim.max(), color="red", linewidth=1)
                 axes[row, c].axhline(-lim.max(), color="red", linewidth=1)
         axes[0, c].set_title(f"{method}: {prof.duration_s:.2f} s")
-        axes[2, c].set_xlabel("t (s)")
+        if jerk and getattr(prof, "jerks", None) is not None:
+            axes[3, c].plot(prof.t, prof.jerks)
+            if problem.j_max is not None:
+                axes[3, c].axhline(problem.j_max.max(), color="red", linewidth=1)
+                axes[3, c].axhline(-problem.j_max.max(), color="red", linewidth=1)
+        axes[rows - 1, c].set_xlabel("t (s)")
     axes[0, 0].set_ylabel("length (mm)")
     axes[1, 0].set_ylabel("speed (mm/s)")
     axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+    if jerk:
+        axes[3, 0].set_ylabel("jerk (mm/s^3)")
     axes[0, 0].legend(ncol=3, fontsize=7)
     fig.suptitle(f"{problem.name}: time-optimal actuator profiles (limits in red)")
     return _save(fig, directory / "profiles.png")
 
 
+@_literal_text
 def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths."""
     directory = Path(directory)
@@ -156,6 +183,67 @@ def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> 
         plot_profiles(directory, problem, profiles),
     ]
     return [f for f in figs if f is not None]
+
+
+@_literal_text
+def plot_task(directory, outcome) -> list[Path]:
+    """The figures of a task (:class:`hybrid_opt.task_pipeline.TaskRun`): ``task.png``,
+    platform E's centre (x, y, z, mm) of each method along the whole task (segment k spans
+    [k, k + 1] of the abscissa) with every waypoint marked, and ``profiles.png``, the
+    actuator lengths, speeds and accelerations of the whole timed task against t (s)."""
+    from hybrid_opt.task_pipeline import task_profile
+
+    directory = Path(directory)
+    task = outcome.task
+    robot = task.robot
+    fig, axes = _subplots(3, 1, figsize=(10, 9), sharex=True)
+    for method in outcome.methods:
+        for k, seg in enumerate(outcome.segments):
+            path = seg.runs[method].result.path
+            u = dense_u(len(path.u), 4)
+            _, e = platform_centres(robot, *path.curve(u))
+            st = _style(method)
+            if k:
+                st = {**st, "label": None}
+            for c in range(3):
+                axes[c].plot(k + u, e[:, c], **st)
+    for k, seg in enumerate(task.segments):
+        marks = [k + x for x in (0.0, *seg.via_u, 1.0)]
+        for c in range(3):
+            for x in marks:
+                axes[c].axvline(x, color="0.8", linewidth=0.8, zorder=0)
+    for c, name in enumerate("xyz"):
+        axes[c].set_ylabel(f"E centre {name} (mm)")
+    axes[2].set_xlabel("segment + u (waypoints: grey lines)")
+    axes[0].legend()
+    fig.suptitle(f"{task.name}: the task's path through its waypoints")
+    out = [_save(fig, directory / "task.png")]
+    timed = {m: task_profile(outcome, m) for m in outcome.methods}
+    timed = {m: t for m, t in timed.items() if t is not None}
+    if timed:
+        first = task.segments[0]
+        fig, axes = _subplots(3, len(timed), figsize=(6 * len(timed), 9), squeeze=False)
+        for c, (method, table) in enumerate(timed.items()):
+            t = table[:, 1]
+            for i in range(9):
+                axes[0, c].plot(t, table[:, 3 + i], label=f"l{i + 1}")
+                axes[1, c].plot(t, table[:, 12 + i])
+                axes[2, c].plot(t, table[:, 21 + i])
+            for row, lim in ((1, first.v_max), (2, first.a_max)):
+                axes[row, c].axhline(lim.max(), color="red", linewidth=1)
+                axes[row, c].axhline(-lim.max(), color="red", linewidth=1)
+            starts = [float(t[np.argmax(table[:, 0] == k)]) for k in range(len(task.segments))]
+            for x in starts:
+                axes[0, c].axvline(x, color="0.8", linewidth=0.8)
+            axes[0, c].set_title(f"{method}: {t[-1]:.2f} s (dwells included)")
+            axes[2, c].set_xlabel("t (s)")
+        axes[0, 0].set_ylabel("length (mm)")
+        axes[1, 0].set_ylabel("speed (mm/s)")
+        axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+        axes[0, 0].legend(ncol=3, fontsize=7)
+        fig.suptitle(f"{task.name}: actuator profiles of the whole task (limits in red)")
+        out.append(_save(fig, directory / "profiles.png"))
+    return out
 
 
 def _subplots(*args, figsize, **kwargs):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import os
 import typing
@@ -63,6 +64,7 @@ __all__ = [
 LIMITS = {
     "samples": 2001,  # ~6 s per planner at 2001 (the paper uses 101)
     "detour_sizes": 1000,  # detour.max_offset / detour.step: 6 via points per size and sample
+    "greedy_trials": 200_000,  # samples x detour sizes (greedy_fails: 2001 x 1000 took 110 s)
     "max_offset_mm": 1000.0,
     "rate_hz": 10_000.0,
     "position_mm": 10_000.0,  # |x|, |y|, |z| of a pose
@@ -108,7 +110,7 @@ def _robot_ref(v: Any) -> str | dict:
     if isinstance(v, dict):
         return v
     if isinstance(v, str):
-        if not v or len(v) > 4096 or any(ord(c) < 32 for c in v):
+        if not v or len(v) > 4096 or not v.isprintable():
             raise ValueError("must be a robot file path (1-4096 characters, no control characters)")
         return v
     raise ValueError(f"must be a robot file path or a robot mapping, got {_short(v)}")
@@ -126,7 +128,7 @@ def _name(v: Any) -> str:
         raise ValueError("must not be empty")
     if len(v) > LIMITS["name_chars"]:
         raise ValueError(f"must have at most {LIMITS['name_chars']} characters, got {len(v)}")
-    if any(ord(c) < 32 or ord(c) == 127 for c in v):
+    if not v.isprintable():
         raise ValueError("must not contain control characters (newline, NUL, ...)")
     return v
 
@@ -259,6 +261,7 @@ class LegsSpec(_Strict):
 class ActuatorSpec(_Strict):
     v_max: PositiveNine = Field(description="mm/s")
     a_max: PositiveNine = Field(description="mm/s^2")
+    j_max: PositiveNine | None = Field(None, description="mm/s^3, optional (issue 11)")
 
 
 class RobotSpec(_Strict):
@@ -286,6 +289,7 @@ class RobotSpec(_Strict):
             leg_max=np.asarray(self.legs.max),
             v_max=np.asarray(self.actuators.v_max),
             a_max=np.asarray(self.actuators.a_max),
+            j_max=None if self.actuators.j_max is None else np.asarray(self.actuators.j_max),
         )
 
 
@@ -322,17 +326,24 @@ class TimingSpec(_Strict):
     rate_hz: Annotated[float, BeforeValidator(_finite), _above(0.0), Field(le=10_000.0)] = 100.0
     v_max: PositiveNine | None = None
     a_max: PositiveNine | None = None
+    j_max: PositiveNine | None = Field(None, description="mm/s^3, the jerk limit (issue 11)")
+
+
+def _auto_or_bool(v: Any):
+    if v is True or v is False or v == "auto":
+        return v
+    raise ValueError(f"must be true, false or auto, got {_short(v)}")
 
 
 class OptimalSpec(_Strict):
     """Options of the optimal planner (not in MODEL.md; see the README)."""
 
-    delta_per_freedom: bool | Literal["auto"] = "auto"
+    delta_per_freedom: Annotated[bool | Literal["auto"], BeforeValidator(_auto_or_bool)] = "auto"
     delta_control_points: int = Field(8, ge=4, le=40)
     offset_control_points: int = Field(10, ge=9, le=40)
     seed: Literal["nominal", "greedy"] = "nominal"
     max_rounds: int = Field(4, ge=1, le=20)
-    max_iter: int = Field(300, ge=1)
+    max_iter: int = Field(300, ge=1, le=1000)
 
 
 def _ordered_pair(v: tuple[float, ...]) -> tuple[float, ...]:
@@ -359,6 +370,19 @@ class ProblemSpec(_Strict):
     timing: TimingSpec = TimingSpec()
     objective: Literal["smooth", "margin", "fast"] = "smooth"
     optimal: OptimalSpec = OptimalSpec()
+
+    @field_validator("detour")
+    @classmethod
+    def _greedy_work(cls, v, info: ValidationInfo):
+        samples = info.data.get("samples")
+        trials = (samples or 0) * v.max_offset / v.step
+        if trials > LIMITS["greedy_trials"]:
+            raise ValueError(
+                f"samples x max_offset / step = {trials:,.0f} greedy detour trials (x 6 "
+                f"directions) is over the limit of {LIMITS['greedy_trials']:,}: take a larger "
+                "step (or fewer samples)"
+            )
+        return v
 
     @field_validator("delta")
     @classmethod
@@ -416,6 +440,7 @@ class Problem:
     objective: str
     optimal: OptimalSpec
     source: str = "<inline>"
+    via: tuple = ()
     spec: ProblemSpec = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -429,12 +454,46 @@ class Problem:
         spec = _validate(ProblemSpec, data, label)
         set_ = object.__setattr__
         set_(self, "spec", spec)
-        set_(self, "start", np.asarray(spec.start))
-        set_(self, "goal", np.asarray(spec.goal))
-        set_(self, "delta", np.asarray(spec.delta))
+        for key in ("start", "goal", "delta"):  # read-only: a problem is not changed in place
+            arr = np.array(getattr(spec, key), dtype=float)
+            arr.setflags(write=False)
+            set_(self, key, arr)
         set_(self, "delta_bounds", (spec.delta_bounds[0], spec.delta_bounds[1]))
         for key in ("name", "samples", "margins", "detour", "timing", "objective", "optimal"):
             set_(self, key, getattr(spec, key))
+        via = []
+        for j, pose in enumerate(self.via):
+            try:
+                via.append(_pose(_plain(pose)))
+            except ValueError as exc:
+                raise ProblemFileError(label, f"via[{j}]", str(exc)) from None
+        chain = [tuple(spec.start), *via, tuple(spec.goal)]
+        for j in range(1, len(chain)):
+            if chain[j] == chain[j - 1] and len(chain) > 2:
+                raise ProblemFileError(label, "via", f"waypoint {j} equals the one before it")
+        set_(self, "via", tuple(via))
+
+    @functools.cached_property
+    def nominal(self):
+        """The nominal path (:class:`hybrid_opt.nominal.NominalPath`): the paper's septic from
+        start to goal, or through the pass-through waypoints ``via`` (a task's segment)."""
+        from hybrid_opt.nominal import NominalPath
+
+        return NominalPath(np.vstack([self.start, *self.via, self.goal]))
+
+    @property
+    def via_u(self) -> tuple[float, ...]:
+        """The u of the pass-through waypoints (``j / m``), empty for a plain problem."""
+        return tuple(float(x) for x in self.nominal.knots[1:-1]) if self.via else ()
+
+    def nominal_piece(self):
+        """The nominal poses as an enclosure piece, or None for the septic (which
+        :class:`~hybrid_opt.enclosure.PathEnclosure` encloses itself)."""
+        if not self.via:
+            return None
+        from hybrid_opt.enclosure import PPolyPiece
+
+        return PPolyPiece.from_ppoly(self.nominal.ppoly)
 
     @property
     def v_max(self) -> np.ndarray:
@@ -446,6 +505,14 @@ class Problem:
     def a_max(self) -> np.ndarray:
         """Acceleration limits in force, shape (9,), mm/s^2."""
         return self.robot.a_max if self.timing.a_max is None else np.asarray(self.timing.a_max)
+
+    @property
+    def j_max(self) -> np.ndarray | None:
+        """Jerk limits in force, shape (9,), mm/s^3, or None when neither the problem's
+        ``timing.j_max`` nor the robot's ``actuators.j_max`` is set (no jerk stage)."""
+        if self.timing.j_max is not None:
+            return np.broadcast_to(np.asarray(self.timing.j_max, dtype=float), (9,)).copy()
+        return self.robot.j_max
 
     def replace(self, **changes) -> Problem:
         """A validated copy with some fields changed, e.g. ``replace(samples=11)``.
@@ -499,7 +566,19 @@ def _plain(value):
 
 
 def _format_loc(loc: tuple) -> str:
-    return ".".join(str(p) for p in loc if p not in ("ring", "rows"))
+    """``("waypoints", 3, "pose")`` -> ``waypoints[3].pose`` (union tags left out)."""
+    out = ""
+    for p in loc:
+        if p in ("ring", "rows"):
+            continue
+        if isinstance(p, int):
+            out += f"[{p}]"
+            continue
+        text = str(p)
+        if not text.isprintable() or len(text) > 80:  # a newline must not split the line
+            text = repr(text[:80])
+        out += f".{text}" if out else text
+    return out
 
 
 def _model_at(root: type[BaseModel], loc: tuple) -> type[BaseModel] | None:

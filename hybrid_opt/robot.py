@@ -7,8 +7,19 @@ from functools import cached_property
 
 import numpy as np
 
+from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics.model import Geometry
 from hybrid_opt.kinematics.numeric import as_deltas, as_poses, evaluate_batch, split_batch
+
+
+def _limits(name: str, value) -> np.ndarray:
+    """Nine finite real numbers (mm, mm/s, ...), read-only."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf" or raw.shape != (9,) or not np.all(np.isfinite(raw)):
+        raise InputError(f"Robot.{name}: must be 9 finite numbers, got shape {raw.shape}")
+    arr = raw.astype(float)
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -26,6 +37,8 @@ class Robot:
         Actuator speed limits, mm/s.
     a_max : np.ndarray, shape (9,)
         Actuator acceleration limits, mm/s^2.
+    j_max : np.ndarray, shape (9,), or None
+        Actuator jerk limits, mm/s^3; None (the default) when the robot file sets none.
     """
 
     name: str
@@ -34,9 +47,41 @@ class Robot:
     leg_max: np.ndarray
     v_max: np.ndarray
     a_max: np.ndarray
+    j_max: np.ndarray | None = None
     _home: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
+        # a hand-built robot is checked as a robot file is, and its arrays are frozen (a
+        # robot is shared by every problem made from it: a change would reach them all)
+        for name in ("leg_min", "leg_max", "v_max", "a_max", "j_max"):
+            value = getattr(self, name)
+            if value is None and name == "j_max":
+                continue
+            arr = _limits(name, value)
+            if name != "leg_max" and np.any(arr <= 0):
+                raise InputError(f"Robot.{name}: must be > 0, got {arr.min():g}")
+            object.__setattr__(self, name, arr)
+        if np.any(self.leg_min >= self.leg_max):
+            raise InputError("Robot.leg_min: must be below leg_max for every leg")
+        geo = self.geometry
+        for name, rows in (
+            ("base_joints", 6),
+            ("platform_joints", 6),
+            ("lower_joints", 3),
+            ("upper_joints", 3),
+            ("tool_offset", None),
+        ):
+            arr = np.array(getattr(geo, name), dtype=float)
+            shape = (3,) if rows is None else (rows, 3)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise InputError(f"Robot.geometry.{name}: must be finite, shape {shape}")
+            arr.setflags(write=False)
+            object.__setattr__(geo, name, arr)
+        if (
+            not (np.isfinite(geo.h_hex) and np.isfinite(geo.h_tri))
+            or min(geo.h_hex, geo.h_tri) <= 0
+        ):
+            raise InputError("Robot.geometry: home heights must be finite and > 0 mm")
         home = evaluate_batch(self.geometry, np.zeros((1, 6)), np.zeros((1, 3)))
         self._home.update(
             legs=home["legs"][0],

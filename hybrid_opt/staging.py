@@ -10,12 +10,18 @@ switches it in:
   exchange, two renames do it (``--out`` aside as ``.NAME.old-*``, the staging folder in);
   a kill between them is repaired by the next run (below).
 - **Inside mode** (``--out`` is a mount point, e.g. a Docker volume or a tmpfs, whose parent
-  is another file system): the staging folder is ``--out/.staging-*``, and the files are
-  moved in one by one after a journal (``.switch.json``) lists them; a kill part-way leaves
-  the journal, and the next run into the folder completes the switch before anything else.
+  is another file system; or the working folder or one holding it, which a swap would pull
+  from under the shell; or a folder holding more than regular files, a user's subfolder
+  say): the staging folder is ``--out/.staging-*``, and the files are moved in one by one
+  after a journal (``.switch.json``) lists them. This switch is not atomic at every
+  instant: a kill part-way leaves the folder mixed, with the journal, and the next run into
+  the folder completes the switch before anything else (or ``hybrid-opt`` on it does).
 
-A lock (``flock`` on ``.NAME.lock`` beside the folder, or ``.hybrid-opt.lock`` inside a
-mount point) keeps two runs on one folder from interleaving: the second waits for the first
+``--out`` given as a symbolic link writes into the folder it names (the link stays); the
+root folder is refused.
+
+A lock (``flock`` on ``.NAME.lock`` beside the folder, or ``.hybrid-opt.lock`` inside it in
+inside mode) keeps two runs on one folder from interleaving: the second waits for the first
 to finish writing (up to ``wait_s``) or refuses with a clear message. While it holds the lock
 a run also removes what a killed run left behind (incomplete staging folders, a half-done
 switch).
@@ -67,12 +73,16 @@ def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float
         ``out`` is not a folder, cannot be written, or another run holds it for longer
         than ``wait_s``.
     """
-    out = Path(os.path.abspath(out))
+    given = out
+    # a symbolic link is followed: the files go into the folder it names, the link stays
+    out = Path(os.path.realpath(out))
     if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a directory")
+        raise InputError(f"--out {given}: exists and is not a directory")
+    if out == out.parent:
+        raise InputError(f"--out {given}: refusing to write outputs into the root folder")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        inside = out.is_dir() and _is_mount_point(out)
+        inside = out.is_dir() and not _swappable(out)
         lock_path = out / LOCK_INSIDE if inside else out.parent / f".{out.name}.lock"
         with _locked(lock_path, out, wait_s):
             if inside:
@@ -87,6 +97,20 @@ def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float
 def _is_mount_point(folder: Path) -> bool:
     """True if ``folder`` is on another file system than its parent (renames cannot cross)."""
     return os.stat(folder).st_dev != os.stat(folder.parent).st_dev
+
+
+def _swappable(folder: Path) -> bool:
+    """Whether an existing output folder may be swapped whole for its staging sibling: not a
+    mount point, not the working folder nor one holding it (a swap would leave the shell in
+    a deleted folder), and holding regular files only (anything else, a user's subfolder
+    say, is not copied into the new run: the files are moved in, journaled, instead)."""
+    if _is_mount_point(folder):
+        return False
+    cwd = Path(os.path.realpath(os.getcwd()))
+    if cwd == folder or folder in cwd.parents:
+        return False
+    with os.scandir(folder) as entries:
+        return all(e.is_file(follow_symlinks=False) for e in entries)
 
 
 @contextlib.contextmanager
@@ -134,14 +158,13 @@ def _new_staging(directory: Path, prefix: str) -> Path:
 
 
 def _carry_over(old: Path, new: Path) -> None:
-    """Hard-link the earlier run's entries that the new one did not write into it."""
+    """Hard-link the earlier run's files that the new one did not write into it (a swapped
+    folder holds regular files only, see :func:`_swappable`)."""
     for entry in old.iterdir():
         target = new / entry.name
         if entry.name in (MARKER, LOCK_INSIDE) or target.exists() or target.is_symlink():
             continue
-        if entry.is_dir() and not entry.is_symlink():
-            shutil.copytree(entry, target, symlinks=True, copy_function=_link_or_copy)
-        else:
+        if entry.is_file() and not entry.is_symlink():
             _link_or_copy(entry, target)
 
 
@@ -185,7 +208,7 @@ def _recover_sibling(out: Path) -> None:
     with contextlib.suppress(FileNotFoundError):
         (out / MARKER).unlink()
     for leftover in [*staged, *olds]:
-        shutil.rmtree(leftover, ignore_errors=True)
+        _remove(leftover)
 
 
 def _write_sibling(out: Path, fill: Callable[[Path], None]) -> None:
@@ -213,14 +236,35 @@ def _write_sibling(out: Path, fill: Callable[[Path], None]) -> None:
         shutil.rmtree(staging, ignore_errors=True)
 
 
+def _remove(path: Path) -> None:
+    """Remove a leftover folder (a symbolic link itself, never what it points to)."""
+    if path.is_symlink() or path.is_file():
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+    else:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def _plain_name(name) -> bool:
+    return isinstance(name, str) and name not in ("", ".", "..") and "/" not in name
+
+
 def _recover_inside(out: Path) -> None:
-    """Complete a switch a killed run left half done inside ``out``; drop stale staging."""
+    """Complete a switch a killed run left half done inside ``out``; drop stale staging.
+
+    The journal is trusted only as far as it names the staging folder and plain file names
+    inside ``out`` (no ``/``, no ``..``)."""
     journal = out / JOURNAL
+    with contextlib.suppress(FileNotFoundError):
+        (out / f"{JOURNAL}.tmp").unlink()
     if journal.exists():
         try:
             plan = json.loads(journal.read_text())
-            staging = out / plan["staging"]
-            files = [str(f) for f in plan["files"]]
+            name = plan["staging"]
+            files = [f for f in plan["files"] if _plain_name(f)]
+            if not (_plain_name(name) and name.startswith(".staging-")):
+                raise ValueError("not a staging folder")
+            staging = out / name
         except (OSError, ValueError, KeyError, TypeError):
             plan, files = None, []
         if plan is not None:
@@ -230,7 +274,7 @@ def _recover_inside(out: Path) -> None:
                     os.replace(src, out / f)
         journal.unlink()
     for leftover in out.glob(".staging-*"):
-        shutil.rmtree(leftover, ignore_errors=True)
+        _remove(leftover)
 
 
 def _write_inside(out: Path, fill: Callable[[Path], None]) -> None:
@@ -239,6 +283,9 @@ def _write_inside(out: Path, fill: Callable[[Path], None]) -> None:
     try:
         fill(staging)
         files = sorted(p.name for p in staging.iterdir())
+        for name in files:  # a folder of ours would be a file of an earlier run: not moved over
+            if (out / name).is_dir() and not (out / name).is_symlink():
+                raise InputError(f"--out {out}: {name} is a folder; this run writes a file there")
         plan = json.dumps({"staging": staging.name, "files": files})
         tmp = out / f"{JOURNAL}.tmp"
         tmp.write_text(plan)

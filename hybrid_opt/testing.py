@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hybrid_opt.output import read_path_csv
-from hybrid_opt.path import nominal_poses
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -70,13 +69,13 @@ def recheck_csv(
     )
     np.testing.assert_allclose(ev["det_hex_ratio"], csv["det_hex_ratio"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(ev["det_tri_ratio"], csv["det_tri_ratio"], rtol=1e-9, atol=1e-12)
-    nominal = nominal_poses(problem.start, problem.goal, u)
+    nominal = problem.nominal.poses(u)
     np.testing.assert_allclose(poses[:, 3:], nominal[:, 3:], atol=1e-12)  # orientation nominal
     np.testing.assert_allclose(poses[0], problem.start, atol=1e-9)  # the start and goal kept
     np.testing.assert_allclose(poses[-1], problem.goal, atol=1e-9)
     offsets = poses[:, :3] - nominal[:, :3]
     ud = np.linspace(0, 1, (len(u) - 1) * factor + 1)
-    dense = nominal_poses(problem.start, problem.goal, ud)
+    dense = problem.nominal.poses(ud)
     if between is None:
         dense[:, :3] += np.column_stack([np.interp(ud, u, offsets[:, k]) for k in range(3)])
         dd = np.column_stack([np.interp(ud, u, deltas[:, k]) for k in range(3)])
@@ -89,7 +88,7 @@ def recheck_csv(
         np.testing.assert_allclose(d_s, deltas, atol=1e-12)
     evd = robot.evaluate(dense, dd)
     legs = np.vstack([ev["legs"], evd["legs"]])
-    nominal_d = nominal_poses(problem.start, problem.goal, ud)
+    nominal_d = problem.nominal.poses(ud)
     return {
         "min_stroke": float(np.min(np.minimum(legs - robot.leg_min, robot.leg_max - legs))),
         "min_hex": float(min(ev["det_hex_ratio"].min(), evd["det_hex_ratio"].min())),

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -49,6 +49,8 @@ LIMIT_RTOL = 1e-9
 STRETCH_SAFETY = 1e-6
 #: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
 S_RATE_CAP = 50.0
+#: the caps tried in turn when TOPP-RA calls a path uncontrollable (see time_optimal_profile)
+S_RATE_CAPS = (S_RATE_CAP, 20.0, 200.0, 10.0)
 #: the longest profile written, in control periods (e.g. 500 s at 100 Hz): the verification
 #: evaluates 20 points per period, and a longer profile takes minutes on this machine; a
 #: profile estimated longer is refused before TOPP-RA runs (a unit mistake in v_max, often)
@@ -127,6 +129,16 @@ class Profile:
     replay_position_error, replay_angle_error : float
         Largest end-effector error of the forward-kinematics replay, mm and rad.
     toppra_time_s : float
+    jerks : np.ndarray, shape (K, 9), or None
+        mm/s^3, when a jerk limit is set (the jerk stage, :mod:`hybrid_opt.jerk`).
+    duration_jerk_free_s : float or None
+        TOPP-RA's duration without the jerk limit (s), when one is set.
+    max_jerk_ratio : float or None
+        Largest |j| / j_max found (control periods and the dense grid).
+    jerk_time_s : float or None
+        Time of the jerk stage (NLP build, solve and verification), s.
+    jerk_info : dict or None
+        The jerk NLP's IPOPT status, iterations, build and solve times and grid intervals.
     """
 
     t: np.ndarray
@@ -144,10 +156,17 @@ class Profile:
     replay_position_error: float
     replay_angle_error: float
     toppra_time_s: float
+    jerks: np.ndarray | None = None
+    duration_jerk_free_s: float | None = None
+    max_jerk_ratio: float | None = None
+    jerk_time_s: float | None = None
+    jerk_info: dict | None = None
 
     def table(self) -> np.ndarray:
-        """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9."""
-        return np.column_stack([self.t, self.u, self.legs, self.speeds, self.accels])
+        """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9 (and j1..j9
+        when the profile has jerks)."""
+        cols = [self.t, self.u, self.legs, self.speeds, self.accels]
+        return np.column_stack(cols if self.jerks is None else [*cols, self.jerks])
 
     def summary(self) -> dict:
         return {
@@ -162,6 +181,16 @@ class Profile:
             "replay_angle_error_rad": self.replay_angle_error,
             "profile_rows": len(self.t),
             "toppra_time_s": self.toppra_time_s,
+            **(
+                {}
+                if self.jerks is None
+                else {
+                    "duration_jerk_free_s": self.duration_jerk_free_s,
+                    "max_jerk_ratio": self.max_jerk_ratio,
+                    "jerk_time_s": self.jerk_time_s,
+                    "jerk": self.jerk_info,
+                }
+            ),
         }
 
 
@@ -218,7 +247,12 @@ def default_grid_points(samples: int) -> int:
 
 
 def time_optimal_profile(
-    problem: Problem, path: PlannedPath, grid_points: int | None = None, v_max=None, a_max=None
+    problem: Problem,
+    path: PlannedPath,
+    grid_points: int | None = None,
+    v_max=None,
+    a_max=None,
+    j_max=None,
 ) -> Profile:
     """TOPP-RA profile of a certified path, verified before it is returned.
 
@@ -231,6 +265,10 @@ def time_optimal_profile(
         A certified, twice-differentiable path.
     grid_points : int, optional
         TOPP-RA grid points along s in [0, 1] (default :func:`default_grid_points`).
+    v_max, a_max, j_max : array_like, optional
+        Overrides of the problem's limits (mm/s, mm/s^2, mm/s^3). With a jerk limit (this
+        one or ``problem.j_max``), TOPP-RA's verified profile seeds the jerk stage
+        (:func:`hybrid_opt.jerk.jerk_limited_profile`), whose profile is returned.
 
     Raises
     ------
@@ -241,6 +279,8 @@ def time_optimal_profile(
     robot = problem.robot
     v_max = _limits("v_max", problem.v_max if v_max is None else v_max)
     a_max = _limits("a_max", problem.a_max if a_max is None else a_max)
+    j_max = problem.j_max if j_max is None else j_max
+    j_max = None if j_max is None else _limits("j_max", j_max)
     if grid_points is not None and (
         isinstance(grid_points, bool)
         or not isinstance(grid_points, int | np.integer)
@@ -252,7 +292,10 @@ def time_optimal_profile(
     u = np.linspace(0.0, 1.0, 2001)
     legs0, dl0, ddl0 = robot.leg_derivatives(*path.derivatives(u))
     if np.max(np.abs(legs0 - legs0[0])) < STILL_MM:
-        return _still_profile(legs0[-1])
+        still = _still_profile(legs0[-1])
+        if j_max is None:
+            return still
+        return replace(still, jerks=np.zeros((1, 9)), duration_jerk_free_s=0.0, max_jerk_ratio=0.0)
     naive, lower = _bounds(u, dl0, ddl0, v_max, a_max)
     rate_hz = problem.timing.rate_hz
     if lower * rate_hz > MAX_ROWS:  # before TOPP-RA and before anything is allocated
@@ -263,26 +306,36 @@ def time_optimal_profile(
             "lower timing.rate_hz"
         )
     t0 = time.perf_counter()
-    s_cap = S_RATE_CAP / max(lower, 1e-9)
-    vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
-    alim = np.column_stack([-np.append(a_max, np.inf), np.append(a_max, np.inf)])
-    scheme = constraint.DiscretizationType.Interpolation
-    cons = [
-        constraint.JointVelocityConstraint(vlim),
-        constraint.JointAccelerationConstraint(alim, discretization_scheme=scheme),
-    ]
     grid = np.linspace(0.0, 1.0, grid_points or default_grid_points(len(path.u)))
-    instance = algo.TOPPRA(cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel")
-    try:
-        traj = _quiet(instance.compute_trajectory, 0.0, 0.0)
-    except (ValueError, ArithmeticError, RuntimeError) as exc:
-        raise TimingError(f"TOPP-RA raised on the {path.method} path: {exc}") from None
-    code = instance.problem_data.return_code
-    if code != ParameterizationReturnCode.Ok or traj is None:
+    scheme = constraint.DiscretizationType.Interpolation
+    alim = np.column_stack([-np.append(a_max, np.inf), np.append(a_max, np.inf)])
+    # TOPP-RA's controllability sets are numerically fragile where the legs hardly move
+    # (near a stop): a path it calls uncontrollable at one ds/dt cap is timed at another
+    # (seen on a task segment whose Delta varies by 1e-6: fails at 50 and 10^4, works at 20
+    # and 200, durations within 0.1 %); the caps are tried in turn, the first one kept.
+    for cap in S_RATE_CAPS:
+        s_cap = cap / max(lower, 1e-9)
+        vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
+        cons = [
+            constraint.JointVelocityConstraint(vlim),
+            constraint.JointAccelerationConstraint(alim, discretization_scheme=scheme),
+        ]
+        instance = algo.TOPPRA(
+            cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel"
+        )
+        try:
+            traj = _quiet(instance.compute_trajectory, 0.0, 0.0)
+        except (ValueError, ArithmeticError, RuntimeError) as exc:
+            raise TimingError(f"TOPP-RA raised on the {path.method} path: {exc}") from None
+        code = instance.problem_data.return_code
+        if code == ParameterizationReturnCode.Ok and traj is not None:
+            break
+    else:
         raise TimingError(
-            f"TOPP-RA could not time the {path.method} path: {code.value} (check that v_max "
-            "and a_max are positive and that the path has no kink or stop that forces an "
-            "infinite acceleration)"
+            f"TOPP-RA could not time the {path.method} path: {code.value} (at every ds/dt cap "
+            f"{', '.join(f'{c:g}' for c in S_RATE_CAPS)}; check that v_max and a_max are "
+            "positive and that the path has no kink or stop that forces an infinite "
+            "acceleration)"
         )
     toppra_time = time.perf_counter() - t0
     sd = np.asarray(instance.problem_data.sd_vec, dtype=float)
@@ -355,7 +408,7 @@ def time_optimal_profile(
             f"the {path.method} profile leaves its path (legs {leg_err:.3g} mm, replay "
             f"{pos_err:.3g} mm, {ang_err:.3g} rad)"
         )
-    return Profile(
+    profile = Profile(
         t=times,
         u=s,
         legs=legs,
@@ -372,6 +425,11 @@ def time_optimal_profile(
         replay_angle_error=ang_err,
         toppra_time_s=toppra_time,
     )
+    if j_max is None:
+        return profile
+    from hybrid_opt.jerk import jerk_limited_profile
+
+    return jerk_limited_profile(problem, path, profile, grid, sd, v_max, a_max, j_max, s_cap)
 
 
 #: a path whose legs move less than this (mm, far below an actuator's resolution) is no

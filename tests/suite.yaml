@@ -1,5 +1,5 @@
 # The problem suite of problems/ and the status each method must reach on it
-# (certified | not_certified | failed | infeasible). tests/suite.py loads it.
+# (certified | not_certified | failed | infeasible). tests/conftest.py loads it.
 nominal_ok.yaml:          {nominal: certified,     greedy: certified,  optimal: certified}
 paper.yaml:               {nominal: not_certified, greedy: certified,  optimal: certified}
 detour.yaml:              {nominal: not_certified, greedy: certified,  optimal: certified}
@@ -7,3 +7,4 @@ greedy_fails.yaml:        {nominal: not_certified, greedy: failed,     optimal: 
 narrow_goal.yaml:         {nominal: not_certified, greedy: failed,     optimal: certified}
 yaw_infeasible.yaml:      {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
 start_out_of_stroke.yaml: {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
+task_square.yaml:         {nominal: certified,     greedy: certified,  optimal: certified}

@@ -533,3 +533,98 @@ def test_fuzz_random_yaml(tmp_path_factory, changes):
     f = tmp_path_factory.mktemp("fuzz") / "p.yaml"
     f.write_text(yaml.safe_dump({**BASE, **changes}, allow_unicode=True))
     _check_outcome(f)
+
+
+# --- found by review -------------------------------------------------------------------------
+
+
+def test_out_that_is_the_working_folder_is_not_swapped_away(tmp_path, monkeypatch, bounded):
+    """--out . must not replace the caller's working folder (its inode stays, the shell is
+    not left in a deleted folder): such a folder is written inside, file by file."""
+    work = tmp_path / "w"
+    work.mkdir()
+    (work / "mine.txt").write_text("keep")
+    inode = work.stat().st_ino
+    monkeypatch.chdir(work)
+    nominal = str(PROBLEMS / "nominal_ok.yaml")
+    assert main(["solve", nominal, "--method", "nominal", "--out", ".", "--no-plots"]) == 0
+    assert work.stat().st_ino == inode and os.getcwd() == str(work)
+    assert (work / "summary.json").is_file() and (work / "mine.txt").read_text() == "keep"
+    assert not [p for p in work.iterdir() if p.name.startswith(".")]
+
+
+def test_a_symlinked_out_writes_into_its_target(tmp_path, bounded):
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "lnk"
+    link.symlink_to(real)
+    staging.write_staged(link, _fill({"summary.json": "1"}))
+    assert link.is_symlink() and (real / "summary.json").read_text() == "1"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lnk", "real"]
+
+
+def test_subfolders_of_an_earlier_run_are_kept(tmp_path, bounded):
+    out = tmp_path / "o"
+    staging.write_staged(out, _fill({"summary.json": "1"}))
+    (out / "notes").mkdir()
+    (out / "notes" / "n.txt").write_text("mine")
+    staging.write_staged(out, _fill({"summary.json": "2"}))
+    assert (out / "notes" / "n.txt").read_text() == "mine"
+    assert (out / "summary.json").read_text() == "2"
+
+
+def test_the_root_folder_is_refused(bounded):
+    with pytest.raises(ho.InputError, match="root folder"):
+        staging.write_staged("/", _fill({"summary.json": "1"}))
+
+
+def test_a_hostile_journal_moves_nothing_out_of_the_folder(tmp_path, bounded):
+    out = tmp_path / "vol"
+    out.mkdir()
+    (tmp_path / "victim").write_text("safe")
+    (out / staging.JOURNAL).write_text(json.dumps({"staging": "../..", "files": ["../victim"]}))
+    staging._recover_inside(out)
+    assert (tmp_path / "victim").read_text() == "safe"
+    assert not (out / staging.JOURNAL).exists()
+
+
+def test_an_interrupt_does_not_stop_a_later_run(paper, bounded):
+    """A signal received in one handled block is forgotten when the block ends: the next
+    solve in the same process runs (it used to raise Interrupted at once)."""
+    from hybrid_opt.interrupts import handle_signals
+
+    with pytest.raises(Interrupted), handle_signals():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1)
+    assert ho.plan_optimal(paper).certified
+
+
+def test_a_name_with_dollars_is_drawn_as_text(tmp_path, bounded):
+    f = _file(tmp_path, _with(name="$\\frac{a$"))
+    rc = main(["solve", str(f), "--method", "nominal", "--out", str(tmp_path / "o")])
+    assert rc == 0 and (tmp_path / "o" / "platforms.png").is_file()
+
+
+def test_a_hand_built_robot_is_validated_and_frozen(paper, bounded):
+    import dataclasses
+
+    with pytest.raises(ho.InputError, match=r"Robot\.v_max"):
+        dataclasses.replace(paper.robot, v_max=np.array([1.0, 2.0, 3.0]))
+    with pytest.raises(ho.InputError, match="below leg_max"):
+        dataclasses.replace(paper.robot, leg_max=paper.robot.leg_min - 1.0)
+    with pytest.raises(ValueError, match="read-only"):
+        paper.robot.leg_min[0] = np.nan
+    with pytest.raises(ValueError, match="read-only"):
+        paper.start[0] = 1.0
+
+
+def test_a_newline_in_a_key_stays_on_one_line(tmp_path, capsys, bounded):
+    f = _file(tmp_path, yaml.safe_dump({**BASE, "margins": {"a\nb": 1}}))
+    _one_line_error(capsys, main(["check", str(f)]), 2, "unknown field")
+
+
+def test_solver_and_greedy_work_are_bounded(paper, bounded):
+    with pytest.raises(ho.ProblemFileError, match=r"optimal\.max_iter"):
+        paper.replace(optimal={"max_iter": 10**12})
+    with pytest.raises(ho.ProblemFileError, match="greedy detour trials"):
+        paper.replace(samples=2001, detour={"max_offset": 1000, "step": 1})

@@ -50,3 +50,23 @@ def leg_derivatives_function(geo: Geometry) -> ca.Function:
     return ca.Function(
         "leg_derivatives", [q, dq, ddq], [legs, dl, ddl], ["q", "dq", "ddq"], ["l", "dl", "ddl"]
     )
+
+
+def leg_derivatives3_function(geo: Geometry) -> ca.Function:
+    """``(q[9], dq[9], ddq[9], dddq[9]) -> (l, dl, ddl, dddl)``, each [9]: as
+    :func:`leg_derivatives_function` plus the third derivative in the path parameter (the
+    jerk stage, :mod:`hybrid_opt.jerk`), ``dddl = d(ddl)/dq dq + d(ddl)/d(dq) ddq +
+    d(ddl)/d(ddq) dddq`` by the chain rule; mm per unit of the parameter cubed."""
+    q, dq, ddq = ca.SX.sym("q", 9), ca.SX.sym("dq", 9), ca.SX.sym("ddq", 9)
+    dddq = ca.SX.sym("dddq", 9)
+    legs, _, _ = kinematics_expressions(geo, q[0:6], q[6:9])
+    dl = ca.jtimes(legs, q, dq)
+    ddl = ca.jtimes(dl, q, dq) + ca.jtimes(legs, q, ddq)
+    dddl = ca.jtimes(ddl, q, dq) + ca.jtimes(ddl, dq, ddq) + ca.jtimes(ddl, ddq, dddq)
+    return ca.Function(
+        "leg_derivatives3",
+        [q, dq, ddq, dddq],
+        [legs, dl, ddl, dddl],
+        ["q", "dq", "ddq", "dddq"],
+        ["l", "dl", "ddl", "dddl"],
+    )

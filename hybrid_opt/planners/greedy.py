@@ -25,7 +25,7 @@ import numpy as np
 from hybrid_opt.certify import DENSE_FACTOR, certify
 from hybrid_opt.enclosure import PathEnclosure, PPolyPiece
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.path import PlannedPath, nominal_poses, offset_path, sample_u
+from hybrid_opt.path import PlannedPath, offset_path, sample_u
 from hybrid_opt.planners.endpoints import scalar_verdict
 from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
@@ -76,6 +76,7 @@ def piecewise_linear_path(problem: Problem, method: str, u, offsets, deltas) -> 
         problem.goal,
         PPolyPiece.linear(u, deltas[:, :1] if scalar else deltas),
         PPolyPiece.linear(u, offsets),
+        nominal=problem.nominal_piece(),
     )
     return offset_path(
         problem, method, u, linear(offsets), linear(deltas), False, enclosure=enclosure
@@ -97,7 +98,7 @@ class _Walker:
     def __init__(self, problem: Problem, u: np.ndarray):
         self.problem = problem
         self.u = u
-        self.nominal = nominal_poses(problem.start, problem.goal, u)
+        self.nominal = problem.nominal.poses(u)
         lo, hi = problem.delta_bounds
         self.grid = np.linspace(lo, hi, DELTA_STEPS)
         self.offsets = np.zeros((len(u), 3))
@@ -105,6 +106,9 @@ class _Walker:
         self.sub = np.linspace(0.0, 1.0, DENSE_FACTOR + 1)[1:]  # segment points, end included
         self.serial_samples: list[float] = []
         self.detour_samples: list[float] = []
+        #: samples at a waypoint (the ends, and a task segment's pass-through waypoints), where
+        #: the robot must be exactly: never detoured
+        self.kept = {0, len(u) - 1} | {round(x * (len(u) - 1)) for x in problem.via_u}
         #: sample -> (offset, Delta) choices whose segment the interval proof rejected
         self.banned: dict[int, list[tuple[np.ndarray, float]]] = {}
 
@@ -140,7 +144,7 @@ class _Walker:
         # segment check: linear interpolation from sample k-1, at the certification density
         u0, u1 = self.u[k - 1], self.u[k]
         uu = u0 + (u1 - u0) * self.sub
-        base = nominal_poses(pb.start, pb.goal, uu)
+        base = pb.nominal.poses(uu)
         off = self.offsets[k - 1][None] + self.sub[:, None] * (offset - self.offsets[k - 1])[None]
         base[:, :3] += off
         m = len(self.sub)
@@ -165,8 +169,8 @@ class _Walker:
         if d is not None:
             self.serial_samples.append(float(self.u[k]))
             return zero, d
-        if k in (0, len(self.u) - 1):
-            return None  # the start and the goal are kept: no detour there
+        if k in self.kept:
+            return None  # the start, the goal and pass-through waypoints: no detour there
         # detour: the previous via offset first (a detour in progress), then growing offsets
         cands = [self.offsets[k - 1]] if np.any(self.offsets[k - 1]) else []
         cands += list(detour_offsets(self.problem.detour.max_offset, self.problem.detour.step))
@@ -270,7 +274,7 @@ def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     from scipy.interpolate import CubicSpline
 
     u = path.u
-    nominal = nominal_poses(problem.start, problem.goal, u)
+    nominal = problem.nominal.poses(u)
     so = CubicSpline(u, path.poses[:, :3] - nominal[:, :3], bc_type="clamped")
     scalar = bool(np.all(path.deltas == path.deltas[:, :1]))
     sd = CubicSpline(u, path.deltas[:, :1] if scalar else path.deltas, bc_type="clamped")
@@ -280,6 +284,10 @@ def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
         return np.repeat(d, 3, axis=1) if scalar else d
 
     enclosure = PathEnclosure(
-        problem.start, problem.goal, PPolyPiece.from_ppoly(sd), PPolyPiece.from_ppoly(so)
+        problem.start,
+        problem.goal,
+        PPolyPiece.from_ppoly(sd),
+        PPolyPiece.from_ppoly(so),
+        nominal=problem.nominal_piece(),
     )
     return offset_path(problem, path.method, u, so, delta, enclosure=enclosure)

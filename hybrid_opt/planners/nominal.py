@@ -36,7 +36,10 @@ def nominal_path(
 
     scalar = bool(np.all(delta == delta[0]))
     enclosure = PathEnclosure(
-        problem.start, problem.goal, ConstantPiece(delta[:1] if scalar else delta)
+        problem.start,
+        problem.goal,
+        ConstantPiece(delta[:1] if scalar else delta),
+        nominal=problem.nominal_piece(),
     )
     u = sample_u(samples or problem.samples)
     return offset_path(problem, method, u, offset, deltas, enclosure=enclosure)

@@ -18,10 +18,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify import Certificate, certify
-from hybrid_opt.enclosure import BumpPiece, PathEnclosure, PPolyPiece
+from hybrid_opt.enclosure import (
+    BumpPiece,
+    PathEnclosure,
+    PPolyPiece,
+    ProductPiece,
+    polynomial_piece,
+)
 from hybrid_opt.errors import InputError
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.path import PlannedPath, nominal_poses, offset_path, sample_u
+from hybrid_opt.path import PlannedPath, offset_path, sample_u
 from hybrid_opt.planners.endpoints import Feasibility, check_endpoints
 from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.planners.optimal_nlp import Seed, Structure, get_nlp, robot_fingerprint
@@ -29,6 +35,7 @@ from hybrid_opt.planners.splines import (
     OffsetFunction,
     SplineFunction,
     bspline_basis,
+    bump_polynomial,
     offset_basis,
 )
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
@@ -111,7 +118,13 @@ def spline_path(
 ) -> PlannedPath:
     """The path of the optimal planner's variables, at the problem's samples."""
     delta_fn = SplineFunction(np.asarray(c_delta, dtype=float))
-    offset_fn = OffsetFunction(np.asarray(c_off, dtype=float))
+    zeros = problem.via_u  # a task segment's offset vanishes at its pass-through waypoints
+    offset_fn = OffsetFunction(np.asarray(c_off, dtype=float), zeros)
+    inner = PPolyPiece.from_control_points(np.asarray(c_off, dtype=float))
+    if zeros:
+        offset_piece = ProductPiece(polynomial_piece(bump_polynomial(zeros).coef), inner)
+    else:
+        offset_piece = BumpPiece(inner)
 
     def delta(uu, k):
         d = delta_fn(uu, k)
@@ -121,7 +134,8 @@ def spline_path(
         problem.start,
         problem.goal,
         PPolyPiece.from_control_points(np.asarray(c_delta, dtype=float)),
-        BumpPiece(PPolyPiece.from_control_points(np.asarray(c_off, dtype=float))),
+        offset_piece,
+        nominal=problem.nominal_piece(),
     )
     u = sample_u(samples or problem.samples)
     return offset_path(problem, method, u, offset_fn, delta, enclosure=enclosure)
@@ -223,8 +237,8 @@ def _seed_from_path(path: PlannedPath, n_delta: int, n_off: int, nd: int, proble
     b = bspline_basis(u, n_delta)
     d = path.deltas[:, :nd]
     c_delta = np.clip(np.linalg.lstsq(b, d, rcond=None)[0], *problem.delta_bounds)
-    off = path.poses[:, :3] - nominal_poses(problem.start, problem.goal, u)[:, :3]
-    phi = offset_basis(u, n_off)
+    off = path.poses[:, :3] - problem.nominal.poses(u)[:, :3]
+    phi = offset_basis(u, n_off, 0, problem.via_u)
     bound = problem.detour.max_offset
     c_off = np.clip(np.linalg.lstsq(phi, off, rcond=None)[0], -bound, bound)
     return Seed(c_delta, c_off)
@@ -282,6 +296,7 @@ def _solve_rounds(
             per_freedom,
             objective,
             opt.max_iter,
+            problem.via_u,
         )
         nlp, cached = get_nlp(problem.robot, st)
         # warm start from the previous round's splines (the lifted Z follow from them)

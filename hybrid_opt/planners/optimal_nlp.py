@@ -40,7 +40,6 @@ import casadi as ca
 import numpy as np
 
 from hybrid_opt.interrupts import raise_if_stopped
-from hybrid_opt.path import septic
 from hybrid_opt.planners.splines import bspline_basis, offset_basis
 
 if TYPE_CHECKING:
@@ -95,6 +94,8 @@ class Structure:
     per_freedom: bool
     objective: str
     max_iter: int
+    #: a task segment's pass-through waypoints (u), where the offset is zero
+    zeros: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -217,9 +218,9 @@ class OptimalNLP:
         fast = st.objective == "fast"
         h_leg = 0.5 * (robot.leg_max - robot.leg_min)
 
-        bd, phi = bspline_basis(u, st.n_delta), offset_basis(u, st.n_off)
+        bd, phi = bspline_basis(u, st.n_delta), offset_basis(u, st.n_off, 0, st.zeros)
         dbd = bspline_basis(u, st.n_delta, 1) if fast else None
-        dphi = offset_basis(u, st.n_off, 1) if fast else None
+        dphi = offset_basis(u, st.n_off, 1, st.zeros) if fast else None
 
         def lifted_seed(s: Seed) -> np.ndarray:
             cd = np.asarray(s.c_delta, dtype=float).reshape(st.n_delta, nd)
@@ -258,13 +259,13 @@ class OptimalNLP:
         if fast:
             lifted += [ca.mtimes(ca.DM(dphi), co).T, ca.mtimes(ca.DM(dbd), cd).T]
         m = (3 + nd) * (2 if fast else 1)  # lifted inputs per point
-        par = ca.MX.sym("p", 6 + 6 + 9 + 1)  # start, goal, v_max, offset scale
-        start, goal = par[0:6], par[6:12]
-        v_max, offset_scale = par[12:21], par[21]
+        # parameters: the nominal poses at the points and their u-derivatives (6, n) each,
+        # v_max (9), the offset scale; so one structure serves any start, goal and waypoints
+        par = ca.MX.sym("p", 12 * n + 9 + 1)
+        nom = ca.reshape(par[0 : 6 * n], 6, n)
+        nom_d = ca.reshape(par[6 * n : 12 * n], 6, n)
+        v_max, offset_scale = par[12 * n : 12 * n + 9], par[12 * n + 9]
         zz = ca.MX.sym("Z", m, n)
-
-        sblend = septic(u)
-        nom = ca.repmat(start, 1, n) + ca.mtimes(goal - start, ca.DM(sblend[0]).T)  # (6, n)
         legs, rh, rt, off2 = self._point_function(robot, nd).map(n)(zz[: 3 + nd, :], nom)
 
         w = ca.DM(_trapezoid_weights(u))
@@ -298,7 +299,6 @@ class OptimalNLP:
             big_t = d.variable(
                 "T", ca.MX.sym("T", n), _const(0.0), _const(INF), lambda s: np.ones(n)
             )
-            nom_d = ca.mtimes(goal - start, ca.DM(sblend[1]).T)  # (6, n)
             rates = self._rate_function(robot, nd).map(n)(zz, nom, nom_d)  # (9, n)
             rate = rates / ca.repmat(v_max, 1, n)
             tt = ca.repmat(big_t.T, 9, 1)
@@ -361,9 +361,15 @@ class OptimalNLP:
         return ca.Function("leg_rates", [z, nom, nom_d], [rate])
 
     def params(self, problem: Problem) -> np.ndarray:
-        """The NLP's parameters: start, goal (mm, rad), v_max (mm/s), offset scale (mm)."""
+        """The NLP's parameters: the nominal poses at the points and their u-derivatives
+        (mm, rad), v_max (mm/s), offset scale (mm)."""
         return np.concatenate(
-            [problem.start, problem.goal, problem.v_max, [max(problem.detour.max_offset, 1.0)]]
+            [
+                problem.nominal.poses(self.u).ravel(),  # point by point: reshape's columns
+                problem.nominal.poses(self.u, 1).ravel(),
+                problem.v_max,
+                [max(problem.detour.max_offset, 1.0)],
+            ]
         )
 
     def solve(self, problem: Problem, seed: Seed) -> IpoptRun:
