@@ -21,7 +21,8 @@ interval's own side of a node (the B-spline Delta of the optimal planner and the
 spline have a piecewise-constant third derivative). The limits are tightened by
 :data:`NLP_MARGIN`; the speed limit of s itself (TOPP-RA's cap on ds/dt) stays. The
 objective is the sum of the durations plus a small smoothing term (:data:`SMOOTHING`), and
-the seed is TOPP-RA's law smoothed and slowed until it is feasible (:func:`_seed`).
+the seed is TOPP-RA's law smoothed, projected onto the exact integration (rest start and
+stop included) and slowed until it is feasible (:func:`_seed`).
 
 The profile written is the C2 law through the NLP's nodes (a quintic Hermite polynomial in
 time on every interval: ``s``, ``sdot`` and ``sddot`` continuous, exact rest at both ends),
@@ -35,6 +36,7 @@ path; a replay through forward kinematics.
 from __future__ import annotations
 
 import time
+import warnings
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -81,6 +83,10 @@ SMOOTHING = 1e-2
 SEED_RAMP = 0.25
 #: the seed's b = sdot^2 is smoothed over this many nodes on each side (see _seed)
 SEED_SMOOTHING = 4
+#: Gauss-Newton steps (at most) and the largest scaled residual left when the seed is
+#: projected onto the NLP's integration equalities (see _project_seed)
+SEED_PROJECTION_STEPS = 20
+SEED_PROJECTION_TOL = 1e-10
 IPOPT_OPTIONS = {
     "ipopt.print_level": 0,
     "ipopt.sb": "yes",
@@ -194,13 +200,15 @@ class JerkLaw:
 
 def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SMOOTHING):
     """The NLP's initial point from TOPP-RA's law (its grid and sdot there): b = sdot^2
-    smoothed over ``width`` nodes on each side, then slowed down uniformly (sdot / k,
-    sddot / k^2, sdddot / k^3, durations x k) until every constraint of the NLP holds at the
-    nodes with room to spare, so that IPOPT starts inside the feasible set.
+    smoothed over ``width`` nodes on each side, projected onto the NLP's exact integration
+    (:func:`_project_seed`; with trapezoidal durations a start from rest is far off it),
+    then slowed down uniformly (sdot / k, sddot / k^2, sdddot / k^3, durations x k, which
+    keeps the integration exact) until every constraint of the NLP holds at the nodes with
+    room to spare, so that IPOPT starts inside the feasible set.
 
     ``coeffs`` = (l', l'', l''' after each node), each (N + 1, 9) mm, and ``limits`` =
     (v_max, a_max, j_max, s acceleration, s jerk) give the constraints; without them the
-    smoothed law is returned as it is.
+    smoothed and projected law is returned as it is.
     """
     b = np.minimum(np.interp(nodes, grid, np.asarray(sd, float) ** 2), s_cap**2)
     if limits is not None:
@@ -223,6 +231,13 @@ def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SM
     a[0] = a[-1] = 0.0
     T = 2 * h / np.maximum(x[1:] + x[:-1], 1e-9)
     u = np.diff(a) / T
+    # the trapezoidal durations and the differenced sddot do not satisfy the exact
+    # integration, least of all on the first and last intervals (a start from rest covers
+    # its interval in 3 h / sdot_1, not 2 h / sdot_1): IPOPT started from there may stray
+    # into its restoration phase and report the problem infeasible, depending on which way
+    # the path runs; the projection keeps the seed on the equalities, and the uniform slow
+    # down below keeps it there (x / k, a / k^2, u / k^3, T k satisfy them too)
+    x, a, u, T = _project_seed(x, a, u, T, nodes)
     if coeffs is not None:
         dl, ddl, d3 = coeffs
         v_max, a_max, j_max, sa, sj = limits
@@ -234,6 +249,94 @@ def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SM
         jr = max(jr, np.max(np.abs(u)) / sj)
         k = max(vr, np.sqrt(ar), np.cbrt(jr), 1.0) / (1.0 - 2 * NLP_MARGIN)
         x, a, u, T = x / k, a / k**2, u / k**3, T * k
+    return x, a, u, T
+
+
+def _scales(x: np.ndarray, T: np.ndarray):
+    """The NLP's per-node scales of sdot and sddot, per-interval scales of sdddot and of the
+    durations, from a seed's sdot (N + 1) and durations (N)."""
+    xs = np.maximum(np.abs(x), 1e-3 * max(float(np.max(np.abs(x))), 1e-6))
+    xs = np.maximum(xs, np.concatenate([xs[1:], xs[-1:]]))
+    xs = np.maximum(xs, np.concatenate([xs[:1], xs[:-1]]))
+    Ts = np.maximum(T, 1e-9)
+    Tn = np.concatenate([Ts[:1], Ts])  # a time scale per node
+    As = xs / np.minimum(Tn, np.concatenate([Ts, Ts[-1:]])) / 4
+    us = np.maximum(As[:-1], As[1:]) / Ts
+    return xs, As, us, Ts
+
+
+def _integration(x, a, u, T, h):
+    """The NLP's integration equalities (3 N: distance, sdot, sddot) and their sparse
+    Jacobian in (x, a, u, T)."""
+    from scipy import sparse
+
+    n = len(T)
+    x0, a0, x1, a1 = x[:-1], a[:-1], x[1:], a[1:]
+    g = np.concatenate(
+        [
+            x0 * T + a0 * T**2 / 2 + u * T**3 / 6 - h,
+            x0 + a0 * T + u * T**2 / 2 - x1,
+            a0 + u * T - a1,
+        ]
+    )
+    k = np.arange(n)
+    ix, ia, iu, it = 0, n + 1, 2 * n + 2, 3 * n + 2
+    one = np.ones(n)
+    # (row, column, value) of the three rows of every interval
+    entries = [
+        (k, ix + k, T),
+        (k, ia + k, T**2 / 2),
+        (k, iu + k, T**3 / 6),
+        (k, it + k, x0 + a0 * T + u * T**2 / 2),
+        (n + k, ix + k, one),
+        (n + k, ia + k, T),
+        (n + k, ix + k + 1, -one),
+        (n + k, iu + k, T**2 / 2),
+        (n + k, it + k, a0 + u * T),
+        (2 * n + k, ia + k, one),
+        (2 * n + k, ia + k + 1, -one),
+        (2 * n + k, iu + k, T),
+        (2 * n + k, it + k, u),
+    ]
+    rows, cols, vals = (np.concatenate(c) for c in zip(*entries, strict=True))
+    return g, sparse.csr_matrix((vals, (rows, cols)), shape=(3 * n, 4 * n + 2))
+
+
+def _project_seed(x, a, u, T, nodes):
+    """The nearest point (in the NLP's scaled variables, minimum-norm Gauss-Newton steps) to
+    a seed that satisfies the NLP's integration equalities exactly, rest at both ends kept;
+    the seed as it is if that fails (no convergence, sdot < 0 or a duration <= 0)."""
+    from scipy import sparse
+    from scipy.sparse.linalg import spsolve
+
+    n = len(T)
+    if n < 2 or not np.all(np.isfinite(np.concatenate([x, a, u, T]))):
+        return x, a, u, T
+    h = np.diff(nodes)
+    xs, As, us, Ts = _scales(x, T)
+    scale = np.concatenate([xs, As, us, Ts])
+    rows = np.concatenate([h, xs[1:], As[1:]])  # the NLP's normalisation of the rows
+    free = np.ones(4 * n + 2, dtype=bool)
+    free[[0, n, n + 1, 2 * n + 1]] = False  # rest to rest
+    v = np.concatenate([x, a, u, T])
+    cuts = [n + 1, 2 * n + 2, 3 * n + 2]
+    for _ in range(SEED_PROJECTION_STEPS):
+        g, J = _integration(*np.split(v, cuts), h)
+        g = g / rows
+        if not np.all(np.isfinite(g)):
+            break
+        if np.max(np.abs(g)) <= SEED_PROJECTION_TOL:
+            xp, ap, up, Tp = np.split(v, cuts)
+            if np.all(xp >= 0.0) and np.all(Tp > 0.0):
+                return xp, ap, up, Tp
+            break
+        Jf = (sparse.diags(1.0 / rows) @ J @ sparse.diags(scale)).tocsc()[:, free]
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")  # a singular system: the residual check catches it
+            y = spsolve((Jf @ Jf.T).tocsc(), g)
+        step = np.zeros_like(v)
+        step[free] = -(Jf.T @ y)
+        v = v + step * scale
     return x, a, u, T
 
 
@@ -340,13 +443,7 @@ def solve_jerk_law(
     x0, a0, u0, T0 = seed
     # per-node scales from the seed (the ends, where s moves fast, differ from the middle by
     # orders of magnitude)
-    xs = np.maximum(np.abs(x0), 1e-3 * max(float(np.max(np.abs(x0))), 1e-6))
-    xs = np.maximum(xs, np.concatenate([xs[1:], xs[-1:]]))
-    xs = np.maximum(xs, np.concatenate([xs[:1], xs[:-1]]))
-    Ts = np.maximum(T0, 1e-9)
-    Tn = np.concatenate([Ts[:1], Ts])  # a time scale per node
-    As = xs / np.minimum(Tn, np.concatenate([Ts, Ts[-1:]])) / 4
-    us = np.maximum(As[:-1], As[1:]) / Ts
+    xs, As, us, Ts = _scales(x0, T0)
     lim = 1.0 - margin
     sv, sa, sj = s_limits
     par = np.empty((_N_PAR, n))

@@ -222,3 +222,72 @@ def test_greedy_spline_piecewise_third_derivative(paper_path):
     assert prof.max_jerk_ratio <= 1 + 1e-9 and prof.max_accel_ratio <= 1 + 1e-9
     assert np.all(np.abs(prof.jerks) <= 1000.0 * (1 + RTOL))
     assert prof.duration_s >= prof.duration_jerk_free_s
+
+
+# --- a short move, both ways -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def out_and_back():
+    """The two segments of a 20 mm move along x and the same move back (nominal paths)."""
+    from hybrid_opt.task import task_from_dict
+
+    doc = yaml.safe_load((PROBLEMS / "task_square.yaml").read_text())
+    doc["robot"] = str(PROBLEMS / "robots" / "default.yaml")
+    doc["waypoints"] = [
+        [0, 0, 20, 0, 0, 0],
+        {"pose": [20, 0, 20, 0, 0, 0], "dwell": 0.3},
+        [0, 0, 20, 0, 0, 0],
+    ]
+    task = task_from_dict(doc, "out_and_back.yaml")
+    out = []
+    for seg in task.segments[:2]:
+        path, why = timing_path(seg, ho.plan_nominal(seg))
+        assert path is not None, why
+        out.append((seg, path))
+    return out
+
+
+def test_seed_satisfies_the_exact_integration(out_and_back):
+    """The NLP's seed is on its integration equalities, the rest start and stop included
+    (trapezoidal durations were 77 % off the first interval's length, and IPOPT started
+    there reported the return move infeasible)."""
+    import hybrid_opt.jerk as jerk
+
+    captured = {}
+
+    def spy(*args, **kwargs):
+        captured["seed"], captured["nodes"] = args[8], args[9]
+        raise TimingError("spy")
+
+    for seg, path in out_and_back:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(jerk, "solve_jerk_law", spy)
+            with pytest.raises(TimingError, match="spy"):
+                time_optimal_profile(seg, path, j_max=1000.0)
+        x, a, u, T = captured["seed"]
+        h = np.diff(captured["nodes"])
+        assert x[0] == x[-1] == a[0] == a[-1] == 0.0
+        assert np.all(x >= 0) and np.all(T > 0)
+        dist = x[:-1] * T + a[:-1] * T**2 / 2 + u * T**3 / 6
+        np.testing.assert_allclose(dist, h, rtol=1e-8)
+        speed = x[:-1] + a[:-1] * T + u * T**2 / 2
+        np.testing.assert_allclose(speed, x[1:], rtol=0, atol=1e-8 * x.max())
+        np.testing.assert_allclose(a[:-1] + u * T, a[1:], rtol=0, atol=1e-8 * np.abs(a).max())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("j_max", [1000.0, 5000.0, 10000.0])
+def test_short_move_both_ways(out_and_back, j_max):
+    """A move and the same move back are both timed, within the limits, in (nearly) the
+    same time: the return failed with IPOPT's Infeasible_Problem_Detected at 1000 and
+    5000 mm/s^3."""
+    durations = []
+    for seg, path in out_and_back:
+        prof = time_optimal_profile(seg, path, j_max=j_max)
+        assert prof.jerk_info["status"] == "Solve_Succeeded"
+        assert prof.max_jerk_ratio <= 1 + 1e-9 and prof.max_accel_ratio <= 1 + 1e-9
+        assert prof.max_speed_ratio <= 1 + 1e-9
+        assert prof.duration_s >= prof.duration_jerk_free_s
+        durations.append(prof.duration_s)
+    assert durations[1] == pytest.approx(durations[0], rel=0.02)

@@ -190,10 +190,10 @@ def test_a_jerk_limited_task_keeps_its_jerk_columns(tmp_path):
         {"pose": [20, 0, 20, 0, 0, 0], "dwell": 0.3},
         [0, 0, 20, 0, 0, 0],
     ]
-    data["timing"] = {"j_max": 10000}
+    data["timing"] = {"j_max": 2000}
     task = task_from_dict(data, "j.yaml")
     run_task(task, "nominal", out=tmp_path / "o", plots=False)
     prof = read_path_csv(tmp_path / "o" / "nominal_profile.csv")
     j = np.column_stack([prof[f"j{i}"] for i in range(1, 10)])
-    assert np.max(np.abs(j)) <= 10000 * (1 + 1e-6) and np.max(np.abs(j)) > 100
+    assert np.max(np.abs(j)) <= 2000 * (1 + 1e-6) and np.max(np.abs(j)) > 100
     assert set(np.unique(prof["segment"])) == {0.0, 1.0}
