@@ -26,6 +26,8 @@ if TYPE_CHECKING:
 
 __all__ = ["DENSE_FACTOR", "Certificate", "certify", "dense_u", "prove"]
 
+#: mm: an offset computed exactly at detour.max_offset (a greedy via point) is not a breach
+OFFSET_SLACK = 1e-9
 #: the dense re-check uses at least this many times the planning samples
 DENSE_FACTOR = 10
 
@@ -122,6 +124,12 @@ class Certificate:
                 "skipped": self.skipped,
             }
         out = self.proof.to_dict("interval_mean_value")
+        # the proof bounds |offset| by max_offset + OFFSET_SLACK (the dense check's slack);
+        # the margin reported is to max_offset itself, so it never exceeds the true one
+        lb = dict(out["min_lower_bound"])
+        if lb.get("offset") is not None:
+            lb["offset"] = lb["offset"] - OFFSET_SLACK
+        out["min_lower_bound"] = lb
         out["proven"] = self.proof.proven and not self.delta_unproven
         out["delta_within_bounds"] = not self.delta_unproven
         return out
@@ -146,7 +154,9 @@ def certify(
     chk = check_poses(problem, poses, deltas)
     offset = np.linalg.norm(poses[:, :3] - problem.nominal.poses(u)[:, :3], axis=1)
     # 1e-9 mm: the offset of a path at max_offset is computed, not exact
-    off_viol = violation_runs("offset", None, offset, problem.detour.max_offset + 1e-9, True, u)
+    off_viol = violation_runs(
+        "offset", None, offset, problem.detour.max_offset + OFFSET_SLACK, True, u
+    )
     violations = sorted(chk.violations(u) + off_viol, key=lambda v: (v.u_from, v.measure))
     dense_ok = chk.all_ok and not off_viol
     proof, delta_unproven, skipped = None, [], ""
@@ -191,7 +201,7 @@ def _prove(problem: Problem, path: PlannedPath, u_edges, robot, m) -> PathProof:
         hi_legs=robot.leg_max - m.stroke,
         eps_hex=m.det_hex_ratio,
         eps_tri=m.det_tri_ratio,
-        max_offset=problem.detour.max_offset + 1e-9,  # as the dense check's bound
+        max_offset=problem.detour.max_offset + OFFSET_SLACK,  # as the dense check's bound
     )
 
 

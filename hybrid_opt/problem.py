@@ -441,6 +441,9 @@ class Problem:
     optimal: OptimalSpec
     source: str = "<inline>"
     via: tuple = ()
+    #: a task segment's Delta at its start, fixed: the Delta the previous segment ended with
+    #: at their shared stop (None: free)
+    delta_start: tuple | None = None
     spec: ProblemSpec = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -472,6 +475,15 @@ class Problem:
             if chain[j] == chain[j - 1] and len(chain) > 2:
                 raise ProblemFileError(label, "via", f"waypoint {j} equals the one before it")
         set_(self, "via", tuple(via))
+        if self.delta_start is not None:
+            try:
+                ds = _scalar_or_three(_plain(self.delta_start))
+            except ValueError as exc:
+                raise ProblemFileError(label, "delta_start", str(exc)) from None
+            lo, hi = spec.delta_bounds
+            if not all(lo <= d <= hi for d in ds):
+                raise ProblemFileError(label, "delta_start", f"{ds} is outside delta_bounds")
+            set_(self, "delta_start", ds)
 
     @functools.cached_property
     def nominal(self):
@@ -684,6 +696,10 @@ def problem_from_dict(
     data: dict, source: str = "<inline>", base_dir: Path | None = None
 ) -> Problem:
     """Validate a problem mapping and build the :class:`Problem`."""
+    if isinstance(data, dict) and "hexapod" in data and "robot" not in data:
+        raise ProblemFileError(
+            source, "", "this is a robot file, not a problem file (a problem names it: robot:)"
+        )
     spec = _validate(ProblemSpec, data, source)
     if isinstance(spec.robot, str):
         robot_path = Path(spec.robot)

@@ -40,15 +40,20 @@ class TaskRun:
     segments: tuple[RunResult, ...]
     methods: tuple[str, ...]
 
-    def certified(self, method: str) -> bool:
-        return all(seg.runs[method].result.certified for seg in self.segments)
-
     def summary(self, method: str) -> dict[str, Any]:
         """``summary.json``'s ``results[method]``: the task totals and ``segments``."""
         parts = [seg.runs[method].summary() for seg in self.segments]
         bad = next((k for k, p in enumerate(parts) if not p["certified"]), None)
-        if bad is None:
+        jump = self.stop_jump(method)
+        if bad is None and jump is None:
             status, reason = "certified", ""
+        elif bad is None:
+            k, mm = jump
+            status = "not_certified"
+            reason = (
+                f"the legs jump {mm:.4g} mm at the stop between {self.task.segment_label(k)} "
+                "and the next (the two segments' Delta differ there)"
+            )
         else:
             status = parts[bad]["status"]
             reason = f"{self.task.segment_label(bad)}: {parts[bad]['reason']}"
@@ -63,7 +68,7 @@ class TaskRun:
 
         return {
             "status": status,
-            "certified": bad is None,
+            "certified": status == "certified",
             "reason": reason,
             "min_stroke_margin": min(p["min_stroke_margin"] for p in parts),
             "min_det_hex_ratio": min(p["min_det_hex_ratio"] for p in parts),
@@ -73,6 +78,11 @@ class TaskRun:
             "max_leg_step": np.max([p["max_leg_step"] for p in parts], axis=0).tolist(),
             "solve_time_s": sum(p["solve_time_s"] for p in parts),
             "duration_s": sum(durations) + sum(self.task.dwells) if timed else None,
+            "duration_jerk_free_s": (
+                sum(p["duration_jerk_free_s"] for p in parts) + sum(self.task.dwells)
+                if all(p.get("duration_jerk_free_s") is not None for p in parts)
+                else None
+            ),
             "dwell_s": sum(self.task.dwells),
             "delta_mode": (
                 "per_freedom" if any(p["delta_mode"] == "per_freedom" for p in parts) else "scalar"
@@ -90,6 +100,24 @@ class TaskRun:
             "segments": parts,
         }
 
+    def stop_jump(self, method: str, tol_mm: float = 1e-6) -> tuple[int, float] | None:
+        """The first stop where the legs of segment k's end and segment k + 1's start differ
+        by more than ``tol_mm`` (the segment and the jump, mm), or None: a certified task
+        must not need a step of the actuators at a stop."""
+        for k in range(len(self.segments) - 1):
+            a = self.segments[k].runs[method].result.path
+            b = self.segments[k + 1].runs[method].result.path
+            robot = self.task.robot
+            la = robot.leg_lengths(a.poses[-1:], a.deltas[-1:])[0]
+            lb = robot.leg_lengths(b.poses[:1], b.deltas[:1])[0]
+            jump = float(np.max(np.abs(la - lb)))
+            if jump > tol_mm:
+                return k, jump
+        return None
+
+    def certified(self, method: str) -> bool:
+        return self.summary(method)["certified"]
+
     def summaries(self) -> dict[str, dict[str, Any]]:
         return {m: self.summary(m) for m in self.methods}
 
@@ -105,7 +133,22 @@ def run_task(
     """Plan, certify and time every segment of a task with each method; with ``out``, write
     the task's outputs (:func:`write_task`)."""
     names = tuple(methods_for(task.segments[0], methods))
-    segments = tuple(run(seg, names, timing=timing) for seg in task.segments)
+    # per method, segment after segment: each starts with the Delta its predecessor ended
+    # with at their shared stop, so the legs do not jump there
+    per_method: dict[str, list] = {}
+    for name in names:
+        prev = None
+        runs = per_method[name] = []
+        for seg in task.segments:
+            if prev is not None and prev.certified:
+                seg = seg.replace(delta_start=tuple(prev.path.deltas[-1]))
+            outcome_k = run(seg, [name], timing=timing)
+            runs.append(outcome_k)
+            prev = outcome_k.runs[name].result
+    segments = tuple(
+        RunResult(task.segments[k], {m: per_method[m][k].runs[m] for m in names})
+        for k in range(len(task.segments))
+    )
     outcome = TaskRun(task, segments, names)
     if out is not None:
         write_task(outcome, out, plots=plots)

@@ -60,7 +60,7 @@ def test_a_clean_path_is_proven_without_bisection():
     assert 0 < lb["stroke"] <= cert.min_stroke_margin - problem.margins.stroke
     assert 0 < lb["det_hex_ratio"] <= cert.min_det_hex_ratio - problem.margins.det_hex_ratio
     assert 0 < lb["det_tri_ratio"] <= cert.min_det_tri_ratio - problem.margins.det_tri_ratio
-    assert lb["offset"] <= problem.detour.max_offset - cert.max_offset + 1e-9
+    assert lb["offset"] <= problem.detour.max_offset - cert.max_offset
 
 
 def test_every_planner_writes_its_certificate(paper_run, planner):

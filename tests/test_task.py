@@ -197,3 +197,50 @@ def test_a_jerk_limited_task_keeps_its_jerk_columns(tmp_path):
     j = np.column_stack([prof[f"j{i}"] for i in range(1, 10)])
     assert np.max(np.abs(j)) <= 2000 * (1 + 1e-6) and np.max(np.abs(j)) > 100
     assert set(np.unique(prof["segment"])) == {0.0, 1.0}
+
+
+STOPJUMP = {
+    "name": "stopjump",
+    "robot": ROBOT,
+    "samples": 21,
+    "waypoints": [
+        [21.59, -15.81, 58.97, 0.0678, 0.0677, 0.0138],
+        [6.57, -36.22, 49.52, -0.1498, -0.0077, 0.0217],
+        [32.89, -12.76, 1.96, 0.0111, -0.1179, 0.1448],
+    ],
+}
+
+
+def test_segments_keep_delta_at_their_shared_stop(tmp_path):
+    """Found by review: each segment's optimal NLP chose its own Delta at a shared stop, and
+    the joined profile stepped 20 mm in one period. A segment now starts with the Delta its
+    predecessor ended with, and the profile's legs move within v_max through every stop."""
+    task = task_from_dict(STOPJUMP, "stopjump.yaml")
+    outcome = run_task(task, ["optimal", "optimal_fast"], out=tmp_path / "o", plots=False)
+    for method in ("optimal", "optimal_fast"):
+        assert outcome.certified(method), outcome.summary(method)["reason"]
+        assert outcome.stop_jump(method) is None
+        a = outcome.segments[0].runs[method].result.path.deltas[-1]
+        b = outcome.segments[1].runs[method].result.path.deltas[0]
+        np.testing.assert_array_equal(a, b)
+        prof = read_path_csv(tmp_path / "o" / f"{method}_profile.csv")
+        legs = np.column_stack([prof[f"l{i}"] for i in range(1, 10)])
+        dt = np.diff(prof["t"])
+        steps = np.abs(np.diff(legs, axis=0)).max(axis=1)
+        assert np.all(steps <= 30.0 * dt * (1 + 1e-6) + 1e-9)
+
+
+def test_a_task_whose_segments_disagree_at_a_stop_is_not_certified():
+    """The safety net: segments planned apart (each free to pick its Delta at the stop)
+    are joined by hand; if their legs differ at the stop, the task is not certified."""
+    from hybrid_opt.pipeline import run
+    from hybrid_opt.task_pipeline import TaskRun
+
+    task = task_from_dict(STOPJUMP, "stopjump.yaml")
+    apart = tuple(run(seg, ["optimal"], timing=False) for seg in task.segments)
+    outcome = TaskRun(task, apart, ("optimal",))
+    jump = outcome.stop_jump("optimal")
+    assert jump is not None and jump[1] > 1e-3
+    s = outcome.summary("optimal")
+    assert not s["certified"] and s["status"] == "not_certified"
+    assert "the legs jump" in s["reason"] and "segment 0 (waypoints 0 -> 1)" in s["reason"]

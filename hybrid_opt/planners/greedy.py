@@ -165,6 +165,8 @@ class _Walker:
         d = self._try(k, zero, np.array([prev_delta]))
         if d is not None:
             return zero, d
+        if k == 0 and self.problem.delta_start is not None:
+            return None  # a task segment starts with the Delta its predecessor ended with
         d = self._try(k, zero, self.ordered(prev_delta))
         if d is not None:
             self.serial_samples.append(float(self.u[k]))
@@ -223,7 +225,8 @@ def plan_greedy(problem: Problem) -> PlanResult:
         return infeasible_result(problem, "greedy", feas, t0)
     u = sample_u(problem.samples)
     walker = _Walker(problem, u)
-    start, prev, retries = 0, float(np.mean(problem.delta)), 0
+    first = problem.delta if problem.delta_start is None else problem.delta_start
+    start, prev, retries = 0, float(np.mean(first)), 0
     while True:
         failed_at, prev = walker.walk(start, prev)
         if failed_at is not None:

@@ -167,6 +167,9 @@ def plan_optimal(problem: Problem, objective: str | None = None) -> PlanResult:
     method = "optimal" if objective == problem.objective else f"optimal_{objective}"
     choice = problem.optimal.delta_per_freedom
     modes = [False, True] if choice == "auto" else [bool(choice)]
+    fixed = problem.delta_start
+    if fixed is not None and len(set(fixed)) > 1:  # a per-freedom Delta to continue from
+        modes = [True]
     notes: list[str] = []
     result = None
     for per_freedom in modes:
@@ -258,6 +261,8 @@ def _seed(problem: Problem, seed: str, feas: Feasibility, nd: int) -> Seed:
             g.path, opt.delta_control_points, opt.offset_control_points, nd, problem
         )
     ends = [_inside(end, problem.delta[:nd], problem) for end in (feas.start, feas.goal)]
+    if problem.delta_start is not None:  # a task segment continues its predecessor's Delta
+        ends[0] = np.asarray(problem.delta_start, dtype=float)[:nd]
     w = np.linspace(0.0, 1.0, opt.delta_control_points)[:, None]
     c_delta = (1 - w) * ends[0][None, :] + w * ends[1][None, :]
     return Seed(c_delta, np.zeros((opt.offset_control_points, 3)))

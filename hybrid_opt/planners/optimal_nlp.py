@@ -241,11 +241,24 @@ class OptimalNLP:
             return problem.detour.max_offset
 
         d = _Declaration()
+
+        def delta_bound(side: int) -> Bound:
+            """delta_bounds, and a segment's fixed start Delta on the first control point
+            (a clamped B-spline starts at it)."""
+
+            def bound(p):
+                out = np.full((st.n_delta, nd), p.delta_bounds[side])
+                if p.delta_start is not None:
+                    out[0, :] = np.asarray(p.delta_start)[:nd]
+                return out
+
+            return bound
+
         cd = d.variable(
             "c_delta",
             ca.MX.sym("c_delta", st.n_delta, nd),
-            lambda p: p.delta_bounds[0],
-            lambda p: p.delta_bounds[1],
+            delta_bound(0),
+            delta_bound(1),
             lambda s: np.asarray(s.c_delta, dtype=float).reshape(st.n_delta, nd),
         )
         co = d.variable(
