@@ -3,7 +3,6 @@ per core."""
 
 from __future__ import annotations
 
-import logging
 import tempfile
 import time
 from pathlib import Path
@@ -32,20 +31,13 @@ def make_problems(folder: Path, robot: Path, n: int, seed: int = 0) -> list[Path
 def _steady(jobs, workers: int) -> tuple[float, list, float]:
     """Seconds for the jobs on a LocalCluster that is already up and has imported the
     library, their outcomes, and the seconds the cluster took to start and warm up."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
-    from hybrid_opt.batch import _dask_stream, _quiet_dask
+    from hybrid_opt.batch import _dask_stream, _quiet_dask, local_cluster
 
     with _quiet_dask():
         t0 = time.perf_counter()
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
+        cluster = local_cluster(workers)
         client = Client(cluster)
         try:
             client.run(_warm)

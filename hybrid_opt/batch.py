@@ -514,6 +514,20 @@ def _in_process(jobs: Sequence[BatchJob]) -> Iterator[ProblemOutcome]:
         yield run_problem(job)
 
 
+def local_cluster(workers: int):
+    """A ``LocalCluster`` of ``workers`` processes, one thread each, on loopback, quiet."""
+    from distributed import LocalCluster
+
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+
+
 @contextlib.contextmanager
 def _quiet_dask() -> Iterator[None]:
     """Dask's own loggers at ERROR while the batch runs (their warnings would flood stderr)."""
@@ -531,7 +545,7 @@ def _quiet_dask() -> Iterator[None]:
 @contextlib.contextmanager
 def _client(workers: int, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, else on a new LocalCluster of ``workers`` processes."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler:
         try:
@@ -545,14 +559,7 @@ def _client(workers: int, scheduler: str | None) -> Iterator[Any]:
         finally:
             client.close()
         return
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
-    )
+    cluster = local_cluster(workers)
     try:
         client = Client(cluster)
         try:
