@@ -568,7 +568,13 @@ def jerk_limited_profile(
     """
     from dataclasses import replace
 
-    from hybrid_opt.timing import DENSE_CHUNK, LIMIT_RTOL, MAX_ROWS, STRETCH_SAFETY, replay
+    from hybrid_opt.timing import (
+        DENSE_CHUNK,
+        LIMIT_RTOL,
+        MAX_ROWS,
+        STRETCH_SAFETY,
+        check_on_path,
+    )
 
     robot = problem.robot
     t0, c0 = time.perf_counter(), time.process_time()
@@ -659,14 +665,7 @@ def jerk_limited_profile(
             f"the jerk-limited {path.method} profile breaks the limits (speed {vr:.6f}, "
             f"acceleration {ar:.6f}, jerk {jr:.6f} of the limit)"
         )
-    poses, deltas = path.curve(s)
-    leg_err = float(np.max(np.abs(robot.leg_lengths(poses, deltas) - legs)))
-    pos_err, ang_err = replay(robot, legs, poses, deltas)
-    if leg_err > LEG_TOL or pos_err > REPLAY_TOL[0] or ang_err > REPLAY_TOL[1]:
-        raise TimingError(
-            f"the jerk-limited {path.method} profile leaves its path (legs {leg_err:.3g} mm, "
-            f"replay {pos_err:.3g} mm, {ang_err:.3g} rad)"
-        )
+    leg_err, pos_err, ang_err = check_on_path(robot, path, s, legs, LEG_TOL, "jerk-limited ")
     return replace(
         base,
         t=times,
@@ -689,7 +688,6 @@ def jerk_limited_profile(
     )
 
 
-#: the profile's legs must equal the model's legs at the path's poses within this, mm
+#: the profile's legs must equal the model's legs at the path's poses within this, mm (the
+#: replay's tolerance is timing.REPLAY_TOL, shared)
 LEG_TOL = 1e-6
-#: the replay must reproduce the path's pose within these (mm, rad)
-REPLAY_TOL = (1e-6, 1e-8)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hybrid_opt.certify import Certificate
+from hybrid_opt.output import _jsonable
 from hybrid_opt.path import PlannedPath
 
 if TYPE_CHECKING:
@@ -41,19 +42,7 @@ class PlannerInfo:
 
     def to_dict(self) -> dict[str, Any]:
         """The facts as the plain mapping written into ``summary.json``."""
-        return _plain(dataclasses.asdict(self))
-
-
-def _plain(obj):
-    if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
+        return _jsonable(dataclasses.asdict(self))
 
 
 @dataclass(frozen=True)

@@ -22,16 +22,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
-from pydantic import BeforeValidator, ValidationError
+from pydantic import BeforeValidator
 
 from hybrid_opt.errors import ProblemFileError
 from hybrid_opt.problem import (
     NonNegative,
     Pose,
     Problem,
-    _format_loc,
-    _message,
     _Strict,
+    _validate,
     problem_from_dict,
 )
 from hybrid_opt.safe_yaml import load_yaml_file
@@ -90,14 +89,6 @@ class Task:
         """``segment 1 (waypoints 2 -> 4)``: a segment and the waypoints (0-based) it joins."""
         stops = [i for i, w in enumerate(self.waypoints) if w.stop]
         return f"segment {k} (waypoints {stops[k]} -> {stops[k + 1]})"
-
-
-def _fail(source: str, err: ValidationError, prefix: str, model) -> None:
-    errors = err.errors()
-    first = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-    loc = _format_loc(first["loc"])
-    field = prefix + (loc if loc.startswith("[") else f".{loc}" if loc else "")
-    raise ProblemFileError(source, field, _message(model, first)) from None
 
 
 def _read_csv(source: str, file: str, base_dir: Path | None) -> list[dict]:
@@ -161,10 +152,7 @@ def _waypoints(data: Any, source: str, base_dir: Path | None) -> list[Waypoint]:
         raise ProblemFileError(source, "waypoints", f"at most 1000 waypoints, got {len(data)}")
     out = []
     for i, entry in enumerate(data):
-        try:
-            out.append(Waypoint.model_validate(_entry(entry)))
-        except ValidationError as err:
-            _fail(source, err, f"waypoints[{i}]", Waypoint)
+        out.append(_validate(Waypoint, _entry(entry), source, f"waypoints[{i}]."))
     for i in (0, len(out) - 1):
         if not out[i].stop:
             raise ProblemFileError(source, f"waypoints[{i}].stop", "the first and last stop")

@@ -399,15 +399,7 @@ def time_optimal_profile(
             f"the {path.method} profile breaks the limits (speed {vr:.6f}, acceleration "
             f"{ar:.6f} of the limit)"
         )
-    # the profile's legs on the certified path, and a replay through forward kinematics
-    poses, deltas = path.curve(s)
-    leg_err = float(np.max(np.abs(robot.leg_lengths(poses, deltas) - legs)))
-    pos_err, ang_err = replay(robot, legs, poses, deltas)
-    if leg_err > 1e-9 or pos_err > REPLAY_TOL[0] or ang_err > REPLAY_TOL[1]:
-        raise TimingError(
-            f"the {path.method} profile leaves its path (legs {leg_err:.3g} mm, replay "
-            f"{pos_err:.3g} mm, {ang_err:.3g} rad)"
-        )
+    leg_err, pos_err, ang_err = check_on_path(robot, path, s, legs, 1e-9, "")
     profile = Profile(
         t=times,
         u=s,
@@ -457,6 +449,29 @@ def _still_profile(end_legs: np.ndarray) -> Profile:
         replay_angle_error=0.0,
         toppra_time_s=0.0,
     )
+
+
+def check_on_path(
+    robot: Robot, path: PlannedPath, s: np.ndarray, legs: np.ndarray, leg_tol: float, what: str
+) -> tuple[float, float, float]:
+    """A profile's legs (K, 9) at path parameters s (K,) on the certified path (within
+    ``leg_tol`` mm) and a replay through forward kinematics (within :data:`REPLAY_TOL`);
+    returns the three largest errors (mm, mm, rad).
+
+    Raises
+    ------
+    TimingError
+        The ``what`` profile (e.g. ``"jerk-limited "``) leaves its path.
+    """
+    poses, deltas = path.curve(s)
+    leg_err = float(np.max(np.abs(robot.leg_lengths(poses, deltas) - legs)))
+    pos_err, ang_err = replay(robot, legs, poses, deltas)
+    if leg_err > leg_tol or pos_err > REPLAY_TOL[0] or ang_err > REPLAY_TOL[1]:
+        raise TimingError(
+            f"the {what}{path.method} profile leaves its path (legs {leg_err:.3g} mm, replay "
+            f"{pos_err:.3g} mm, {ang_err:.3g} rad)"
+        )
+    return leg_err, pos_err, ang_err
 
 
 def replay(
