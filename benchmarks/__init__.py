@@ -59,6 +59,10 @@ def run_bench(args) -> int:
         from hybrid_opt_bench.jerk import bench_jerk
 
         bench_jerk(problems, args.quick)
+    if which in ("speed", "all"):
+        from hybrid_opt_bench.speed import bench_speed
+
+        bench_speed(problems, args.quick)
     if which in ("batch", "all"):
         from hybrid_opt_bench.batch import bench_batch, bench_workspace
 

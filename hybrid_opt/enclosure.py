@@ -44,6 +44,7 @@ value.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -208,6 +209,33 @@ def _poly_add(p: list, q: list) -> list:
     return [x + y for x, y in zip(p, q, strict=True)]
 
 
+@functools.lru_cache(maxsize=64)
+def _piece_bases(t: tuple, k: int, n: int) -> tuple[np.ndarray, np.ndarray, Interval]:
+    """The non-empty pieces ``[t_i, t_{i+1})`` of a degree-k B-spline with n control points
+    and knots ``t``: each piece's first control point index ``i - k`` (P,), the breaks
+    (P + 1,) and the coefficients of its k + 1 basis polynomials in ``y = x - t_i`` (highest
+    power first) as outward-rounded intervals, shape (P, k + 1 powers, k + 1 functions)."""
+    tf = [Fraction(x) for x in t]
+    first, breaks, coef = [], [], []
+    for i in range(k, n):
+        if tf[i + 1] == tf[i]:
+            continue
+        local = _bspline_local_basis(tf, k, i)
+        coef.append([[_at(poly, p) for poly in local] for p in range(k, -1, -1)])
+        first.append(i - k)
+        breaks.append(t[i])
+    breaks.append(t[n])
+    lo, hi = _fraction_interval(np.array(coef, dtype=object))
+    out = np.array(first), np.array(breaks), lo, hi
+    for arr in out:
+        arr.setflags(write=False)  # shared by every spline of these knots
+    return out[0], out[1], Interval(lo, hi)
+
+
+def _at(poly: list, p: int) -> Fraction:
+    return poly[p] if p < len(poly) else Fraction(0)
+
+
 def _bspline_local_basis(t: list, k: int, i: int) -> list:
     """The k+1 B-splines ``B_{j,k}``, j = i-k..i, that are non-zero on ``[t_i, t_{i+1})``,
     as exact polynomials in ``y = x - t_i`` (coefficient lists, ascending powers)."""
@@ -321,9 +349,10 @@ class PPolyPiece(Piece):
     @classmethod
     def from_bspline(cls, spl) -> PPolyPiece:
         """A scipy ``BSpline`` (knots ``t``, coefficients ``c`` (n,) or (n, k), degree ``k``)
-        on its base interval ``[t_k, t_n]``, converted to polynomial pieces in exact rational
-        arithmetic (the knots and control points are exact rationals) and rounded outward."""
-        t = [Fraction(float(x)) for x in np.asarray(spl.t, dtype=float)]
+        on its base interval ``[t_k, t_n]``, converted to polynomial pieces: the pieces'
+        basis polynomials in exact rational arithmetic (the knots are exact rationals),
+        rounded outward, and combined with the control points in interval arithmetic."""
+        t = np.asarray(spl.t, dtype=float)
         c = np.asarray(spl.c, dtype=float)
         if c.ndim == 1:
             c = c[:, None]
@@ -331,31 +360,15 @@ class PPolyPiece(Piece):
         n = c.shape[0]
         if len(t) < n + k + 1:
             raise InputError("BSpline needs len(t) >= len(c) + k + 1")
-        cf = [[Fraction(float(x)) for x in row] for row in c]
-        breaks, coef = [], []
-        for i in range(k, n):
-            if t[i + 1] == t[i]:
-                continue
-            basis = _bspline_local_basis(t, k, i)
-            # polynomial coefficients (ascending powers of y) for every column
-            col_coef = []
-            for col in range(c.shape[1]):
-                poly = [Fraction(0)] * (k + 1)
-                for j, b in zip(range(i - k, i + 1), basis, strict=True):
-                    if cf[j][col]:
-                        for p, bp in enumerate(b):
-                            poly[p] += cf[j][col] * bp
-                col_coef.append(poly[::-1])  # PPoly order: highest power first
-            breaks.append(t[i])
-            coef.append(col_coef)
-        breaks.append(t[n])
-        arr = np.empty((k + 1, len(coef), c.shape[1]), dtype=object)
-        for i, col_coef in enumerate(coef):
-            for col, poly in enumerate(col_coef):
-                for m in range(k + 1):
-                    arr[m, i, col] = poly[m]
-        lo, hi = _fraction_interval(arr)
-        return cls(np.array([float(b) for b in breaks]), Interval(lo, hi))
+        first, breaks, basis = _piece_bases(tuple(t.tolist()), k, n)
+        # control points of each piece: (P, k + 1, columns), j = i - k .. i
+        ctrl = c[first[:, None] + np.arange(k + 1)[None, :]]
+        total = None
+        for j in range(k + 1):  # sum over the basis functions, rounded outward
+            term = basis[:, :, j, None] * ctrl[:, None, j, :]  # (P, powers, columns)
+            total = term if total is None else total + term
+        # PPoly layout: (powers, pieces, columns)
+        return cls(breaks, Interval(total.lo.transpose(1, 0, 2), total.hi.transpose(1, 0, 2)))
 
     @classmethod
     def from_control_points(cls, c, degree: int = 3) -> PPolyPiece:

@@ -195,6 +195,15 @@ class Robot:
 
         return leg_derivatives_function(self.geometry)
 
+    @cached_property
+    def _leg_derivatives_numeric(self):
+        """:attr:`casadi_leg_derivatives` compiled (:mod:`hybrid_opt.compiled`), or itself
+        when nothing is compiled."""
+        from hybrid_opt.compiled import compiled
+
+        fn = self.casadi_leg_derivatives
+        return compiled(fn) or fn
+
     def leg_derivatives(self, q, dq, ddq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Legs along a path and their first two derivatives in the path parameter.
 
@@ -208,7 +217,7 @@ class Robot:
         l, dl, ddl : np.ndarray, shape (M, 9)
             mm, mm per unit of the parameter, and per unit squared.
         """
-        out = self.casadi_leg_derivatives(
+        out = self._leg_derivatives_numeric(
             np.asarray(q, float).T, np.asarray(dq, float).T, np.asarray(ddq, float).T
         )
         return tuple(np.asarray(o).T for o in out)

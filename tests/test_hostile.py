@@ -153,12 +153,13 @@ def test_interrupt_while_writing_keeps_earlier_outputs(tmp_path, monkeypatch, ca
 def test_solver_stopped_by_a_signal_is_never_a_result(paper, bounded):
     """SIGINT inside IPOPT comes back as an interrupt (CasADi itself only returns
     NonIpopt_Exception_Thrown), never as a path, certified or not."""
+    # the fast objective keeps every one of the 801 samples: seconds of IPOPT
     problem = paper.replace(samples=801)
-    timer = threading.Timer(0.8, os.kill, (os.getpid(), signal.SIGINT))
+    timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT))
     timer.start()
     try:
         with pytest.raises(KeyboardInterrupt):
-            ho.plan_optimal(problem)
+            ho.plan_optimal(problem, objective="fast")
     finally:
         timer.cancel()
 

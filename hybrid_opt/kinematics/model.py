@@ -270,7 +270,7 @@ class Kinematics:
 
     def det_hex(self) -> Scalar:
         """``det H``, mm^3 (the three moment rows of H are in mm)."""
-        return det6_laplace([[row[c] for c in range(6)] for row in self.hex_rows])
+        return det6_laplace(list(self.hex_rows))
 
     def det_tri(self) -> Scalar:
         """``det J_T``, mm^2 (J_T maps (mm, rad, rad) to mm)."""
@@ -304,33 +304,62 @@ def _perm_sign(perm: tuple[int, ...]) -> int:
     return sign
 
 
-def _minors3(rows: list) -> dict:
-    """All 3x3 minors of a 3 x 6 block, from its shared 2x2 minors (entries: scalars)."""
-    r0, r1, r2 = rows
-    m2 = {(a, b): r1[a] * r2[b] - r1[b] * r2[a] for a in range(6) for b in range(a + 1, 6)}
-    out = {}
-    for a in range(6):
-        for b in range(a + 1, 6):
-            for c in range(b + 1, 6):
-                out[(a, b, c)] = r0[a] * m2[(b, c)] - r0[b] * m2[(a, c)] + r0[c] * m2[(a, b)]
+def _laplace_indices():
+    """Index arrays of the generalised Laplace expansion of a 6x6 determinant along its
+    first three rows: the 15 column pairs (a < b) of the 2x2 minors, for each of the 20
+    column triples (a < b < c) the pairs (b, c), (a, c), (a, b), the triple's complement
+    among the 20 and the sign of the permutation ``triple + complement``."""
+    pairs = [(a, b) for a in range(6) for b in range(a + 1, 6)]
+    triples = [(a, b, c) for a in range(6) for b in range(a + 1, 6) for c in range(b + 1, 6)]
+    pair_at = {p: k for k, p in enumerate(pairs)}
+    triple_at = {t: k for k, t in enumerate(triples)}
+    out = {
+        "pair_a": [a for a, _ in pairs],
+        "pair_b": [b for _, b in pairs],
+        "ta": [t[0] for t in triples],
+        "tb": [t[1] for t in triples],
+        "tc": [t[2] for t in triples],
+        "bc": [pair_at[(t[1], t[2])] for t in triples],
+        "ac": [pair_at[(t[0], t[2])] for t in triples],
+        "ab": [pair_at[(t[0], t[1])] for t in triples],
+        "rest": [],
+        "sign": [],
+    }
+    for t in triples:
+        rest = tuple(c for c in range(6) if c not in t)
+        out["rest"].append(triple_at[rest])
+        out["sign"].append(_perm_sign(t + rest))
     return out
 
 
-def det6_laplace(entries: list) -> Scalar:
-    """Determinant of a 6x6 matrix given as ``entries[row][col]`` scalars.
+_LAPLACE = _laplace_indices()
+
+
+def _minors3(r0, r1, r2):
+    """The 20 3x3 minors of a 3 x 6 block given as three rows over the six columns (each
+    indexable by a list of columns: numpy/interval arrays with columns along axis 0, or a
+    6x1 CasADi SX), from its 15 shared 2x2 minors; stacked along the first axis."""
+    ix = _LAPLACE
+    m2 = r1[ix["pair_a"]] * r2[ix["pair_b"]] - r1[ix["pair_b"]] * r2[ix["pair_a"]]
+    return r0[ix["ta"]] * m2[ix["bc"]] - r0[ix["tb"]] * m2[ix["ac"]] + r0[ix["tc"]] * m2[ix["ab"]]
+
+
+def det6_laplace(rows: list) -> Scalar:
+    """Determinant of a 6x6 matrix given as its six rows, each over the six columns (a
+    numpy or interval array with the columns along axis 0, or a 6x1 CasADi SX).
 
     Generalised Laplace expansion along the first three rows, with shared 2x2 minors: about
-    330 operations instead of the ~2,000 of a cofactor expansion. Both back-ends use it: in
+    330 operations instead of the ~2,000 of a cofactor expansion. The minors are computed
+    stacked (a handful of array operations on the array back-ends, the same scalar
+    operations in CasADi); every back-end does the same operations in the same order. In
     CasADi every operation is paid again in each derivative, and on numpy batches it is
     faster than LAPACK's batched LU (176 against 276 ns per matrix, and exact to 5e-15).
     """
-    top = _minors3(entries[:3])
-    bottom = _minors3(entries[3:])
+    ix = _LAPLACE
+    terms = _minors3(*rows[:3]) * _minors3(*rows[3:])[ix["rest"]]
     total = 0.0
-    for cols, minor in top.items():
-        rest = tuple(c for c in range(6) if c not in cols)
-        term = minor * bottom[rest]
-        total = total + term if _perm_sign(cols + rest) > 0 else total - term
+    for k, sign in enumerate(ix["sign"]):
+        total = total + terms[k] if sign > 0 else total - terms[k]
     return total
 
 

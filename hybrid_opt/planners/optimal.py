@@ -66,6 +66,8 @@ class SolveRound:
     solve_time_s: float
     build_time_s: float
     certified: bool
+    #: IPOPT started from the previous round's primal and dual solution
+    warm: bool = False
 
 
 @dataclass(frozen=True)
@@ -284,15 +286,47 @@ def _inside(end, delta: np.ndarray, problem: Problem) -> np.ndarray:
     return np.clip(near, box[:, 0] + pad, box[:, 1] - pad)
 
 
+#: the ``smooth`` objective starts from every SUBSET_STRIDE-th sample as constraint points
+#: (26 of 101); the certification rounds add the samples around each place the dense check
+#: or the proof fails, and the last round has them all. (``margin`` and ``fast`` keep every
+#: sample: their objective is measured at the points.)
+SUBSET_STRIDE = 4
+#: later rounds start from the previous round's primal and dual solution (``False``: from its
+#: splines only, with IPOPT's default initialisation; the benchmark compares the two)
+WARM_ROUNDS = True
+
+
+def _initial_points(problem: Problem, objective: str) -> np.ndarray:
+    samples = sample_u(problem.samples)
+    if objective != "smooth" or problem.samples < 4 * SUBSET_STRIDE:
+        return samples
+    return np.union1d(samples[::SUBSET_STRIDE], samples[[0, -1]])
+
+
+def _near(samples: np.ndarray, runs: list[tuple[float, float]]) -> np.ndarray:
+    """The samples within one sample spacing of each run ``(u_from, u_to)``."""
+    h = samples[1] - samples[0]
+    keep = np.zeros(len(samples), dtype=bool)
+    for lo, hi in runs:
+        keep |= (samples >= lo - h * (1 + 1e-9)) & (samples <= hi + h * (1 + 1e-9))
+    return samples[keep]
+
+
 def _solve_rounds(
     problem: Problem, objective: str, method: str, seed: Seed, per_freedom: bool
 ) -> _Outcome:
-    """Solve, certify, add the points where the dense re-check fails, re-solve."""
+    """Solve, certify, add the points where the dense re-check fails, re-solve from the
+    previous round's primal and dual solution (IPOPT warm-started; cold again if a warm
+    start fails)."""
     opt = problem.optimal
-    points = sample_u(problem.samples)
+    samples = sample_u(problem.samples)
+    points = _initial_points(problem, objective)
+    subset = len(points) < len(samples)
     fp = robot_fingerprint(problem.robot)
     rounds: list[SolveRound] = []
-    for _ in range(opt.max_rounds):
+    warm = None
+
+    def solve(points, seed, warm):
         st = Structure(
             fp,
             tuple(np.round(points, 12)),
@@ -302,23 +336,21 @@ def _solve_rounds(
             objective,
             opt.max_iter,
             problem.via_u,
+            warm=warm is not None,
         )
         nlp, cached = get_nlp(problem.robot, st)
-        # warm start from the previous round's splines (the lifted Z follow from them)
-        run = nlp.solve(problem, seed)
+        run = nlp.solve(problem, seed, warm)
+        return run, 0.0 if cached else nlp.build_time_s
+
+    for k in range(opt.max_rounds):
+        run, build = solve(points, seed, warm)
+        if warm is not None and not run.success:  # a warm start gone wrong: start cold
+            rounds.append(_round(points, run, build, False, True))
+            run, build = solve(points, seed, None)
         seed = run.seed
         path = spline_path(problem, seed.c_delta, seed.c_off, method=method)
         cert, _ = certify(problem, path)
-        rounds.append(
-            SolveRound(
-                points=len(points),
-                ipopt_status=run.status,
-                iterations=run.iterations,
-                solve_time_s=run.time_s,
-                build_time_s=0.0 if cached else nlp.build_time_s,
-                certified=cert.certified,
-            )
-        )
+        rounds.append(_round(points, run, build, cert.certified, warm is not None))
         if cert.certified:
             return _Outcome(Status.CERTIFIED, "", path, cert, seed, points, rounds)
         if not run.success:
@@ -332,6 +364,25 @@ def _solve_rounds(
             return _Outcome(Status.FAILED, reason, path, cert, seed, points, rounds)
         # where the dense check broke, or where the proof failed between its points
         new = [v.u_worst for v in cert.violations] + cert.unproven_u()
+        if subset:
+            runs = [(v.u_from, v.u_to) for v in cert.violations]
+            runs += [(u, u) for u in cert.unproven_u()]
+            new += list(_near(samples, runs))
+            if k == opt.max_rounds - 2:  # the last round has every sample
+                new += list(samples)
         points = np.unique(np.concatenate([points, np.round(new, 12)]))
+        warm = run if WARM_ROUNDS else None
     reason = "certification failed: " + cert.reason()
     return _Outcome(Status.NOT_CERTIFIED, reason, path, cert, seed, points, rounds)
+
+
+def _round(points, run, build: float, certified: bool, warm: bool) -> SolveRound:
+    return SolveRound(
+        points=len(points),
+        ipopt_status=run.status,
+        iterations=run.iterations,
+        solve_time_s=run.time_s,
+        build_time_s=build,
+        certified=certified,
+        warm=warm,
+    )

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
+from hybrid_opt.compiled import compiled, derivative_tree
 from hybrid_opt.interrupts import raise_if_stopped
 from hybrid_opt.planners.splines import bspline_basis, offset_basis
 
@@ -63,6 +64,17 @@ W_OFFSET, W_DELTA_D1, W_DELTA_D2 = 10.0, 1.0, 1.0
 #: weight of the smoothness regulariser under the ``margin`` and ``fast`` objectives
 W_REGULARISE = 1e-3
 INF = np.inf
+#: IPOPT's options for a warm start (a later certification round): start from the given
+#: primal and dual point, pushed off the bounds only slightly, with a small barrier
+WARM = {
+    "ipopt.warm_start_init_point": "yes",
+    "ipopt.warm_start_bound_push": 1e-9,
+    "ipopt.warm_start_bound_frac": 1e-9,
+    "ipopt.warm_start_slack_bound_push": 1e-9,
+    "ipopt.warm_start_slack_bound_frac": 1e-9,
+    "ipopt.warm_start_mult_bound_push": 1e-9,
+    "ipopt.mu_init": 1e-5,
+}
 
 
 def robot_fingerprint(robot: Robot) -> str:
@@ -96,6 +108,8 @@ class Structure:
     max_iter: int
     #: a task segment's pass-through waypoints (u), where the offset is zero
     zeros: tuple[float, ...] = ()
+    #: IPOPT started from a previous round's primal and dual solution (see :data:`WARM`)
+    warm: bool = False
 
 
 @dataclass(frozen=True)
@@ -117,6 +131,11 @@ class IpoptRun:
     status: str
     success: bool
     iterations: int
+    #: the constraint points (u) of the NLP solved
+    points: np.ndarray | None = None
+    #: the multipliers of the variables' bounds and of the constraints, block by block
+    lam_x: dict[str, np.ndarray] | None = None
+    lam_g: dict[str, np.ndarray] | None = None
 
     @property
     def seed(self) -> Seed:
@@ -137,6 +156,9 @@ class _Block:
     lower: Bound
     upper: Bound
     initial: Callable[[Seed], Any] | None = None
+    #: one column per constraint point (a warm start carries such a block's columns over
+    #: to the same points of a later round's NLP)
+    per_point: bool = False
 
     @property
     def size(self) -> int:
@@ -161,13 +183,16 @@ class _Declaration:
         self.x: list[ca.MX] = []
         self.g: list[ca.MX] = []
 
-    def variable(self, name: str, sym: ca.MX, lower: Bound, upper: Bound, initial) -> ca.MX:
-        self.variables.append(_Block(name, sym.shape, lower, upper, initial))
+    def variable(
+        self, name: str, sym: ca.MX, lower: Bound, upper: Bound, initial, per_point=False
+    ) -> ca.MX:
+        self.variables.append(_Block(name, sym.shape, lower, upper, initial, per_point))
         self.x.append(ca.vec(sym))
         return sym
 
     def constraint(self, name: str, expr: ca.MX, lower: Bound, upper: Bound) -> None:
-        self.constraints.append(_Block(name, expr.shape, lower, upper))
+        """A constraint block: one column per constraint point."""
+        self.constraints.append(_Block(name, expr.shape, lower, upper, per_point=True))
         self.g.append(ca.vec(expr))
 
     def bounds(self, problem: Problem) -> dict[str, np.ndarray]:
@@ -184,12 +209,31 @@ class _Declaration:
     def initial(self, seed: Seed) -> np.ndarray:
         return np.concatenate([b.flat(b.initial(seed)) for b in self.variables])
 
-    def unpack(self, x: np.ndarray) -> dict[str, np.ndarray]:
+    def unpack(self, x: np.ndarray, blocks: str = "variables") -> dict[str, np.ndarray]:
+        """A vector of the variables' (or the constraints') size, block by block."""
         out, k = {}, 0
-        for b in self.variables:
+        for b in getattr(self, blocks):
             out[b.name] = x[k : k + b.size].reshape(b.shape, order="F")
             k += b.size
         return out
+
+    def carry(
+        self, blocks: str, old: dict[str, np.ndarray], columns: np.ndarray, fill
+    ) -> np.ndarray:
+        """A vector for this NLP from another's blocks ``old`` (same names) whose constraint
+        points are this one's ``columns``: per-point blocks are copied into those columns,
+        the others whole; ``fill(block)`` gives every value first (the seed's primal values,
+        or zero multipliers)."""
+        parts = []
+        for b in getattr(self, blocks):
+            value = np.array(np.broadcast_to(fill(b), b.shape), dtype=float)
+            prev = old.get(b.name)
+            if prev is not None and b.per_point:
+                value[:, columns] = prev
+            elif prev is not None and prev.shape == b.shape:
+                value = prev
+            parts.append(value.ravel(order="F"))
+        return np.concatenate(parts)
 
 
 def _trapezoid_weights(u: np.ndarray) -> np.ndarray:
@@ -210,11 +254,38 @@ class OptimalNLP:
     def __init__(self, robot: Robot, st: Structure):
         t0 = time.perf_counter()
         self.st = st
-        u = np.asarray(st.points)
+        self.u = np.asarray(st.points)
+        self.nd = 3 if st.per_freedom else 1
+        kernels = {"point": self._point_function(robot, self.nd)}
+        if st.objective == "fast":
+            kernels["rate"] = self._rate_function(robot, self.nd)
+        #: how the per-point kernels were evaluated: ``compiled`` (C from the cache, or
+        #: compiled by this build) or ``sx`` (CasADi's virtual machine)
+        self.kernels = "sx"
+        solver = None
+        built = {k: compiled(f, None) for k, f in kernels.items()}
+        if all(f is not None for f in built.values()):
+            try:
+                solver = self._formulate(robot, built)
+                self.kernels = "compiled"
+            except RuntimeError:  # a derivative this NLP needs is not in the library yet
+                solver = None
+        if solver is None:
+            # the SX kernels: CasADi makes the derivatives this NLP needs, which are then
+            # compiled (with those of earlier NLPs) for this and every later build
+            solver = self._formulate(robot, kernels)
+            built = {k: compiled(f, derivative_tree(f)) for k, f in kernels.items()}
+            if all(f is not None for f in built.values()):
+                solver = self._formulate(robot, built)
+                self.kernels = "compiled"
+        self.solver = solver
+        self.build_time_s = time.perf_counter() - t0
+
+    def _formulate(self, robot: Robot, kernels: dict[str, ca.Function]) -> ca.Function:
+        """Declare the variables and constraints with the per-point ``kernels`` (``point``
+        and, for ``fast``, ``rate``: SX or compiled) and build IPOPT's solver."""
+        st, u, nd = self.st, self.u, self.nd
         n = len(u)
-        self.u = u
-        nd = 3 if st.per_freedom else 1
-        self.nd = nd
         fast = st.objective == "fast"
         h_leg = 0.5 * (robot.leg_max - robot.leg_min)
 
@@ -279,7 +350,7 @@ class OptimalNLP:
         nom_d = ca.reshape(par[6 * n : 12 * n], 6, n)
         v_max, offset_scale = par[12 * n : 12 * n + 9], par[12 * n + 9]
         zz = ca.MX.sym("Z", m, n)
-        legs, rh, rt, off2 = self._point_function(robot, nd).map(n)(zz[: 3 + nd, :], nom)
+        legs, rh, rt, off2 = kernels["point"].map(n)(zz[: 3 + nd, :], nom)
 
         w = ca.DM(_trapezoid_weights(u))
         j_off = W_OFFSET * ca.dot(w, ca.sum1(zz[0:3, :] ** 2).T) / offset_scale**2
@@ -310,26 +381,27 @@ class OptimalNLP:
             f = j_smooth
         if fast:
             big_t = d.variable(
-                "T", ca.MX.sym("T", n), _const(0.0), _const(INF), lambda s: np.ones(n)
+                "T", ca.MX.sym("T", 1, n), _const(0.0), _const(INF), lambda s: 1.0, True
             )
-            rates = self._rate_function(robot, nd).map(n)(zz, nom, nom_d)  # (9, n)
+            rates = kernels["rate"].map(n)(zz, nom, nom_d)  # (9, n)
             rate = rates / ca.repmat(v_max, 1, n)
-            tt = ca.repmat(big_t.T, 9, 1)
+            tt = ca.repmat(big_t, 9, 1)
             d.constraint("rate_low", tt - rate, _const(0.0), _const(INF))
             d.constraint("rate_high", tt + rate, _const(0.0), _const(INF))
-            f = ca.dot(w, big_t) + W_REGULARISE * j_smooth
+            f = ca.dot(w, big_t.T) + W_REGULARISE * j_smooth
         d.constraint(
             "offset",
             off2,
             _const(-INF),
             lambda p: max(offset_bound(p) - BACKOFF["offset"], 0.0) ** 2,
         )
-        d.variable("Z", zz, _const(-INF), _const(INF), lifted_seed)  # bounded by the links
+        d.variable("Z", zz, _const(-INF), _const(INF), lifted_seed, True)  # bounded by links
 
         self.declaration = d
         x, g = ca.vertcat(*d.x), ca.vertcat(*d.g)
         self.nx, self.ng = x.shape[0], g.shape[0]
         opts = {
+            **(WARM if st.warm else {}),
             "ipopt.print_level": 0,
             "print_time": False,
             "ipopt.sb": "yes",
@@ -342,8 +414,7 @@ class OptimalNLP:
             # automatic choice at 101 samples and 12-18 % less at 401-801, with linear growth
             "ipopt.mumps_pivot_order": 0,
         }
-        self.solver = ca.nlpsol("hybrid_opt", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
-        self.build_time_s = time.perf_counter() - t0
+        return ca.nlpsol("hybrid_opt", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
 
     @staticmethod
     def _lifted_q(z, nom, nd: int):
@@ -385,8 +456,11 @@ class OptimalNLP:
             ]
         )
 
-    def solve(self, problem: Problem, seed: Seed) -> IpoptRun:
-        """Run IPOPT on ``problem`` from ``seed`` (the lifted Z follow from its splines).
+    def solve(self, problem: Problem, seed: Seed, warm: IpoptRun | None = None) -> IpoptRun:
+        """Run IPOPT on ``problem`` from ``seed`` (the lifted Z follow from its splines), or
+        from a previous round's solution ``warm`` (its points a subset of this NLP's: the
+        variables and multipliers of those points carried over, the added points' variables
+        from the seed and their multipliers zero; for an NLP built with ``warm=True``).
 
         Raises
         ------
@@ -396,7 +470,21 @@ class OptimalNLP:
         """
         d = self.declaration
         t0 = time.perf_counter()
-        sol = self.solver(x0=d.initial(seed), p=self.params(problem), **d.bounds(problem))
+        start = {"x0": d.initial(seed)}
+        if warm is not None and warm.lam_x is not None:
+            cols = np.searchsorted(self.u, warm.points)
+            if not np.allclose(self.u[np.minimum(cols, len(self.u) - 1)], warm.points):
+                raise ValueError("a warm start's points must be among the NLP's")
+
+            def primal(b):
+                return b.flat(b.initial(seed)).reshape(b.shape, order="F")
+
+            start = {
+                "x0": d.carry("variables", warm.values, cols, primal),
+                "lam_x0": d.carry("variables", warm.lam_x, cols, lambda b: 0.0),
+                "lam_g0": d.carry("constraints", warm.lam_g, cols, lambda b: 0.0),
+            }
+        sol = self.solver(**start, p=self.params(problem), **d.bounds(problem))
         elapsed = time.perf_counter() - t0
         stats = self.solver.stats()
         # a signal stops IPOPT early with a status, not an exception: raise it again, so that
@@ -417,6 +505,9 @@ class OptimalNLP:
             status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", -1)),
+            points=self.u,
+            lam_x=d.unpack(np.asarray(sol["lam_x"]).ravel()),
+            lam_g=d.unpack(np.asarray(sol["lam_g"]).ravel(), "constraints"),
         )
 
 

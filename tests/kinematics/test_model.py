@@ -150,7 +150,7 @@ def test_laplace_determinant_against_lapack(robot):
 
     rng = np.random.default_rng(11)
     a = rng.normal(size=(200, 6, 6))
-    mine = det6_laplace([[a[:, r, c] for c in range(6)] for r in range(6)])
+    mine = det6_laplace([a[:, r, :].T for r in range(6)])  # rows over the columns
     np.testing.assert_allclose(mine, np.linalg.det(a), rtol=1e-10, atol=1e-12)
     b = rng.normal(size=(200, 3, 3))
     np.testing.assert_allclose(

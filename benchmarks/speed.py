@@ -1,0 +1,193 @@
+"""Issue 9's before/after figures, each as a ratio measured in this one run.
+
+- compiled per-point kernels against CasADi's SX virtual machine (the same NLP, the same
+  iterates), and the kernels' compile (cold cache) against their load (warm cache);
+- the optimal planner's rounds: a subset of the samples as initial constraint points and
+  warm-started rounds, against every sample and cold rounds;
+- the leg derivatives of the timing stage, compiled against the SX virtual machine;
+- whole processes: ``import hybrid_opt``, ``hybrid-opt check`` and ``hybrid-opt solve`` of
+  the paper's example with plots and profiles, with a cold and a warm kernel cache.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["bench_speed"]
+
+#: issue 9's targets on this 2-core machine, warm cache (seconds)
+TARGETS = {
+    "plan_optimal paper": 0.08,
+    "detour problems": 0.4,
+    "fast objective paper": 0.6,
+    "solve paper (process)": 2.5,
+    "check paper (process)": 0.6,
+}
+
+
+@contextlib.contextmanager
+def _env(**values):
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update({k: str(v) for k, v in values.items()})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
+def _rounds(subset: bool, warm: bool):
+    from hybrid_opt.planners import optimal
+
+    old = optimal.SUBSET_STRIDE, optimal.WARM_ROUNDS
+    optimal.SUBSET_STRIDE = old[0] if subset else 1
+    optimal.WARM_ROUNDS = warm
+    try:
+        yield
+    finally:
+        optimal.SUBSET_STRIDE, optimal.WARM_ROUNDS = old
+
+
+def _best(fn, repeat: int):
+    """The fastest of ``repeat`` calls (after one that builds what is cached): (s, result)."""
+    fn()
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = fn()
+        elapsed = time.perf_counter() - t0
+        if elapsed < best:
+            best, out = elapsed, res
+    return best, out
+
+
+def _plan(problem, objective=None):
+    from hybrid_opt.planners.optimal import plan_optimal
+
+    return plan_optimal(problem, objective)
+
+
+def _verdict(name: str, value: float) -> str:
+    target = TARGETS[name]
+    met = "met" if value <= target else "NOT met"
+    return f"target <= {target:g} s: {met} ({value / target:.2f} of it)"
+
+
+def bench_speed(problems: Path, quick: bool = False) -> dict:
+    """Print and return the figures (see the module docstring)."""
+    from hybrid_opt.planners.optimal_nlp import clear_cache
+    from hybrid_opt.problem import load_problem
+
+    repeat = 2 if quick else 5
+    paper = load_problem(problems / "paper.yaml")
+    out: dict = {}
+
+    # 1. compiled kernels against the SX virtual machine (the cache as it is)
+    print(f"issue 9, before/after in one run (best of {repeat}; seconds):")
+    for objective in ("smooth", "fast"):
+        times = {}
+        for mode in ("0", "1"):
+            with _env(HYBRID_OPT_COMPILE=mode):
+                clear_cache()
+                times[mode] = _best(lambda o=objective: _plan(paper, o), repeat)
+        (t_sx, r_sx), (t_c, r_c) = times["0"], times["1"]
+        ipopt = [sum(x.solve_time_s for x in r.info.rounds) for r in (r_sx, r_c)]
+        same = r_sx.info.iterations == r_c.info.iterations and np.allclose(
+            r_sx.info.c_off, r_c.info.c_off, atol=1e-9
+        )
+        name = "plan_optimal paper" if objective == "smooth" else "fast objective paper"
+        out[f"compiled_{objective}"] = {"sx_s": t_sx, "compiled_s": t_c, "same_iterates": same}
+        print(
+            f"  plan_optimal paper, {objective}: SX VM {t_sx:.3f} s (IPOPT {ipopt[0]:.3f}) -> "
+            f"compiled {t_c:.3f} s (IPOPT {ipopt[1]:.3f}) = x{t_sx / t_c:.2f} "
+            f"(IPOPT x{ipopt[0] / ipopt[1]:.2f}); {r_c.info.iterations} iterations, "
+            f"same iterates: {same}; {_verdict(name, t_c)}"
+        )
+    clear_cache()
+
+    # 2. rounds: subset + warm against every sample + cold, on the problems with rounds
+    names = ["paper.yaml", "detour.yaml", "greedy_fails.yaml", "narrow_goal.yaml"]
+    for fname in names[:2] if quick else names:
+        pb = load_problem(problems / fname)
+        row = {}
+        for label, subset, warm in (("before", False, False), ("after", True, True)):
+            with _rounds(subset, warm):
+                clear_cache()
+                row[label] = _best(lambda p=pb: _plan(p), repeat)
+        (t0, r0), (t1, r1) = row["before"], row["after"]
+        it0 = "+".join(str(x.iterations) for x in r0.info.rounds)
+        it1 = "+".join(str(x.iterations) for x in r1.info.rounds)
+        out[f"rounds_{fname}"] = {"before_s": t0, "after_s": t1}
+        verdict = ""
+        if fname in ("detour.yaml", "greedy_fails.yaml", "narrow_goal.yaml"):
+            verdict = "; " + _verdict("detour problems", t1)
+        print(
+            f"  {fname}: every sample, cold rounds {t0:.3f} s ({it0} it, {r0.status}) -> "
+            f"subset, warm rounds {t1:.3f} s ({it1} it on "
+            f"{'/'.join(str(x.points) for x in r1.info.rounds)} points, {r1.status}) = "
+            f"x{t0 / t1:.2f}; stroke margin {r0.certificate.min_stroke_margin:.3f} -> "
+            f"{r1.certificate.min_stroke_margin:.3f} mm{verdict}"
+        )
+    clear_cache()
+
+    # 3. the timing stage's leg derivatives: compiled against the SX virtual machine
+    robot = paper.robot
+    rng = np.random.default_rng(0)
+    q = np.zeros((20000, 9))
+    q[:, :6] = rng.normal(size=(20000, 6)) * [5, 5, 5, 0.02, 0.02, 0.02]
+    q[:, 6:] = 0.5
+    sx = robot.casadi_leg_derivatives
+    fast = robot._leg_derivatives_numeric
+    t_sx, _ = _best(lambda: sx(q.T, q.T, q.T), repeat)
+    t_c, _ = _best(lambda: fast(q.T, q.T, q.T), repeat)
+    out["leg_derivatives"] = {"sx_s": t_sx, "compiled_s": t_c}
+    print(
+        f"  leg derivatives, 20,000 points: SX VM {t_sx * 1e3:.1f} ms -> "
+        f"{fast.class_name()} {t_c * 1e3:.1f} ms = x{t_sx / t_c:.2f}"
+    )
+    if quick:
+        return out
+
+    # 4. whole processes
+    paper_file = str(problems / "paper.yaml")
+
+    def process(*args: str, env=None) -> float:
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, *args], check=False, capture_output=True, env=env)
+        return time.perf_counter() - t0
+
+    def best_process(*args, env=None, n=repeat):
+        return min(process(*args, env=env) for _ in range(n))
+
+    t_import = best_process("-c", "import hybrid_opt")
+    t_check = best_process("-m", "hybrid_opt.cli", "check", paper_file)
+    print(
+        f"  process: import hybrid_opt {t_import:.2f} s; check paper {t_check:.2f} s "
+        f"({_verdict('check paper (process)', t_check)})"
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        cold_env = {**os.environ, "HYBRID_OPT_CACHE": str(Path(tmp) / "cache")}
+        solve = ("-m", "hybrid_opt.cli", "solve", paper_file, "--out", str(Path(tmp) / "o"))
+        t_cold = process(*solve, env=cold_env)  # compiles the kernels into the empty cache
+        t_warm = best_process(*solve, env=cold_env)
+        t_sx = best_process(*solve, env={**os.environ, "HYBRID_OPT_COMPILE": "0"})
+    out["process"] = {"import_s": t_import, "check_s": t_check, "solve_cold_s": t_cold}
+    out["process"].update(solve_warm_s=t_warm, solve_sx_s=t_sx)
+    print(
+        f"  process: solve paper (plots, profiles): cold cache {t_cold:.2f} s, warm cache "
+        f"{t_warm:.2f} s (x{t_cold / t_warm:.2f} faster), SX VM {t_sx:.2f} s "
+        f"(x{t_sx / t_warm:.2f}); {_verdict('solve paper (process)', t_warm)}"
+    )
+    return out
