@@ -349,7 +349,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         "which",
         nargs="?",
         default="kinematics",
-        choices=["kinematics", "certify", "optimal", "timing", "jerk", "batch", "all"],
+        choices=["kinematics", "certify", "optimal", "timing", "jerk", "speed", "batch", "all"],
     )
     b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
     b.add_argument(

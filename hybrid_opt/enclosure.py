@@ -352,11 +352,16 @@ class PPolyPiece(Piece):
         on its base interval ``[t_k, t_n]``, converted to polynomial pieces: the pieces'
         basis polynomials in exact rational arithmetic (the knots are exact rationals),
         rounded outward, and combined with the control points in interval arithmetic."""
-        t = np.asarray(spl.t, dtype=float)
-        c = np.asarray(spl.c, dtype=float)
+        return cls._from_knots(spl.t, spl.c, spl.k)
+
+    @classmethod
+    def _from_knots(cls, t, c, k) -> PPolyPiece:
+        """:meth:`from_bspline` of knots ``t``, coefficients ``c`` and degree ``k``."""
+        t = np.asarray(t, dtype=float)
+        c = np.asarray(c, dtype=float)
         if c.ndim == 1:
             c = c[:, None]
-        k = int(spl.k)
+        k = int(k)
         n = c.shape[0]
         if len(t) < n + k + 1:
             raise InputError("BSpline needs len(t) >= len(c) + k + 1")
@@ -374,10 +379,8 @@ class PPolyPiece(Piece):
     def from_control_points(cls, c, degree: int = 3) -> PPolyPiece:
         """``B(u) @ c``: a clamped uniform B-spline on [0, 1] (the optimal planner's
         ``SplineFunction``), control points ``c`` of shape (n_ctrl,) or (n_ctrl, k)."""
-        from scipy.interpolate import BSpline
-
         c = np.asarray(c, dtype=float)
-        return cls.from_bspline(BSpline(clamped_uniform_knots(c.shape[0], degree), c, degree))
+        return cls._from_knots(clamped_uniform_knots(c.shape[0], degree), c, degree)
 
     # --- enclosure ------------------------------------------------------------------------
 

@@ -18,10 +18,9 @@ Units: mm and rad per unit of u (and its powers).
 from __future__ import annotations
 
 from fractions import Fraction
-from functools import cache
+from functools import cache, cached_property
 
 import numpy as np
-from scipy.interpolate import PPoly
 
 from hybrid_opt.errors import InputError
 from hybrid_opt.path import nominal_poses
@@ -113,8 +112,19 @@ class NominalPath:
                 + h * np.outer(basis[3], self.velocities[j + 1])
             )
             c[:, j, :] = (coef_t / h ** np.arange(8)[:, None])[::-1]  # PPoly: high to low
-        self.ppoly = PPoly(c, self.knots)
-        self._derivs = [self.ppoly] + [self.ppoly.derivative(k) for k in (1, 2, 3)]
+        self._coef = c
+
+    @cached_property
+    def ppoly(self):
+        """The path as a scipy ``PPoly`` in u; built on first use, so that a plain problem
+        (the septic, :func:`nominal_poses`) never imports ``scipy.interpolate`` (issue 9)."""
+        from scipy.interpolate import PPoly
+
+        return PPoly(self._coef, self.knots)
+
+    @cached_property
+    def _derivs(self) -> list:
+        return [self.ppoly] + [self.ppoly.derivative(k) for k in (1, 2, 3)]
 
     @property
     def start(self) -> np.ndarray:

@@ -61,7 +61,7 @@ def platform_centres(robot, poses, deltas) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_platforms(directory: Path, problem: Problem, results: dict) -> Path:
     """The paper's Figures 3-8: platform A and platform E centres in x, y, z along u (mm)."""
-    fig, axes = _subplots(2, 3, figsize=(13, 7), sharex=True)
+    fig, axes = _subplots(2, 3, figsize=(10.7, 6.7), sharex=True)
     for method, res in results.items():
         u = dense_u(len(res.path.u), 4)
         p_a, e = platform_centres(problem.robot, *res.path.curve(u))
@@ -69,17 +69,20 @@ def plot_platforms(directory: Path, problem: Problem, results: dict) -> Path:
             axes[0, k].plot(u, p_a[:, k], **_style(method))
             axes[1, k].plot(u, e[:, k], **_style(method))
     for k, name in enumerate("xyz"):
-        axes[0, k].set_title(f"platform A centre, {name} (mm)")
-        axes[1, k].set_title(f"platform E centre, {name} (mm)")
+        _title(axes[0, k], f"platform A centre, {name} (mm)")
+        _title(axes[1, k], f"platform E centre, {name} (mm)")
         axes[1, k].set_xlabel("u")
     axes[0, 0].legend()
-    fig.suptitle(f"{problem.name}: platforms along the path (paper Figs. 3-8)")
-    return _save(fig, directory / "platforms.png")
+    return _save(
+        fig,
+        directory / "platforms.png",
+        f"{problem.name}: platforms along the path (paper Figs. 3-8)",
+    )
 
 
 def plot_delta(directory: Path, problem: Problem, results: dict) -> Path:
     """The split factor Delta(u) (z, alpha, beta) of each method."""
-    fig, ax = _subplots(figsize=(8, 4.5))
+    fig, ax = _subplots(figsize=(7, 4.3))
     for method, res in results.items():
         u = dense_u(len(res.path.u), 4)
         _, d = res.path.curve(u)
@@ -101,14 +104,14 @@ def plot_delta(directory: Path, problem: Problem, results: dict) -> Path:
     ax.axhline(hi, color="k", linewidth=0.5)
     ax.set_xlabel("u")
     ax.set_ylabel("Delta")
-    ax.set_title(f"{problem.name}: split factor Delta(u)")
+    _title(ax, f"{problem.name}: split factor Delta(u)")
     ax.legend()
     return _save(fig, directory / "delta.png")
 
 
 def plot_measures(directory: Path, problem: Problem, results: dict) -> Path:
     """Both ratios and the smallest stroke margin along u, with the margins drawn."""
-    fig, axes = _subplots(3, 1, figsize=(8, 9), sharex=True)
+    fig, axes = _subplots(3, 1, figsize=(7, 8.5), sharex=True)
     for method, res in results.items():
         u = dense_u(len(res.path.u), 4)
         chk = check_poses(problem, *res.path.curve(u))
@@ -125,8 +128,9 @@ def plot_measures(directory: Path, problem: Problem, results: dict) -> Path:
         ax.set_ylabel(name)
     axes[0].legend()
     axes[2].set_xlabel("u")
-    fig.suptitle(f"{problem.name}: singularity measures along the path")
-    return _save(fig, directory / "measures.png")
+    return _save(
+        fig, directory / "measures.png", f"{problem.name}: singularity measures along the path"
+    )
 
 
 def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | None:
@@ -138,7 +142,7 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
     jerk = any(getattr(p, "jerks", None) is not None for p in profiles.values())
     rows = 4 if jerk else 3
     fig, axes = _subplots(
-        rows, len(methods), figsize=(6 * len(methods), 3 * rows), squeeze=False, sharey="row"
+        rows, len(methods), figsize=(5 * len(methods), 2.8 * rows), squeeze=False, sharey="row"
     )
     robot = problem.robot
     for c, method in enumerate(methods):
@@ -155,7 +159,7 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
             else:
                 axes[row, c].axhline(lim.max(), color="red", linewidth=1)
                 axes[row, c].axhline(-lim.max(), color="red", linewidth=1)
-        axes[0, c].set_title(f"{method}: {prof.duration_s:.2f} s")
+        _title(axes[0, c], f"{method}: {prof.duration_s:.2f} s")
         if jerk and getattr(prof, "jerks", None) is not None:
             axes[3, c].plot(prof.t, prof.jerks)
             if problem.j_max is not None:
@@ -168,8 +172,11 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
     if jerk:
         axes[3, 0].set_ylabel("jerk (mm/s^3)")
     axes[0, 0].legend(ncol=3, fontsize=7)
-    fig.suptitle(f"{problem.name}: time-optimal actuator profiles (limits in red)")
-    return _save(fig, directory / "profiles.png")
+    return _save(
+        fig,
+        directory / "profiles.png",
+        f"{problem.name}: time-optimal actuator profiles (limits in red)",
+    )
 
 
 @_literal_text
@@ -196,7 +203,7 @@ def plot_task(directory, outcome) -> list[Path]:
     directory = Path(directory)
     task = outcome.task
     robot = task.robot
-    fig, axes = _subplots(3, 1, figsize=(10, 9), sharex=True)
+    fig, axes = _subplots(3, 1, figsize=(8.6, 8.5), sharex=True)
     for method in outcome.methods:
         for k, seg in enumerate(outcome.segments):
             path = seg.runs[method].result.path
@@ -216,13 +223,14 @@ def plot_task(directory, outcome) -> list[Path]:
         axes[c].set_ylabel(f"E centre {name} (mm)")
     axes[2].set_xlabel("segment + u (waypoints: grey lines)")
     axes[0].legend()
-    fig.suptitle(f"{task.name}: the task's path through its waypoints")
-    out = [_save(fig, directory / "task.png")]
+    out = [
+        _save(fig, directory / "task.png", f"{task.name}: the task's path through its waypoints")
+    ]
     timed = {m: task_profile(outcome, m) for m in outcome.methods}
     timed = {m: t for m, t in timed.items() if t is not None}
     if timed:
         first = task.segments[0]
-        fig, axes = _subplots(3, len(timed), figsize=(6 * len(timed), 9), squeeze=False)
+        fig, axes = _subplots(3, len(timed), figsize=(5 * len(timed), 8.5), squeeze=False)
         for c, (method, table) in enumerate(timed.items()):
             t = table[:, 1]
             for i in range(9):
@@ -235,15 +243,27 @@ def plot_task(directory, outcome) -> list[Path]:
             starts = [float(t[np.argmax(table[:, 0] == k)]) for k in range(len(task.segments))]
             for x in starts:
                 axes[0, c].axvline(x, color="0.8", linewidth=0.8)
-            axes[0, c].set_title(f"{method}: {t[-1]:.2f} s (dwells included)")
+            _title(axes[0, c], f"{method}: {t[-1]:.2f} s (dwells included)")
             axes[2, c].set_xlabel("t (s)")
         axes[0, 0].set_ylabel("length (mm)")
         axes[1, 0].set_ylabel("speed (mm/s)")
         axes[2, 0].set_ylabel("acceleration (mm/s^2)")
         axes[0, 0].legend(ncol=3, fontsize=7)
-        fig.suptitle(f"{task.name}: actuator profiles of the whole task (limits in red)")
-        out.append(_save(fig, directory / "profiles.png"))
+        out.append(
+            _save(
+                fig,
+                directory / "profiles.png",
+                f"{task.name}: actuator profiles of the whole task (limits in red)",
+            )
+        )
     return out
+
+
+def _title(ax, text: str) -> None:
+    """An axes' title at a fixed height above it: matplotlib's automatic title position
+    measures the axes' tick labels at every draw (about a sixth of the drawing time); the
+    room for the title, and for an offset text, is in :func:`_layout`."""
+    ax.set_title(text, y=1.0)
 
 
 def _subplots(*args, figsize, **kwargs):
@@ -251,9 +271,132 @@ def _subplots(*args, figsize, **kwargs):
     return fig, fig.subplots(*args, **kwargs)
 
 
-def _save(fig, target: Path) -> Path:
+# --- layout: fixed margins from the text each figure carries, drawn once -------------------
+#
+# ``savefig(bbox_inches="tight")`` drew every figure twice (once to measure it) and a
+# constrained layout measures every artist too; here the margins are computed before the one
+# draw from what the text will be: each axes' title and labels, its tick labels as the
+# locator and formatter will write them (their characters' advance widths in DejaVu Sans,
+# matplotlib's default font, rounded up), and the figure's title, wrapped to the figure's
+# width. Sizes in inches.
+
+_PAD = 0.12  # the figure's outer border
+_GAP = 0.3  # between neighbouring axes, beyond their labels
+_CHAR_EM = {"-": 0.84, "\u2212": 0.84, ".": 0.32, ",": 0.32, " ": 0.32, "+": 0.84, "e": 0.62}
+_LINE = 1.3  # the height of a line of text, in units of its size
+
+
+def _points(key: str) -> float:
+    from matplotlib.font_manager import FontProperties
+
+    return FontProperties(size=_rc(key)).get_size_in_points()
+
+
+def _rc(key: str):
+    import matplotlib
+
+    return matplotlib.rcParams[key]
+
+
+def _text_width(labels, size: float) -> float:
+    """Upper estimate of the widest of ``labels`` in inches (digits are 0.64 em)."""
+    em = max((sum(_CHAR_EM.get(ch, 0.64) for ch in text) for text in labels), default=0.0)
+    return em * size / 72
+
+
+def _tick_labels(axis) -> tuple[list[str], str]:
+    """The major tick labels the axis will draw at its current limits, and its offset text."""
+    lo, hi = sorted(axis.get_view_interval())
+    eps = 1e-9 * max(abs(lo), abs(hi), 1.0)
+    locs = [v for v in axis.get_major_locator()() if lo - eps <= v <= hi + eps]
+    fmt = axis.get_major_formatter()
+    labels = fmt.format_ticks(locs)
+    offset = fmt.get_offset() if hasattr(fmt, "get_offset") else ""
+    return labels, offset
+
+
+def _wrap(text: str, width: float, size: float) -> str:
+    """``text`` broken into lines of at most ``width`` inches at ``size`` points (a long
+    problem name), by the same upper estimate of a character's width."""
+    import textwrap
+
+    chars = max(16, int(width * 72 / (0.64 * size)))
+    if len(text) <= chars:
+        return text
+    return "\n".join(textwrap.wrap(text, chars, break_on_hyphens=False)) or text
+
+
+def _layout(fig, suptitle: str) -> None:
+    """Place the axes of ``fig`` (one grid of subplots) with margins that fit their text, and
+    the figure's title above them; titles wider than their space are wrapped."""
+    w, h = fig.get_size_inches()
+    axes = fig.axes
+    nrows, ncols = axes[0].get_subplotspec().get_gridspec().get_geometry()
+    tick = _points("xtick.labelsize")
+    label = _points("axes.labelsize")
+    title = _points("axes.titlesize")
+    size = _points("figure.titlesize")
+    line = _LINE / 72
+    tick_room = (_rc("xtick.major.size") + _rc("xtick.major.pad")) / 72
+    label_room = _rc("axes.labelpad") / 72
+    left = [0.0] * ncols  # room each column needs on its left
+    above = [0.0] * nrows  # ... each row above its axes
+    below = [0.0] * nrows  # ... each row below them
+    for ax in axes:
+        ss = ax.get_subplotspec()
+        r, c = ss.rowspan.start, ss.colspan.start
+        room_left = 0.0
+        if ax.yaxis.get_tick_params().get("labelleft", True):
+            labels, offset = _tick_labels(ax.yaxis)
+            room_left = tick_room + _text_width(labels, tick)
+            if offset:  # drawn above the axes' top left corner
+                above[r] = max(above[r], line * tick + 0.05)
+        if ax.get_ylabel():
+            room_left += label_room + line * label * (ax.get_ylabel().count("\n") + 1)
+        left[c] = max(left[c], room_left)
+        room_below = 0.0
+        if ax.xaxis.get_tick_params().get("labelbottom", True):
+            labels, offset = _tick_labels(ax.xaxis)
+            room_below = tick_room + line * tick * (1 + bool(offset))
+        if ax.get_xlabel():
+            room_below += label_room + line * label
+        below[ss.rowspan.stop - 1] = max(below[ss.rowspan.stop - 1], room_below)
+    lft, rgt = _PAD + left[0], _PAD + 0.15  # the last x tick label overhangs its axes
+    wgap = max(_GAP + x for x in left[1:]) if ncols > 1 else 0.0
+    aw = (w - lft - rgt - (ncols - 1) * wgap) / ncols  # each axes' width
+    for ax in axes:
+        if ax.get_title():
+            ss = ax.get_subplotspec()
+            span = aw * len(ss.colspan) + wgap * (len(ss.colspan) - 1)
+            text = _wrap(ax.get_title(), span, title)
+            ax.set_title(text, y=1.0)
+            room = _rc("axes.titlepad") / 72 + line * title * (text.count("\n") + 1)
+            above[ss.rowspan.start] = max(above[ss.rowspan.start], room)
+    top = _PAD + above[0]
+    if suptitle:
+        text = _wrap(suptitle, w - 2 * _PAD, size)
+        fig.suptitle(text, y=1 - _PAD / h, va="top", fontsize=size)
+        top += line * size * (text.count("\n") + 1) + 0.1
+    bottom = _PAD + below[-1]
+    hgap = max(_GAP + below[r] + above[r + 1] for r in range(nrows - 1)) if nrows > 1 else 0.0
+    ah = (h - top - bottom - (nrows - 1) * hgap) / nrows  # each axes' height
+    # subplots_adjust's spaces are fractions of the mean axes width / height
+    fig.subplots_adjust(
+        left=lft / w,
+        right=1 - rgt / w,
+        bottom=bottom / h,
+        top=1 - top / h,
+        wspace=wgap / aw if aw > 0 else 0.2,
+        hspace=hgap / ah if ah > 0 else 0.2,
+    )
+
+
+def _save(fig, target: Path, suptitle: str = "") -> Path:
+    """Lay ``fig`` out (:func:`_layout`) and write it, drawn once."""
+    _layout(fig, suptitle)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_name(f".{target.name}.tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    # zlib level 1: a third less time to encode than the default 6, files ~10 % larger
+    fig.savefig(tmp, dpi=110, pil_kwargs={"compress_level": 1})
     tmp.replace(target)
     return target

@@ -5,6 +5,11 @@
 - ``offset(u) = phi(u) * (B(u) @ C)`` with ``phi(u) = 256 u^4 (1 - u)^4``: zero, with zero
   first, second and third derivatives, at both ends, so the path stays rest-to-rest and keeps
   its start and goal; ``0 <= phi <= 1``.
+
+The basis is evaluated here with numpy (Cox-de Boor on the span of each u, derivatives
+through the control points' differences, as scipy's ``BSpline.derivative``): importing
+``scipy.interpolate`` for it cost about half a second of every start-up (issue 9). At u = 1
+the last span's polynomial is used (scipy's ``extrapolate=True``).
 """
 
 from __future__ import annotations
@@ -12,7 +17,6 @@ from __future__ import annotations
 from functools import cache
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 DEGREE = 3
 
@@ -21,6 +25,52 @@ def knots(n_ctrl: int, degree: int = DEGREE) -> np.ndarray:
     """Clamped uniform knots on [0, 1] for ``n_ctrl`` control points."""
     inner = np.linspace(0.0, 1.0, n_ctrl - degree + 1)
     return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+def _local_basis(u: np.ndarray, t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``degree + 1`` basis functions that may be nonzero at each u (Cox-de Boor,
+    Piegl and Tiller's algorithm A2.2): the span ``s`` of each u, shape (M,), and the values
+    of functions ``s - degree .. s``, shape (M, degree + 1). u must lie in
+    ``[t[degree], t[-degree - 1]]``; the right end belongs to the last span."""
+    s = np.searchsorted(t, u, side="right") - 1
+    s = np.clip(s, degree, len(t) - degree - 2)
+    n = [np.ones(len(u))]
+    left, right = [None], [None]  # left[j] = u - t[s + 1 - j], right[j] = t[s + j] - u
+    for j in range(1, degree + 1):
+        left.append(u - t[s + 1 - j])
+        right.append(t[s + j] - u)
+        saved = 0.0
+        for r in range(j):
+            temp = n[r] / (right[r + 1] + left[j - r])
+            n[r] = saved + right[r + 1] * temp
+            saved = left[j - r] * temp
+        n.append(saved)
+    return s, np.stack(n, axis=1)
+
+
+def _derivative_matrix(t: np.ndarray, degree: int) -> np.ndarray:
+    """The (n - 1, n) matrix taking the control points of a spline on knots ``t`` to those
+    of its u-derivative, of degree ``degree - 1`` on ``t[1:-1]``."""
+    n = len(t) - degree - 1
+    scale = degree / (t[degree + 1 : degree + n] - t[1:n])
+    d = np.zeros((n - 1, n))
+    i = np.arange(n - 1)
+    d[i, i] = -scale
+    d[i, i + 1] = scale
+    return d
+
+
+@cache
+def _derivative_chain(n_ctrl: int, deriv: int) -> tuple[np.ndarray, np.ndarray]:
+    """Knots of the ``deriv``-th derivative's spline and the (n_ctrl - deriv, n_ctrl) matrix
+    of its control points."""
+    t, m = knots(n_ctrl), np.eye(n_ctrl)
+    for k in range(deriv):
+        m = _derivative_matrix(t, DEGREE - k) @ m
+        t = t[1:-1]
+    t.setflags(write=False)
+    m.setflags(write=False)
+    return t, m
 
 
 def bspline_basis(u, n_ctrl: int, deriv: int = 0) -> np.ndarray:
@@ -35,25 +85,16 @@ def bspline_basis(u, n_ctrl: int, deriv: int = 0) -> np.ndarray:
     deriv : int
         0..3.
     """
+    if deriv not in (0, 1, 2, 3):
+        raise ValueError(f"deriv must be 0..3, got {deriv}")
     u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-    t = knots(n_ctrl)
-    out = np.empty((len(u), n_ctrl))
-    eye = np.eye(n_ctrl)
-    for j in range(n_ctrl):
-        spl = BSpline(t, eye[j], DEGREE, extrapolate=False)
-        if deriv:
-            spl = spl.derivative(deriv)
-        vals = spl(u)
-        out[:, j] = np.nan_to_num(vals)
-    # the right end: BSpline evaluates u = 1 on the last interval only when extrapolating
-    end = np.isclose(u, 1.0)
-    if end.any():
-        for j in range(n_ctrl):
-            spl = BSpline(t, eye[j], DEGREE, extrapolate=True)
-            if deriv:
-                spl = spl.derivative(deriv)
-            out[end, j] = spl(u[end])
-    return out
+    t, m = _derivative_chain(n_ctrl, deriv)
+    p = DEGREE - deriv
+    s, vals = _local_basis(u, t, p)
+    dense = np.zeros((len(u), n_ctrl - deriv))
+    rows = np.arange(len(u))[:, None]
+    dense[rows, s[:, None] - p + np.arange(p + 1)] = vals
+    return dense @ m if deriv else dense
 
 
 @cache
@@ -114,17 +155,31 @@ def offset_basis(u, n_ctrl: int, deriv: int = 0, zeros: tuple[float, ...] = ()) 
 
 
 class SplineFunction:
-    """``B(u) @ c`` for fixed control points c (n_ctrl, k), with derivatives; fast to
-    evaluate many times (the basis matrices are for building the NLP)."""
+    """``B(u) @ c`` for fixed control points c (n_ctrl,) or (n_ctrl, k), with three
+    derivatives; fast to evaluate many times (the basis matrices are for building the
+    NLP): each call evaluates only the ``DEGREE + 1 - deriv`` basis functions of each u's
+    span."""
 
     def __init__(self, c: np.ndarray):
         c = np.asarray(c, dtype=float)
-        self._spl = [BSpline(knots(c.shape[0]), c, DEGREE, extrapolate=True)]
-        for _ in range(3):
-            self._spl.append(self._spl[-1].derivative())
+        n = c.shape[0]
+        flat = c.reshape(n, -1)
+        self._shape = c.shape[1:]
+        # knots and control points of each derivative (scipy's BSpline.derivative)
+        self._splines = []
+        for deriv in range(4):
+            t, m = _derivative_chain(n, deriv)
+            self._splines.append((t, m @ flat if deriv else flat))
 
     def __call__(self, u, deriv: int = 0) -> np.ndarray:
-        return self._spl[deriv](np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        t, c = self._splines[deriv]
+        p = DEGREE - deriv
+        s, vals = _local_basis(u.ravel(), t, p)
+        out = vals[:, 0, None] * c[s - p]
+        for r in range(1, p + 1):
+            out += vals[:, r, None] * c[s - p + r]
+        return out.reshape(u.shape + self._shape)
 
 
 class OffsetFunction:

@@ -1,0 +1,81 @@
+"""Start-up (issue 9): ``import hybrid_opt`` loads none of the pipeline, and ``hybrid-opt
+check`` of a plain problem imports neither the planners' CasADi, nor SciPy's interpolate
+(nor SciPy at all), nor TOPP-RA, nor matplotlib. Each case runs in a fresh interpreter and
+lists what it left in ``sys.modules``; the public API still resolves, lazily."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+import hybrid_opt as ho
+from conftest import PROBLEMS, ROOT
+
+HEAVY = ("scipy", "scipy.interpolate", "matplotlib", "matplotlib.pyplot", "toppra", "casadi")
+
+
+def _loaded(code: str) -> dict:
+    """Run ``code`` in a fresh interpreter; the heavy modules it imported, its exit code."""
+    probe = (
+        "import json, sys\n"
+        f"{code}\n"
+        f"print(json.dumps([m for m in {list(HEAVY)!r} if m in sys.modules]))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_import_hybrid_opt_is_light():
+    assert _loaded("import hybrid_opt") == []
+    # the version the CLI prints, and the errors, need nothing more either
+    assert _loaded("from hybrid_opt import __version__, InputError, ProblemFileError") == []
+
+
+@pytest.mark.parametrize("name", ["paper.yaml", "nominal_ok.yaml", "detour.yaml"])
+def test_check_imports_no_planner_timing_or_plotting(name):
+    code = (
+        "import contextlib, io\n"
+        "from hybrid_opt.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    rc = main(['check', {str(PROBLEMS / name)!r}])\n"
+        "assert rc == 0, rc\n"
+    )
+    assert _loaded(code) == []
+
+
+def test_public_api_resolves_lazily():
+    for name in ho.__all__:
+        assert getattr(ho, name) is not None, name
+    assert set(ho.__all__) == set(ho._LAZY) and set(ho.__all__) <= set(dir(ho))
+    from hybrid_opt import Profile, plan_optimal, run, time_optimal_profile
+
+    assert run.__module__ == "hybrid_opt.pipeline"
+    assert plan_optimal.__module__ == "hybrid_opt.planners.optimal"
+    assert Profile.__module__ == time_optimal_profile.__module__ == "hybrid_opt.timing"
+    assert ho.problem.LIMITS["samples"] > 0  # a submodule as an attribute
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        ho.no_such_name  # noqa: B018
+    with pytest.raises(ImportError):
+        exec("from hybrid_opt import no_such_name", {})
+
+
+def test_certify_is_the_function_whichever_is_imported_first():
+    """``hybrid_opt.certify`` names a submodule too: importing the submodule first (as the
+    planners do) must not replace the public function with the module."""
+    code = (
+        "import types\n"
+        "import hybrid_opt.certify\n"
+        "import hybrid_opt.planners.nominal\n"
+        "import hybrid_opt as ho\n"
+        "from hybrid_opt import certify\n"
+        "assert certify is ho.certify and not isinstance(ho.certify, types.ModuleType)\n"
+        "assert ho.certify.__module__ == 'hybrid_opt.certify'\n"
+    )
+    assert _loaded(code) == []
+    assert not isinstance(ho.certify, type(ho)) and ho.certify.__name__ == "certify"
