@@ -3,12 +3,22 @@
 The nine-actuator path ``l(s)``, s = u in [0, 1], is evaluated with exact derivatives
 through the model (:meth:`Robot.leg_derivatives`); TOPP-RA finds the fastest rest-to-rest
 time law under per-actuator speed and acceleration limits, and toppra's
-``ParametrizeConstAccel`` turns it into a trajectory. Before anything is written, the profile
-is verified: speeds and accelerations within the limits at every control period and on a
-dense grid of the law's time, 20 times the control rate plus the law's knots (tolerance
-:data:`LIMIT_RTOL`; a uniform time stretch is applied if the constant-acceleration law
-overshoots between TOPP-RA's grid points, and reported), legs on the certified path, and a
-replay through forward kinematics.
+``ParametrizeConstAccel``'s law (constant ds2/dt2 between grid points) is the time law.
+Before anything is written, the profile is verified: speeds and accelerations within the
+limits (tolerance :data:`LIMIT_RTOL`) at every control period and on a dense check of the
+law, at least 20 points per control period of the law's time plus every knot (with both
+its intervals' accelerations, see :func:`_fill`), legs on the certified path, and a replay
+through forward kinematics.
+
+Between TOPP-RA's grid points the law can overshoot the limits (TOPP-RA constrains it at
+the grid points only). Where the dense check finds it over a limit, the law is corrected
+locally (:func:`_verified_law`): sdot is lowered at the knots of the offending intervals,
+their neighbours are repaired where that puts them over a limit, and everything is checked
+again; a uniform time stretch of TOPP-RA's law, as before issue 9, is the fallback if that
+does not converge (``Profile.time_correction`` says which). The derivatives of the legs are
+evaluated once per point of the path (:class:`_LegCache`), shared by TOPP-RA's grid, the
+dense check and the control periods. toppra (which imports matplotlib.pyplot) is imported
+only when a profile is computed.
 
 Which path of a planner's result is timed (the greedy path is timed as its spline) is the
 pipeline's business (:mod:`hybrid_opt.pipeline`), not this module's.
@@ -22,10 +32,6 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
-import toppra.algorithm as algo
-import toppra.constraint as constraint
-from toppra.algorithm.algorithm import ParameterizationReturnCode
-from toppra.interpolator import AbstractGeometricPath
 
 from hybrid_opt.errors import InputError, KinematicsError, TimingError
 from hybrid_opt.kinematics.forward import forward_kinematics
@@ -35,18 +41,46 @@ if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
     from hybrid_opt.robot import Robot
 
-__all__ = ["ActuatorPath", "Profile", "path_bounds", "replay", "time_optimal_profile"]
+# ActuatorPath is built on first use (module __getattr__), so that toppra is imported lazily
+__all__ = ["ActuatorPath", "Profile", "path_bounds", "replay", "time_optimal_profile"]  # noqa: F822
 
 #: TOPP-RA grid points along s: at least this many, and 8 per planning interval, so that the
 #: grid resolves the path's features (a coarser grid leaves overshoots between grid points
-#: that the final time stretch must absorb)
+#: that the correction of the law must absorb, and TOPP-RA's own law is further from the optimum)
 GRID_POINTS = 201
 GRID_PER_INTERVAL = 8
 #: relative tolerance of the speed and acceleration checks
 LIMIT_RTOL = 1e-9
-#: the time stretch is made this much larger than the dense check asks for, so that the
-#: control samples, which fall between the check's points, honour the limits too
+#: a uniform time stretch (the fallback of the local correction; the jerk stage's) is made
+#: this much larger than the dense check asks for, so that the control samples, which fall
+#: between the check's points, honour the limits too
 STRETCH_SAFETY = 1e-6
+#: the dense check: no two of its points of a grid interval further apart in the law's time
+#: than the control period over this
+DENSE_PER_PERIOD = 20
+#: the dense check has at least this many sub-intervals on every grid interval (evenly in s
+#: where the law crosses an interval faster than its time spacing gives them: near the ends,
+#: where the law is fast, an overshoot between knots can last less than that spacing)
+INTERVAL_POINTS = 2
+#: passes of the dense check's refinement where the law curves near a limit (_curved_gaps)
+REFINE_PASSES = 4
+#: ... refining the gaps where the law could exceed a limit by more than this (relative)
+REFINE_TOL = 1e-6
+#: an interval of the law whose speed or acceleration exceeds the limits by more than this
+#: (relative) is corrected (TOPP-RA's own law is at the limits at its knots, up to rounding)
+FLAG_RTOL = 1e-10
+#: rounds of the local correction of the law, then of the uniform stretch it falls back on
+LOCAL_ROUNDS = 12
+UNIFORM_ROUNDS = 5
+#: the local correction slows an interval over a limit to this much below the limits, relative
+#: (speed; acceleration twice that), so that the points between the dense check's honour the
+#: limits too (on the greedy spline, a point 8e-6 in s from one of the check's was 2e-5 over
+#: the limit the check held); it costs at most this much of the duration, where applied
+LOCAL_MARGIN = 1e-4
+#: the local correction's repair of a neighbour lowers sdot^2 at one knot by at most this
+#: factor; a repair that would need more slows the whole interval instead (a steep step of
+#: sdot^2 at one knot is a large acceleration of the next interval)
+MIN_KNOT_FACTOR = 0.5
 #: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
 S_RATE_CAP = 50.0
 #: the caps tried in turn when TOPP-RA calls a path uncontrollable (see time_optimal_profile)
@@ -61,7 +95,7 @@ DENSE_CHUNK = 100_000
 REPLAY_TOL = (1e-6, 1e-8)
 
 
-class ActuatorPath(AbstractGeometricPath):
+class _ActuatorPathBase:
     """The actuator path ``l(s)`` of a planned path, for toppra; s in [0, 1].
 
     A tenth coordinate is s itself, so that a speed limit on it caps ds/dt (see
@@ -69,26 +103,36 @@ class ActuatorPath(AbstractGeometricPath):
     admissible ds/dt grows without bound there, and on fine grids its solver then fails
     (``FailUncontrollable``, seen at 801 grid points on the paper's example).
 
+    The legs and their derivatives come from a :class:`_LegCache`, so that toppra's three
+    evaluations of the grid (speed constraint: order 1; acceleration constraint: orders 1
+    and 2) and the verification's share one evaluation of the model per point.
+
+    The class toppra sees, :data:`ActuatorPath`, is this one with toppra's
+    ``AbstractGeometricPath`` as a second base, built on first use (:func:`_actuator_path`)
+    so that importing this module does not import toppra (which imports matplotlib.pyplot).
+
     Parameters
     ----------
     robot : Robot
     path : PlannedPath
         Must provide ``derivatives`` (twice differentiable in u).
+    cache : _LegCache, optional
+        Shared with the caller; a new one by default.
     """
 
-    def __init__(self, robot: Robot, path: PlannedPath):
+    def __init__(self, robot: Robot, path: PlannedPath, cache: _LegCache | None = None):
         if path.derivatives is None:
             raise TimingError(f"the {path.method} path is not twice differentiable in u")
         self.robot = robot
         self.planned = path
+        self.cache = _LegCache(robot, path) if cache is None else cache
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
         s = np.atleast_1d(np.asarray(path_positions, dtype=float))
         scalar = np.ndim(path_positions) == 0
         if order not in (0, 1, 2):
             raise TimingError(f"order {order} is not supported (0, 1 or 2)")
-        q, dq, ddq = self.planned.derivatives(np.clip(s, 0.0, 1.0))
-        legs = self.robot.leg_derivatives(q, dq, ddq)[order]
+        legs = self.cache(np.clip(s, 0.0, 1.0))[order]
         own = s if order == 0 else np.full_like(s, 1.0 if order == 1 else 0.0)
         out = np.column_stack([legs, own])
         return out[0] if scalar else out
@@ -100,6 +144,85 @@ class ActuatorPath(AbstractGeometricPath):
     @property
     def path_interval(self) -> np.ndarray:
         return np.array([0.0, 1.0])
+
+
+_ACTUATOR_PATH: list = []
+
+
+def _actuator_path() -> type:
+    """The toppra subclass of :class:`_ActuatorPathBase` (imports toppra on first call)."""
+    if not _ACTUATOR_PATH:
+        from toppra.interpolator import AbstractGeometricPath
+
+        cls = type(
+            "ActuatorPath",
+            (_ActuatorPathBase, AbstractGeometricPath),
+            {"__module__": __name__, "__doc__": _ActuatorPathBase.__doc__},
+        )
+        _ACTUATOR_PATH.append(cls)
+    return _ACTUATOR_PATH[0]
+
+
+def __getattr__(name: str):
+    # ``from hybrid_opt.timing import ActuatorPath`` still works; it imports toppra then
+    if name == "ActuatorPath":
+        return _actuator_path()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+class _LegCache:
+    """``l``, ``dl/ds`` and ``d2l/ds2`` of a path's legs, each point evaluated once.
+
+    Calling it with path parameters s returns the three arrays (M, 9) at s, evaluating the
+    model (:meth:`Robot.leg_derivatives`) only at the values of s it has not seen (exact
+    float equality). Its points, sorted, are also the points of the dense check (any point
+    of an interval of the time law is a valid check point of that interval's law, see
+    :func:`_interval_ratios`).
+    """
+
+    def __init__(self, robot: Robot, path: PlannedPath):
+        self.robot = robot
+        self.path = path
+        self.s = np.empty(0)
+        self.l = np.empty((0, 9))
+        self.dl = np.empty((0, 9))
+        self.ddl = np.empty((0, 9))
+        #: points evaluated (each once)
+        self.evaluated = 0
+
+    def __call__(self, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = np.asarray(s, dtype=float).ravel()
+        self.add(s)
+        idx = np.searchsorted(self.s, s)
+        return self.l[idx], self.dl[idx], self.ddl[idx]
+
+    def add(self, s: np.ndarray) -> None:
+        """Evaluate the model at the values of s not seen yet."""
+        if len(self.s):
+            idx = np.minimum(np.searchsorted(self.s, s), len(self.s) - 1)
+            s = s[self.s[idx] != s]
+        new = np.unique(s)
+        if not len(new):
+            return
+        m = len(self.s) + len(new)
+        at = np.searchsorted(self.s, new) + np.arange(len(new))  # the new points' places
+        keep = np.ones(m, dtype=bool)
+        keep[at] = False
+        merged = []
+        for old in (self.l, self.dl, self.ddl):
+            arr = np.empty((m, 9))
+            arr[keep] = old
+            merged.append(arr)
+        for c in range(0, len(new), DENSE_CHUNK):  # evaluated in chunks (memory)
+            part = self.robot.leg_derivatives(*self.path.derivatives(new[c : c + DENSE_CHUNK]))
+            for arr, values in zip(merged, part, strict=True):
+                arr[at[c : c + DENSE_CHUNK]] = values
+        s_all = np.empty(m)
+        s_all[keep] = self.s
+        s_all[at] = new
+        self.s = s_all
+        self.l, self.dl, self.ddl = merged
+        self.evaluated += len(new)
 
 
 @dataclass(frozen=True)
@@ -120,8 +243,10 @@ class Profile:
     duration_lower_bound_s : float
         The speed-limit bound: integral of max_i |dl_i/du| / v_max_i.
     time_stretch : float
-        Uniform time stretch applied after TOPP-RA so that the sampled profile honours the
-        limits (1.0 when none was needed).
+        The profile's duration over TOPP-RA's (``duration_toppra_s``): what the correction
+        of the constant-acceleration law (local, or the uniform stretch it falls back on,
+        see ``time_correction``) cost; 1.0 when none was needed. For a jerk-limited
+        profile, the jerk stage's own uniform stretch (:mod:`hybrid_opt.jerk`).
     max_speed_ratio, max_accel_ratio : float
         Largest |v| / v_max and |a| / a_max found (control periods and the dense grid).
     max_leg_error : float
@@ -139,6 +264,20 @@ class Profile:
         Time of the jerk stage (NLP build, solve and verification), s.
     jerk_info : dict or None
         The jerk NLP's IPOPT status, iterations, build and solve times and grid intervals.
+    duration_toppra_s : float or None
+        TOPP-RA's duration, before the correction of its law.
+    time_correction : str
+        How TOPP-RA's law was made to honour the limits between its grid points: ``"none"``
+        (it did), ``"local"`` (sdot lowered around the grid intervals over a limit only)
+        or ``"uniform"`` (the local correction did not converge: the whole law stretched).
+    corrected_intervals : int
+        Grid intervals of TOPP-RA's law whose sdot changed at either knot.
+    correction_rounds : int
+        Rounds of the correction loop (each one a check of the whole law).
+    evaluated_points : int
+        Points of the path at which the legs' derivatives were evaluated, each once: the
+        reference durations' sampling, TOPP-RA's grid, the dense check and the control
+        periods.
     """
 
     t: np.ndarray
@@ -161,6 +300,11 @@ class Profile:
     max_jerk_ratio: float | None = None
     jerk_time_s: float | None = None
     jerk_info: dict | None = None
+    duration_toppra_s: float | None = None
+    time_correction: str = "none"
+    corrected_intervals: int = 0
+    correction_rounds: int = 0
+    evaluated_points: int = 0
 
     def table(self) -> np.ndarray:
         """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9 (and j1..j9
@@ -181,6 +325,10 @@ class Profile:
             "replay_angle_error_rad": self.replay_angle_error,
             "profile_rows": len(self.t),
             "toppra_time_s": self.toppra_time_s,
+            "duration_toppra_s": self.duration_toppra_s,
+            "time_correction": self.time_correction,
+            "corrected_intervals": self.corrected_intervals,
+            "correction_rounds": self.correction_rounds,
             **(
                 {}
                 if self.jerks is None
@@ -226,6 +374,376 @@ def _eval_law(grid, sd, ts, acc, t):
     s = grid[k] + sd[k] * dt + 0.5 * acc[k] * dt**2
     v = sd[k] + acc[k] * dt
     return np.clip(s, 0.0, 1.0), np.maximum(v, 0.0), acc[k]
+
+
+@dataclass
+class _Rows:
+    """The dense check's points, by grid interval of the time law.
+
+    Every point of the leg cache (:class:`_LegCache`) with s in [s_k, s_k+1] is a row of
+    interval k (an interior knot is a row of both its intervals); rows are sorted by
+    interval, then by s. ``lam`` is the point's place in its interval, (s - s_k) / ds_k;
+    ``idx`` its index in the cache (whose ``dl``, ``ddl`` are not copied: memory).
+    """
+
+    k: np.ndarray
+    s: np.ndarray
+    lam: np.ndarray
+    idx: np.ndarray
+    cache: _LegCache
+    starts: np.ndarray | None  # (N + 1,): interval k's rows are starts[k]:starts[k + 1]
+
+    def subset(self, intervals: np.ndarray) -> _Rows:
+        """The rows of the intervals where ``intervals`` (bool (N,)) is true (no starts)."""
+        sel = intervals[self.k]
+        return _Rows(self.k[sel], self.s[sel], self.lam[sel], self.idx[sel], self.cache, None)
+
+    def derivatives(self, sl: slice) -> tuple[np.ndarray, np.ndarray]:
+        """dl/ds and d2l/ds2 at rows ``sl``."""
+        i = self.idx[sl]
+        return self.cache.dl[i], self.cache.ddl[i]
+
+    @classmethod
+    def of(cls, cache: _LegCache, grid: np.ndarray) -> _Rows:
+        n = len(grid) - 1
+        s = cache.s
+        k = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, n - 1)
+        knot = (s == grid[k]) & (k > 0)  # interior knots: also the end of interval k - 1
+        idx = np.concatenate([np.arange(len(s)), np.flatnonzero(knot)])
+        kk = np.concatenate([k, k[knot] - 1])
+        order = np.lexsort((s[idx], kk))
+        idx, kk = idx[order], kk[order]
+        ds = np.diff(grid)
+        lam = np.clip((s[idx] - grid[kk]) / ds[kk], 0.0, 1.0)
+        starts = np.searchsorted(kk, np.arange(n + 1))
+        return cls(kk, s[idx], lam, idx, cache, starts)
+
+
+def _row_ratios(rows: _Rows, b: np.ndarray, ds: np.ndarray, v_max, a_max):
+    """|v| / v_max and |a| / a_max of the constant-acceleration law at every row (largest
+    over the legs).
+
+    On interval k the law has sdot^2 = b linear in s and a constant sddot, so at a point
+    ``v = l'(s) sqrt(b(s))`` and ``a = l''(s) b(s) + l'(s) sddot_k``, with
+    ``b(s) = (1 - lam) b_k + lam b_k+1`` and ``sddot_k = (b_k+1 - b_k) / (2 ds_k)``: exact at
+    any point of the interval, whatever the time it is reached at; at a knot both
+    intervals' accelerations are checked (sddot jumps there).
+    """
+    acc = 0.5 * (b[1:] - b[:-1]) / ds
+    k, lam = rows.k, rows.lam
+    bs = np.maximum((1.0 - lam) * b[k] + lam * b[k + 1], 0.0)
+    vr, ar = np.empty(len(k)), np.empty(len(k))
+    for c in range(0, len(k), DENSE_CHUNK):  # bounds the temporaries' memory
+        sl = slice(c, c + DENSE_CHUNK)
+        dl, ddl = rows.derivatives(sl)
+        vr[sl] = np.max(np.abs(dl) / v_max, axis=1) * np.sqrt(bs[sl])
+        a = ddl * bs[sl, None] + dl * acc[k[sl], None]
+        ar[sl] = np.max(np.abs(a) / a_max, axis=1)
+    return vr, ar
+
+
+def _interval_ratios(rows: _Rows, b: np.ndarray, ds: np.ndarray, v_max, a_max):
+    """Largest |v| / v_max and |a| / a_max of the law on every grid interval, over the
+    interval's rows (arrays (N,)); see :func:`_row_ratios`."""
+    vr, ar = _row_ratios(rows, b, ds, v_max, a_max)
+    first = rows.starts[:-1]
+    return np.maximum.reduceat(vr, first), np.maximum.reduceat(ar, first)
+
+
+def _local_times(rows: _Rows, grid: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Time of every row since the start of its interval, under the law b."""
+    k = rows.k
+    sd = np.sqrt(b)
+    bs = np.maximum((1.0 - rows.lam) * b[k] + rows.lam * b[k + 1], 0.0)
+    den = sd[k] + np.sqrt(bs)
+    ds_in = rows.s - grid[k]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(ds_in > 0, 2.0 * ds_in / den, 0.0)
+    return t
+
+
+def _fill(
+    cache: _LegCache, grid: np.ndarray, b: np.ndarray, h: float, v_max, a_max, changed=None
+) -> _Rows:
+    """Add the dense check's points of the law b to the cache (those it does not have yet)
+    and return its rows then.
+
+    The dense check: every knot (with both its intervals' accelerations); on every grid
+    interval, points so that no two consecutive ones are more than h apart in the law's
+    time, and at least :data:`INTERVAL_POINTS` sub-intervals in s; then midpoints where the
+    law, near a limit, curves enough to cross it between two points (:func:`_curved_gaps`,
+    at most :data:`REFINE_PASSES` times). Only on the intervals ``changed`` (bool (N,)),
+    when given: the law of the others is the one their points were added for.
+    """
+    n = len(grid) - 1
+    todo = np.ones(n, dtype=bool) if changed is None else np.asarray(changed, dtype=bool)
+    ds = np.diff(grid)
+    sd = np.sqrt(b)
+    acc = 0.5 * (b[1:] - b[:-1]) / ds
+    rows = _Rows.of(cache, grid)
+    few = np.flatnonzero(todo & (np.diff(rows.starts) < INTERVAL_POINTS + 1))
+    if len(few):  # fast intervals: a few points evenly in s as well
+        lam = np.arange(1, INTERVAL_POINTS) / INTERVAL_POINTS
+        cache.add((grid[few][:, None] + ds[few][:, None] * lam[None, :]).ravel())
+        rows = _Rows.of(cache, grid)
+    sub = rows.subset(todo)
+    t = _local_times(sub, grid, b)
+    gap = np.diff(t)
+    same = sub.k[1:] == sub.k[:-1]
+    wide = np.flatnonzero(same & (gap > h))
+    if len(wide):
+        extra = np.maximum(np.ceil(gap[wide] / h).astype(int) - 1, 1)  # points per gap
+        at = np.repeat(wide, extra)
+        j = np.arange(len(at)) - np.repeat(np.cumsum(extra) - extra, extra) + 1
+        tt = t[at] + gap[at] * j / np.repeat(extra + 1, extra)
+        k = sub.k[at]
+        s = grid[k] + sd[k] * tt + 0.5 * acc[k] * tt**2
+        cache.add(np.clip(s, sub.s[at], sub.s[at + 1]))
+        rows = _Rows.of(cache, grid)
+    for _ in range(REFINE_PASSES):
+        mid = _curved_gaps(rows.subset(todo), b, ds, v_max, a_max)
+        if not len(mid):
+            break
+        cache.add(mid)
+        rows = _Rows.of(cache, grid)
+        todo = np.zeros(n, dtype=bool)
+        todo[np.clip(np.searchsorted(grid, mid, side="right") - 1, 0, n - 1)] = True
+    return rows
+
+
+def _curved_gaps(rows: _Rows, b, ds, v_max, a_max) -> np.ndarray:
+    """Midpoints of the gaps between consecutive rows of an interval where the law, near a
+    limit, curves enough that it could cross the limit between them.
+
+    Between two rows the largest ratio (|v| / v_max, |a| / a_max) is estimated as the
+    larger of theirs plus ``c h^2 / 8``, c the largest concavity (minus the second divided
+    difference) of the ratio at either end and h the gap in s (a fast law on a curved
+    stretch: 4e-4 of the limit between points of the dense check 0.25 ms apart, seen on a
+    task segment). Gaps shorter than 1/256 of their interval (the instants next to the
+    knots) are left out of the estimate (rounding), and excesses estimated below
+    :data:`REFINE_TOL`.
+    """
+    vr, ar = _row_ratios(rows, b, ds, v_max, a_max)
+    r = np.maximum(vr, ar)
+    h = np.diff(rows.s)
+    same = (rows.k[1:] == rows.k[:-1]) & (h > ds[rows.k[:-1]] / 256)
+    slope = np.where(same, np.diff(r) / np.where(same, h, 1.0), np.nan)
+    # second divided difference at row i (gaps i - 1 and i both usable)
+    both = same[:-1] & same[1:]
+    curv = np.zeros(len(r))
+    with np.errstate(invalid="ignore"):
+        c = -np.diff(slope) * 2.0 / (h[:-1] + h[1:])  # concave: > 0 (convex ones peak at rows)
+    curv[1:-1] = np.where(both, np.maximum(c, 0.0), 0.0)
+    gap_curv = np.maximum(curv[:-1], curv[1:])
+    est = np.maximum(r[:-1], r[1:]) + gap_curv * h**2 / 8.0
+    wide = np.flatnonzero(same & (est > 1.0 + FLAG_RTOL) & (gap_curv * h**2 / 8.0 > REFINE_TOL))
+    return 0.5 * (rows.s[wide] + rows.s[wide + 1])
+
+
+def _least(num: np.ndarray, den: np.ndarray) -> float:
+    """The largest x with ``den x <= num`` on every row where den > 0 (inf if none)."""
+    pos = den > 0
+    if not np.any(pos):
+        return np.inf
+    return float(np.min(num[pos] / den[pos]))
+
+
+def _correct_locally(b, bad, rv, ra, rows, grid, v_max, a_max):
+    """One round of the local correction of the law b = sdot^2 at the grid's knots.
+
+    Every interval over a limit is slowed as a whole (b at both its knots times one factor,
+    which divides its speeds by sqrt of it and its accelerations by it, exactly) to
+    ``1 - LOCAL_MARGIN`` of its limits; then the neighbours whose knot was lowered are
+    repaired where the change put them over a limit (lowering b at a knot raises the
+    acceleration of the interval after it and steepens the deceleration of the interval
+    before it): backwards, the knot before is lowered to the most its interval allows, and
+    forwards the knot after, until an interval is within its limits as it is (a repair
+    that one knot could only make by more than :data:`MIN_KNOT_FACTOR` slows the interval
+    as a whole instead). Only lowers b; the caller checks everything again.
+
+    On interval j every row is linear in (b_j, b_j+1): ``(v / v_max)^2 = W0 b_j + W1 b_j+1``
+    and ``a / a_max = P b_j + Q b_j+1`` (per leg), so the most a knot may keep given the
+    other is a minimum of ratios.
+    """
+    n = len(b) - 1
+    ds = np.diff(grid)
+    margin = (1.0 - LOCAL_MARGIN) ** 2
+    # an interval is slowed to its own overshoot below the limits, LOCAL_MARGIN at most:
+    # an overshoot smaller than the margin costs no more than a uniform stretch would
+    need = np.maximum(rv[bad], np.sqrt(ra[bad]))
+    own = (1.0 - np.clip(need - 1.0, STRETCH_SAFETY, LOCAL_MARGIN)) ** 2
+    c = np.ones(n)
+    c[bad] = np.minimum(1.0, own / need**2)
+    f = np.ones(n + 1)
+    f[:-1] = np.minimum(f[:-1], c)
+    f[1:] = np.minimum(f[1:], c)
+    new = b * f
+    starts = rows.starts
+    coeffs: dict[int, tuple] = {}
+
+    def coefficients(j: int):
+        # interval j's rows: (v / v_max)^2 = W0 b_j + W1 b_j+1, a / a_max = P b_j + Q b_j+1
+        if j not in coeffs:
+            sl = slice(starts[j], starts[j + 1])
+            dl, ddl = rows.derivatives(sl)
+            lam = rows.lam[sl][:, None]
+            half = 0.5 / ds[j]
+            w = np.max((dl / v_max) ** 2, axis=1)
+            coeffs[j] = (
+                (ddl * (1.0 - lam) - dl * half) / a_max,
+                (ddl * lam + dl * half) / a_max,
+                w * (1.0 - lam[:, 0]),
+                w * lam[:, 0],
+            )
+        return coeffs[j]
+
+    def excess(j: int) -> float:
+        P, Q, W0, W1 = coefficients(j)
+        acc = float(np.max(np.abs(P * new[j] + Q * new[j + 1])))
+        speed = float(np.max(W0 * new[j] + W1 * new[j + 1]))
+        return max(acc, np.sqrt(max(speed, 0.0))) - 1.0
+
+    def targets(over: float) -> tuple[float, float]:
+        # a repair that a real overshoot asks for keeps the safety margin; one of the order
+        # of the margin itself (a neighbour's margin, passed on) goes to the limits
+        return (margin, margin) if over > LOCAL_MARGIN else (1.0, 1.0)
+
+    def most(j: int, own: int, other: int, over: float) -> float:
+        # the largest b at knot ``own`` of interval j, b at knot ``other`` given
+        ta, tv = targets(over)
+        P, Q, W0, W1 = coefficients(j)
+        (po, pt), (wo, wt) = ((P, Q), (W0, W1)) if own == j else ((Q, P), (W1, W0))
+        po, rest = po.ravel(), (pt * new[other]).ravel()
+        return min(
+            _least(ta - rest, po),
+            _least(ta + rest, -po),
+            _least(tv - wt * new[other], wo),
+        )
+
+    def repair(j: int, own: int, other: int, over: float) -> None:
+        top = most(j, own, other, over)
+        if top >= MIN_KNOT_FACTOR * new[own]:
+            new[own] = min(new[own], top)
+        else:  # the knot alone cannot mend it (or only by a steep step): slow the interval
+            ta, _ = targets(over)
+            new[j : j + 2] *= ta / (1.0 + over) ** 2
+
+    for j in range(n - 1, -1, -1):  # backwards: knot j + 1 lowered, interval j over?
+        if new[j + 1] < b[j + 1] and not bad[j] and (over := excess(j)) > FLAG_RTOL:
+            repair(j, j, j + 1, over)
+    for j in range(n):  # forwards: knot j lowered, interval j over?
+        if new[j] < b[j] and not bad[j] and (over := excess(j)) > FLAG_RTOL:
+            repair(j, j + 1, j, over)
+    return new
+
+
+@dataclass
+class _Law:
+    """The verified constant-acceleration law and its control-period samples."""
+
+    sd: np.ndarray
+    duration: float
+    times: np.ndarray
+    s: np.ndarray
+    legs: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    vr: float
+    ar: float
+    correction: str
+    corrected_intervals: int
+    rounds: int
+    evaluated_points: int
+
+
+def _verified_law(cache, grid, sd0, v_max, a_max, period) -> _Law:
+    """TOPP-RA's law (sdot ``sd0`` at the grid's knots), corrected locally until it honours
+    the limits at every point of the dense check and at every control period.
+
+    The dense check is the set of points of the leg cache (any point of the path is a
+    check of the interval it is in, :func:`_row_ratios`), filled (:func:`_fill`) so that
+    no two consecutive points of a grid interval are more than 1 / (DENSE_PER_PERIOD
+    rate) apart in the law's time, and refined where the law curves near a limit; every
+    knot is one, with both its intervals' accelerations. Intervals over a limit (by more
+    than :data:`FLAG_RTOL`) are slowed, with their neighbours as the slowing requires
+    (:func:`_correct_locally`); the law is checked again on the filled points (new ones
+    only where the law changed) and at its control periods (evaluated once the dense
+    check passes; they join the dense check), at most :data:`LOCAL_ROUNDS` times. If that
+    does not converge, TOPP-RA's law is stretched uniformly instead (as before the local
+    correction), at most :data:`UNIFORM_ROUNDS` times.
+    """
+    ds = np.diff(grid)
+    b0 = np.asarray(sd0, float) ** 2
+    b = b0.copy()
+    h = period / DENSE_PER_PERIOD
+    correction, rounds = "none", 0
+    changed = None  # the intervals whose law changed in the last round (None: all)
+    while True:
+        rows = _fill(cache, grid, b, h, v_max, a_max, changed)
+        rv, ra = _interval_ratios(rows, b, ds, v_max, a_max)
+        bad = np.maximum(rv, ra) > 1.0 + FLAG_RTOL
+        if not np.any(bad):
+            sd = np.sqrt(b)
+            ts, acc = _time_law(grid, sd)
+            total = float(ts[-1])
+            times = np.arange(0.0, total, period)
+            if total - times[-1] > 1e-12:
+                times = np.append(times, total)
+            s, sdot, sddot = _eval_law(grid, sd, ts, acc, times)
+            legs, dl, ddl = cache(s)  # the samples join the dense check
+            v = dl * sdot[:, None]
+            a = ddl * (sdot**2)[:, None] + dl * sddot[:, None]
+            svr = np.max(np.abs(v) / v_max, axis=1)
+            sar = np.max(np.abs(a) / a_max, axis=1)
+            if max(svr.max(), sar.max()) <= 1.0 + FLAG_RTOL:
+                break
+            rows = _Rows.of(cache, grid)
+            rv, ra = _interval_ratios(rows, b, ds, v_max, a_max)
+            # a sample over a limit flags its interval (in time) even if the interval's
+            # rows, in s, are not (they agree but for rounding at a knot)
+            k = np.clip(np.searchsorted(ts, times, side="right") - 1, 0, len(ds) - 1)
+            np.maximum.at(rv, k, svr)
+            np.maximum.at(ra, k, sar)
+            bad = np.maximum(rv, ra) > 1.0 + FLAG_RTOL
+        rounds += 1
+        if rounds > LOCAL_ROUNDS + UNIFORM_ROUNDS:
+            raise TimingError(
+                f"profile breaks the limits (speed {np.max(rv):.6f}, acceleration "
+                f"{np.max(ra):.6f} of the limit) after {rounds - 1} rounds of correction"
+            )
+        before = b
+        if rounds <= LOCAL_ROUNDS:
+            correction = "local"
+            b = _correct_locally(b, bad, rv, ra, rows, grid, v_max, a_max)
+            knot = b != before
+            changed = knot[:-1] | knot[1:]
+            continue
+        if correction != "uniform":  # the local loop did not converge: TOPP-RA's law, stretched
+            correction = "uniform"
+            b = b0.copy()
+            rv, ra = _interval_ratios(_Rows.of(cache, grid), b, ds, v_max, a_max)
+        need = max(float(np.max(rv)), float(np.sqrt(np.max(ra))))
+        b = b / (max(need, 1.0) * (1.0 + STRETCH_SAFETY)) ** 2
+        changed = None
+    vr = max(float(np.max(rv)), float(svr.max()))
+    ar = max(float(np.max(ra)), float(sar.max()))
+    changed = b != b0
+    corrected = int(np.count_nonzero(changed[:-1] | changed[1:]))
+    return _Law(
+        sd=np.sqrt(b),
+        duration=total,
+        times=times,
+        s=s,
+        legs=legs,
+        v=v,
+        a=a,
+        vr=vr,
+        ar=ar,
+        correction=correction,
+        corrected_intervals=corrected,
+        rounds=rounds,
+        evaluated_points=cache.evaluated,
+    )
 
 
 def _limits(name: str, value) -> np.ndarray:
@@ -287,10 +805,14 @@ def time_optimal_profile(
         or not 2 <= grid_points <= 100_001
     ):
         raise InputError(f"grid_points: must be an integer in [2, 100001], got {grid_points!r}")
-    actuators = ActuatorPath(robot, path)
     # one sampling of the path serves the no-motion test and both reference durations
+    if path.derivatives is None:
+        raise TimingError(f"the {path.method} path is not twice differentiable in u")
+    # every evaluation of the legs' derivatives goes through one cache (each point once):
+    # this sampling, TOPP-RA's grid, the dense check and the control periods
+    cache = _LegCache(robot, path)
     u = np.linspace(0.0, 1.0, 2001)
-    legs0, dl0, ddl0 = robot.leg_derivatives(*path.derivatives(u))
+    legs0, dl0, ddl0 = cache(u)
     if np.max(np.abs(legs0 - legs0[0])) < STILL_MM:
         still = _still_profile(legs0[-1])
         if j_max is None:
@@ -305,7 +827,12 @@ def time_optimal_profile(
             f"limit of {MAX_ROWS:,}; check the units of v_max (mm/s) and a_max (mm/s^2), or "
             "lower timing.rate_hz"
         )
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    from toppra.algorithm.algorithm import ParameterizationReturnCode
+
     t0 = time.perf_counter()
+    actuators = _actuator_path()(robot, path, cache)
     grid = np.linspace(0.0, 1.0, grid_points or default_grid_points(len(path.u)))
     scheme = constraint.DiscretizationType.Interpolation
     alim = np.column_stack([-np.append(a_max, np.inf), np.append(a_max, np.inf)])
@@ -339,7 +866,7 @@ def time_optimal_profile(
         )
     toppra_time = time.perf_counter() - t0
     sd = np.asarray(instance.problem_data.sd_vec, dtype=float)
-    ts, acc = _time_law(grid, sd)
+    ts, _ = _time_law(grid, sd)
     duration = float(ts[-1])
     if not np.isfinite(duration) or duration <= 0:
         raise TimingError(f"TOPP-RA returned a non-finite duration for the {path.method} path")
@@ -350,78 +877,43 @@ def time_optimal_profile(
         )
     if abs(duration - traj.duration) > 1e-9 * max(1.0, duration):
         raise TimingError("the constant-acceleration law disagrees with toppra's trajectory")
-
-    def sample(times: np.ndarray, stretch: float):
-        s, sdot, sddot = _eval_law(grid, sd, ts, acc, times / stretch)
-        legs, dl, ddl = robot.leg_derivatives(*path.derivatives(s))
-        v = dl * (sdot / stretch)[:, None]
-        a = (ddl * sdot[:, None] ** 2 + dl * sddot[:, None]) / stretch**2
-        return s, legs, v, a
-
-    def ratios(times: np.ndarray, stretch: float) -> tuple[float, float]:
-        vr = ar = 0.0
-        for k in range(0, len(times), DENSE_CHUNK):
-            _, _, v, a = sample(times[k : k + DENSE_CHUNK], stretch)
-            vr = max(vr, float(np.max(np.abs(v) / v_max)))
-            ar = max(ar, float(np.max(np.abs(a) / a_max)))
-        return vr, ar
-
-    # A uniform stretch k maps the law's time tau to t = k tau and scales v by 1/k, a by 1/k^2,
-    # so k is found on a fixed, dense grid of tau: 20x the control rate, every knot of the
-    # law and the instant just before each knot (s'' jumps there).
-    n_dense = int(np.ceil(duration * problem.timing.rate_hz * 20)) + 2
-    taus = np.unique(
-        np.clip(
-            np.concatenate([np.linspace(0.0, duration, n_dense), ts, ts - 1e-9 * duration]),
-            0.0,
-            duration,
-        )
-    )
-    vr, ar = ratios(taus, 1.0)
-    need = max(vr, np.sqrt(ar))
-    stretch = need * (1.0 + STRETCH_SAFETY) if need > 1.0 else 1.0
-    period = 1.0 / problem.timing.rate_hz
-    for _ in range(5):
-        total = duration * stretch
-        times = np.arange(0.0, total, period)
-        if total - times[-1] > 1e-12:
-            times = np.append(times, total)
-        s, legs, v, a = sample(times, stretch)
-        dense_vr, dense_ar = ratios(taus * stretch, stretch)
-        vr = max(float(np.max(np.abs(v) / v_max)), dense_vr)
-        ar = max(float(np.max(np.abs(a) / a_max)), dense_ar)
-        need = max(vr, np.sqrt(ar))
-        if need <= 1.0 + LIMIT_RTOL:
-            break
-        stretch *= need * (1.0 + STRETCH_SAFETY)
-    if vr > 1 + LIMIT_RTOL or ar > 1 + LIMIT_RTOL:
+    try:
+        law = _verified_law(cache, grid, sd, v_max, a_max, 1.0 / problem.timing.rate_hz)
+    except TimingError as exc:
+        raise TimingError(f"the {path.method} {exc}") from None
+    if law.vr > 1 + LIMIT_RTOL or law.ar > 1 + LIMIT_RTOL:
         raise TimingError(
-            f"the {path.method} profile breaks the limits (speed {vr:.6f}, acceleration "
-            f"{ar:.6f} of the limit)"
+            f"the {path.method} profile breaks the limits (speed {law.vr:.6f}, acceleration "
+            f"{law.ar:.6f} of the limit)"
         )
-    leg_err, pos_err, ang_err = check_on_path(robot, path, s, legs, 1e-9, "")
+    leg_err, pos_err, ang_err = check_on_path(robot, path, law.s, law.legs, 1e-9, "")
     profile = Profile(
-        t=times,
-        u=s,
-        legs=legs,
-        speeds=v,
-        accels=a,
-        duration_s=total,
+        t=law.times,
+        u=law.s,
+        legs=law.legs,
+        speeds=law.v,
+        accels=law.a,
+        duration_s=law.duration,
         duration_naive_s=naive,
         duration_lower_bound_s=lower,
-        time_stretch=stretch,
-        max_speed_ratio=vr,
-        max_accel_ratio=ar,
+        time_stretch=law.duration / duration,
+        max_speed_ratio=law.vr,
+        max_accel_ratio=law.ar,
         max_leg_error=leg_err,
         replay_position_error=pos_err,
         replay_angle_error=ang_err,
         toppra_time_s=toppra_time,
+        duration_toppra_s=duration,
+        time_correction=law.correction,
+        corrected_intervals=law.corrected_intervals,
+        correction_rounds=law.rounds,
+        evaluated_points=law.evaluated_points,
     )
     if j_max is None:
         return profile
     from hybrid_opt.jerk import jerk_limited_profile
 
-    return jerk_limited_profile(problem, path, profile, grid, sd, v_max, a_max, j_max, s_cap)
+    return jerk_limited_profile(problem, path, profile, grid, law.sd, v_max, a_max, j_max, s_cap)
 
 
 #: a path whose legs move less than this (mm, far below an actuator's resolution) is no

@@ -98,6 +98,73 @@ def test_plots_written(paper_run, tmp_path):
     assert (tmp_path / "np" / "nominal_profile.csv").exists()
 
 
+def _drawn_figures(monkeypatch):
+    """Capture each figure the plotting module saves (drawn once, with its own margins)."""
+    import hybrid_opt.plotting as plotting
+
+    figs = []
+    save = plotting._save
+
+    def keep(fig, target, *args):
+        figs.append((target.name, fig))
+        return save(fig, target, *args)
+
+    monkeypatch.setattr(plotting, "_save", keep)
+    return plotting, figs
+
+
+def _assert_text_inside_and_apart(name, fig):
+    """Every visible text of the figure lies inside it, and no axes' labels run into the
+    plotting area of another axes (what bbox_inches="tight" used to guarantee)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    r = canvas.get_renderer()
+    box = fig.bbox
+
+    def inside(bb, what):
+        assert bb.x0 >= box.x0 - 1 and bb.x1 <= box.x1 + 1, (name, what, bb)
+        assert bb.y0 >= box.y0 - 1 and bb.y1 <= box.y1 + 1, (name, what, bb)
+
+    for t in fig.get_children():  # the figure's title
+        if isinstance(t, Text) and t.get_visible() and t.get_text().strip():
+            inside(t.get_window_extent(r), t.get_text())
+    for a in fig.axes:  # ticks and their labels as drawn, axis labels, titles, offsets
+        inside(a.get_tightbbox(r), a.get_title() or a.get_ylabel())
+    for a in fig.axes:
+        tight = a.get_tightbbox(r)
+        for b in fig.axes:
+            if b is not a:
+                inter = tight.intersection(tight, b.bbox)
+                assert inter is None or inter.width < 2 or inter.height < 2, (name, a, b)
+
+
+def test_figures_keep_their_text_inside(paper_run, tmp_path, monkeypatch):
+    """Fixed margins computed from the text (issue 9) fit a long problem name, wide and
+    offset tick labels, and a jerk row."""
+    from types import SimpleNamespace
+
+    outcome, _, _ = paper_run
+    problem = outcome.problem.replace(name="a-rather-long-problem-name " * 6)
+    plotting, figs = _drawn_figures(monkeypatch)
+    plotting.plot_results(tmp_path / "f", problem, outcome.results, outcome.profiles)
+    prof = outcome.profiles["optimal"]
+    odd = SimpleNamespace(
+        t=prof.t,
+        legs=prof.legs * 1e4 - 3.3e6,  # 7-digit negative lengths
+        speeds=prof.speeds * 1e-7,  # tiny: a multiplier above the axes
+        accels=1.0 + prof.accels * 1e-9,  # an offset text
+        jerks=np.linspace(-123456.0, 98765.0, len(prof.t)),
+        duration_s=prof.duration_s,
+    )
+    plotting.plot_profiles(tmp_path / "f", problem, {"optimal": prof, "odd": odd})
+    assert {n for n, _ in figs} == {"platforms.png", "delta.png", "measures.png", "profiles.png"}
+    for name, fig in figs:
+        _assert_text_inside_and_apart(name, fig)
+
+
 @pytest.mark.parametrize("name", ["nominal_ok.yaml", "detour.yaml", "greedy_fails.yaml"])
 def test_suite_profiles(name):
     problem = ho.load_problem(PROBLEMS / name)
