@@ -6,17 +6,14 @@ back-end is chosen or changed for the caller and nothing needs a display.
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import os
-import signal
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
+from hybrid_opt import forked
 from hybrid_opt.certify import dense_u
 from hybrid_opt.feasibility import check_poses
 
@@ -183,91 +180,41 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
     )
 
 
+def plot_paths(directory, problem: Problem, results: dict) -> list[Path]:
+    """The figures of the planned paths: ``platforms.png``, ``delta.png``, ``measures.png``."""
+    directory = Path(directory)
+    figs = [
+        plot_platforms(directory, problem, results),
+        plot_delta(directory, problem, results),
+        plot_measures(directory, problem, results),
+    ]
+    return [f for f in figs if f is not None]
+
+
 @_literal_text
 def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths.
 
-    With two processors or more (and ``os.fork``), the profiles figure (about half the
-    drawing) is drawn by a forked child while this process draws the other three; if the
-    child fails or takes longer than :data:`CHILD_TIMEOUT_S`, its figure is drawn here.
+    With two processors or more, the profiles figure (about half the drawing) is drawn by a
+    forked child (:mod:`hybrid_opt.forked`) while this process draws the other three; a
+    child that fails or hangs leaves its figure to this process.
     """
     directory = Path(directory)
-    child = _fork(lambda: plot_profiles(directory, problem, profiles), directory / "profiles.png")
+    child = forked.start(lambda folder: plot_profiles(folder, problem, profiles))
     try:
-        figs = [
-            plot_platforms(directory, problem, results),
-            plot_delta(directory, problem, results),
-            plot_measures(directory, problem, results),
-        ]
-    finally:
-        drawn = _join(child)
-    if drawn is _FAILED:  # no child, or it failed: drawn here
-        drawn = plot_profiles(directory, problem, profiles)
-    figs.append(drawn)
-    return [f for f in figs if f is not None]
-
-
-#: a forked figure taking longer than this (s) is abandoned and drawn by the parent
-CHILD_TIMEOUT_S = 120.0
-_NONE_EXIT = 3  # the child's figure function returned None (nothing to draw)
-_FAILED = object()  # a figure the child did not draw
-
-
-def _processors() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
-
-
-def _fork(draw, target: Path):
-    """Run ``draw`` (which writes ``target`` and returns its path, or None when there is
-    nothing to draw) in a forked child; returns ``(pid, target)``, or None when there is no
-    second processor or no fork."""
-    if not hasattr(os, "fork") or _processors() < 2:
-        return None
-    try:
-        pid = os.fork()
-    except OSError:
-        return None
-    if pid == 0:  # the child: draw, then leave at once (no atexit, no buffers flushed twice)
-        code = 1
-        try:
-            code = 0 if draw() is not None else _NONE_EXIT
-        except BaseException:  # any failure at all: the parent draws the figure instead
-            code = 1
-        finally:
-            os._exit(code)
-    return pid, target
-
-
-def _join(child):
-    """Wait for a :func:`_fork` child: its figure's path, None when it had nothing to draw,
-    or :data:`_FAILED` (no child, or it failed or timed out: the caller draws the figure).
-    An interrupt kills the child before it propagates."""
-    if child is None:
-        return _FAILED
-    pid, target = child
-    deadline = time.monotonic() + CHILD_TIMEOUT_S
-    try:
-        while True:
-            done, status = os.waitpid(pid, os.WNOHANG)
-            if done:
-                break
-            if time.monotonic() > deadline:
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-                return _FAILED
-            time.sleep(0.005)
+        figs = plot_paths(directory, problem, results)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
+        if child is not None:
+            child.cancel()
         raise
-    code = os.waitstatus_to_exitcode(status)
-    if code == 0 and target.is_file():
-        return target
-    return None if code == _NONE_EXIT else _FAILED
+    drawn = child.collect(directory) if child is not None else None
+    if drawn is None:  # no child, or it failed: drawn here
+        drawn = _existing([plot_profiles(directory, problem, profiles)])
+    return figs + drawn
+
+
+def _existing(paths: list) -> list[Path]:
+    return [p for p in paths if p is not None]
 
 
 @_literal_text

@@ -7,6 +7,7 @@ import os
 
 import pytest
 
+import hybrid_opt.forked as forked
 import hybrid_opt.plotting as plotting
 
 FIGURES = ["delta.png", "measures.png", "platforms.png", "profiles.png"]
@@ -30,10 +31,10 @@ def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
         forks.append(1)
         return real_fork()
 
-    monkeypatch.setattr(plotting, "_processors", lambda: 2)
+    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(os, "fork", counting_fork)
     paths = _draw(drawn, tmp_path / "two")
-    monkeypatch.setattr(plotting, "_processors", lambda: 1)
+    monkeypatch.setattr(forked, "processors", lambda: 1)
     serial = _draw(drawn, tmp_path / "one")
     assert forks == [1]  # the profiles figure was drawn by a child, once
     assert sorted(p.name for p in paths) == sorted(p.name for p in serial) == FIGURES
@@ -51,7 +52,7 @@ def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, tmp_path, monkey
             raise RuntimeError("a child that cannot draw")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(plotting, "_processors", lambda: 2)
+    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(plotting, "plot_profiles", fails_in_a_child)
     paths = _draw(drawn, tmp_path)
     assert sorted(p.name for p in paths) == FIGURES
@@ -69,8 +70,8 @@ def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, tmp_path, mo
             time.sleep(60)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(plotting, "_processors", lambda: 2)
-    monkeypatch.setattr(plotting, "CHILD_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 0.5)
     monkeypatch.setattr(plotting, "plot_profiles", hangs_in_a_child)
     t0 = time.monotonic()
     paths = _draw(drawn, tmp_path)
@@ -79,7 +80,7 @@ def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, tmp_path, mo
 
 
 def test_nothing_to_draw_in_the_child_is_no_figure(drawn, tmp_path, monkeypatch):
-    monkeypatch.setattr(plotting, "_processors", lambda: 2)
+    monkeypatch.setattr(forked, "processors", lambda: 2)
     outcome = drawn
     paths = plotting.plot_results(tmp_path, outcome.problem, outcome.results, {})
     assert "profiles.png" not in [p.name for p in paths]
