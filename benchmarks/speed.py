@@ -157,6 +157,39 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         f"  leg derivatives, 20,000 points: SX VM {t_sx * 1e3:.1f} ms -> "
         f"{fast.class_name()} {t_c * 1e3:.1f} ms = x{t_sx / t_c:.2f}"
     )
+    # 3b. the timing stage on the paper's optimal path: the local correction against the
+    # uniform stretch it replaced (LOCAL_ROUNDS = 0 falls back to it at once; judged by the
+    # new, finer dense check, which finds larger overshoots than the old one), and the leg
+    # derivatives compiled against the SX virtual machine (a fresh robot for each)
+    from hybrid_opt import timing
+    from hybrid_opt.planners.optimal import plan_optimal
+
+    rows = {}
+    for label, compile_mode, local in (
+        ("SX VM, uniform stretch", "0", 0),
+        ("compiled, local correction", "1", timing.LOCAL_ROUNDS),
+    ):
+        with _env(HYBRID_OPT_COMPILE=compile_mode):
+            pb = load_problem(problems / "paper.yaml")
+            path = plan_optimal(pb).path
+            old_rounds = timing.LOCAL_ROUNDS
+            timing.LOCAL_ROUNDS = local
+            try:
+                rows[label] = _best(lambda p=pb, q=path: timing.time_optimal_profile(p, q), repeat)
+            finally:
+                timing.LOCAL_ROUNDS = old_rounds
+    (t0, p0), (t1, p1) = rows.values()
+    out["timing"] = {"before_s": t0, "after_s": t1, "before_duration_s": p0.duration_s}
+    out["timing"].update(after_duration_s=p1.duration_s)
+    print(
+        f"  time_optimal_profile, paper's optimal path: SX VM + uniform stretch (under the "
+        f"new dense check) {t0:.3f} s, "
+        f"{p0.duration_s:.4f} s long ({p0.time_correction}) -> compiled + local correction "
+        f"{t1:.3f} s = x{t0 / t1:.2f}, {p1.duration_s:.4f} s long ({p1.time_correction}, "
+        f"{p1.corrected_intervals} intervals) = x{p1.duration_s / p0.duration_s:.4f}; "
+        f"TOPP-RA's own law {p1.duration_toppra_s:.4f} s; {p1.evaluated_points} leg-derivative "
+        "points"
+    )
     if quick:
         return out
 
