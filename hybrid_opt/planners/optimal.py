@@ -291,8 +291,9 @@ def _inside(end, delta: np.ndarray, problem: Problem) -> np.ndarray:
 #: or the proof fails, and the last round has them all. (``margin`` and ``fast`` keep every
 #: sample: their objective is measured at the points.)
 SUBSET_STRIDE = 4
-#: later rounds start from the previous round's primal and dual solution (``False``: from its
-#: splines only, with IPOPT's default initialisation; the benchmark compares the two)
+#: later rounds of the ``smooth`` and ``margin`` objectives start from the previous round's
+#: primal and dual solution (``False``: from its splines only, with IPOPT's default
+#: initialisation; the benchmark compares the two)
 WARM_ROUNDS = True
 
 
@@ -371,7 +372,10 @@ def _solve_rounds(
             if k == opt.max_rounds - 2:  # the last round has every sample
                 new += list(samples)
         points = np.unique(np.concatenate([points, np.round(new, 12)]))
-        warm = run if WARM_ROUNDS else None
+        # the fast objective's rounds start from the splines alone: carried over, its
+        # epigraph's multipliers made IPOPT slower (35 against 26 iterations on the paper's
+        # example from 26 to 29 points; smooth 0 against 1, margin 0 against 6)
+        warm = run if WARM_ROUNDS and objective != "fast" else None
     reason = "certification failed: " + cert.reason()
     return _Outcome(Status.NOT_CERTIFIED, reason, path, cert, seed, points, rounds)
 

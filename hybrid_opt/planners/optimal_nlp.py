@@ -477,6 +477,11 @@ class OptimalNLP:
                 raise ValueError("a warm start's points must be among the NLP's")
 
             def primal(b):
+                """An added point's values: the lifted Z from the splines (exact), other
+                per-point variables (the epigraph T) interpolated from the old points."""
+                prev = warm.values.get(b.name)
+                if b.per_point and b.name != "Z" and prev is not None:
+                    return np.vstack([np.interp(self.u, warm.points, row) for row in prev])
                 return b.flat(b.initial(seed)).reshape(b.shape, order="F")
 
             start = {

@@ -148,3 +148,94 @@ def test_auto_mode_rescues_a_scalar_failure_with_a_per_freedom_delta():
     assert res.metrics(problem).delta_mode == "per_freedom"
     assert res.info.scalar_attempt.startswith("scalar Delta: failed: IPOPT ")
     assert res.metrics(problem).certificate["proven"] is True
+
+
+# --- issue 9: a subset of the samples first, warm-started rounds --------------------------
+
+
+def test_smooth_starts_from_a_subset_and_adds_samples_where_it_breaks():
+    """detour.yaml: 26 of 101 samples, then the samples around what broke; the path is
+    certified whatever points the NLP had (the proof covers every u)."""
+    from hybrid_opt.path import sample_u
+    from hybrid_opt.planners import optimal as opt_mod
+
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    res = plan_optimal(problem)
+    rounds = res.info.rounds
+    assert res.certified and rounds[0].points == 26 and len(rounds) >= 2
+    assert 26 < rounds[-1].points < problem.samples  # added where needed, not everything
+    first = opt_mod._initial_points(problem, "smooth")
+    np.testing.assert_array_equal(first, sample_u(101)[::4])
+    # margin and fast measure their objective at the points: every sample from the start
+    assert len(opt_mod._initial_points(problem, "fast")) == 101
+    assert len(opt_mod._initial_points(problem, "margin")) == 101
+
+
+def test_the_last_round_has_every_sample(monkeypatch):
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(optimal={"max_rounds": 2})
+    res = plan_optimal(problem)
+    assert res.info.rounds[-1].points >= problem.samples
+
+
+def test_later_rounds_are_warm_started_and_need_fewer_iterations(monkeypatch):
+    from hybrid_opt.planners import optimal as opt_mod
+
+    problem = ho.load_problem(PROBLEMS / "detour.yaml")
+    warm = plan_optimal(problem).info.rounds
+    monkeypatch.setattr(opt_mod, "WARM_ROUNDS", False)
+    cold = plan_optimal(problem).info.rounds
+    assert [r.warm for r in warm] == [False] + [True] * (len(warm) - 1)
+    assert not any(r.warm for r in cold)
+    assert [r.points for r in warm[:2]] == [r.points for r in cold[:2]]
+    assert warm[1].iterations < cold[1].iterations  # the same second NLP, started warm
+
+
+def test_a_warm_start_carries_each_point_to_the_same_point(paper):
+    """The primal and dual values of a solve on 11 points, carried to an NLP on 13 (two
+    added): every per-point column lands on its own point, the added ones get the seed's
+    primal values and zero multipliers, the spline blocks are copied whole."""
+    from hybrid_opt.path import sample_u
+    from hybrid_opt.planners import optimal_nlp as on
+
+    fp = on.robot_fingerprint(paper.robot)
+    opt = paper.optimal
+
+    def nlp(points, objective="fast", warm=False):
+        st = on.Structure(
+            fp,
+            tuple(points),
+            opt.delta_control_points,
+            opt.offset_control_points,
+            False,
+            objective,
+            100,
+            warm=warm,
+        )
+        return on.OptimalNLP(paper.robot, st)
+
+    u11 = sample_u(11)
+    u13 = np.union1d(u11, [0.05, 0.55])
+    small = nlp(u11)
+    seed = on.Seed(
+        np.full((opt.delta_control_points, 1), 0.3), np.zeros((opt.offset_control_points, 3))
+    )
+    run = small.solve(paper, seed)
+    big = nlp(u13, warm=True)  # fast: its per-point epigraph T is carried too
+    cols = np.searchsorted(u13, u11)
+    d = big.declaration
+    lam_g = d.unpack(d.carry("constraints", run.lam_g, cols, lambda b: 0.0), "constraints")
+    for name, value in lam_g.items():
+        np.testing.assert_array_equal(value[:, cols], run.lam_g[name])
+        added = np.setdiff1d(np.arange(13), cols)
+        assert not np.any(value[:, added])
+    x = d.unpack(d.carry("variables", run.values, cols, lambda b: -1.0))
+    np.testing.assert_array_equal(x["c_off"], run.values["c_off"])
+    np.testing.assert_array_equal(x["T"][:, cols], run.values["T"])
+    assert np.all(x["T"][:, [1, 7]] == -1.0)  # u = 0.05 and 0.55: from the fill
+    # IPOPT from the carried point: fewer iterations than from the splines alone (margin;
+    # the fast objective's rounds are not warm-started, it was slower)
+    small, big = nlp(u11, "margin"), nlp(u13, "margin", warm=True)
+    run = small.solve(paper, seed)
+    warm = big.solve(paper, run.seed, run)
+    cold = big.solve(paper, run.seed)
+    assert warm.success and cold.success and warm.iterations < cold.iterations
