@@ -299,7 +299,11 @@ WARM_ROUNDS = True
 
 def _initial_points(problem: Problem, objective: str) -> np.ndarray:
     samples = sample_u(problem.samples)
-    if objective != "smooth" or problem.samples < 4 * SUBSET_STRIDE:
+    if (
+        objective != "smooth"
+        or problem.samples < 4 * SUBSET_STRIDE
+        or problem.optimal.max_rounds < 2  # no round left to add the rest
+    ):
         return samples
     return np.union1d(samples[::SUBSET_STRIDE], samples[[0, -1]])
 
@@ -345,13 +349,15 @@ def _solve_rounds(
 
     for k in range(opt.max_rounds):
         run, build = solve(points, seed, warm)
-        if warm is not None and not run.success:  # a warm start gone wrong: start cold
+        started_warm = warm is not None
+        if started_warm and not run.success:  # a warm start gone wrong: start cold
             rounds.append(_round(points, run, build, False, True))
             run, build = solve(points, seed, None)
+            started_warm = False
         seed = run.seed
         path = spline_path(problem, seed.c_delta, seed.c_off, method=method)
         cert, _ = certify(problem, path)
-        rounds.append(_round(points, run, build, cert.certified, warm is not None))
+        rounds.append(_round(points, run, build, cert.certified, started_warm))
         if cert.certified:
             return _Outcome(Status.CERTIFIED, "", path, cert, seed, points, rounds)
         if not run.success:
@@ -369,9 +375,14 @@ def _solve_rounds(
             runs = [(v.u_from, v.u_to) for v in cert.violations]
             runs += [(u, u) for u in cert.unproven_u()]
             new += list(_near(samples, runs))
-            if k == opt.max_rounds - 2:  # the last round has every sample
+            if k >= opt.max_rounds - 2:  # the last round has every sample
                 new += list(samples)
-        points = np.unique(np.concatenate([points, np.round(new, 12)]))
+        added = np.unique(np.concatenate([points, np.round(new, 12)]))
+        if len(added) == len(points):
+            # nothing to add (Delta's bounds unproven, say): the same NLP again would give
+            # the same path
+            break
+        points = added
         # the fast objective's rounds start from the splines alone: carried over, its
         # epigraph's multipliers made IPOPT slower (35 against 26 iterations on the paper's
         # example from 26 to 29 points; smooth 0 against 1, margin 0 against 6)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -239,3 +241,33 @@ def test_a_warm_start_carries_each_point_to_the_same_point(paper):
     warm = big.solve(paper, run.seed, run)
     cold = big.solve(paper, run.seed)
     assert warm.success and cold.success and warm.iterations < cold.iterations
+
+
+def test_one_round_only_solves_on_every_sample():
+    """max_rounds: 1 leaves no round to add samples in: the one NLP has all of them (a
+    review found detour.yaml not certified on 26 points when it had been on 101)."""
+    problem = ho.load_problem(PROBLEMS / "detour.yaml").replace(
+        optimal={"max_rounds": 1, "delta_per_freedom": False}
+    )
+    res = plan_optimal(problem)
+    assert [r.points for r in res.info.rounds] == [101]
+    assert res.certified
+
+
+def test_a_cold_retry_after_a_failed_warm_start_is_reported_cold(monkeypatch):
+    from hybrid_opt.planners import optimal_nlp as on
+
+    real = on.OptimalNLP.solve
+
+    def warm_fails(self, problem, seed, warm=None):
+        run = real(self, problem, seed, warm)
+        if warm is not None:
+            return dataclasses.replace(run, success=False, status="Forced_Failure")
+        return run
+
+    monkeypatch.setattr(on.OptimalNLP, "solve", warm_fails)
+    res = plan_optimal(ho.load_problem(PROBLEMS / "detour.yaml"))
+    rounds = res.info.rounds
+    assert res.certified
+    failed = [k for k, r in enumerate(rounds) if r.ipopt_status == "Forced_Failure"]
+    assert failed and all(rounds[k].warm and not rounds[k + 1].warm for k in failed)
