@@ -678,9 +678,27 @@ def _verified_law(cache, grid, sd0, v_max, a_max, period) -> _Law:
     h = period / DENSE_PER_PERIOD
     correction, rounds = "none", 0
     changed = None  # the intervals whose law changed in the last round (None: all)
+    floor = None
     while True:
         rows = _fill(cache, grid, b, h, v_max, a_max, changed)
         rv, ra = _interval_ratios(rows, b, ds, v_max, a_max)
+        # TOPP-RA's law stretched uniformly by its overshoot on every point checked so far:
+        # the local correction never lowers a knot below it, so it is never slower than
+        # that stretch (a review found it 2.3 % slower on one problem, and once driving
+        # sdot to 3e-7 with a 20 GB dense check), and the dense check's size stays bounded
+        rv0, ra0 = (
+            (rv, ra)
+            if floor is None
+            else _interval_ratios(_Rows.of(cache, grid), b0, ds, v_max, a_max)
+        )
+        need0 = max(float(np.max(rv0)), float(np.sqrt(np.max(ra0))), 1.0)
+        floor = b0 / (need0 * (1.0 + STRETCH_SAFETY)) ** 2
+        longest = float(_time_law(grid, np.sqrt(floor))[0][-1])
+        if longest > MAX_ROWS * period:
+            raise TimingError(
+                f"the profile would last {longest:.3g} s after its correction, over "
+                f"{MAX_ROWS:,} control periods of {period:g} s"
+            )
         bad = np.maximum(rv, ra) > 1.0 + FLAG_RTOL
         if not np.any(bad):
             sd = np.sqrt(b)
@@ -714,7 +732,7 @@ def _verified_law(cache, grid, sd0, v_max, a_max, period) -> _Law:
         before = b
         if rounds <= LOCAL_ROUNDS:
             correction = "local"
-            b = _correct_locally(b, bad, rv, ra, rows, grid, v_max, a_max)
+            b = np.maximum(_correct_locally(b, bad, rv, ra, rows, grid, v_max, a_max), floor)
             knot = b != before
             changed = knot[:-1] | knot[1:]
             continue

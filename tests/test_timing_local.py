@@ -11,7 +11,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+import hybrid_opt as ho
 import hybrid_opt.timing as timing
+from conftest import PROBLEMS
 from hybrid_opt.pipeline import timing_path
 from hybrid_opt.planners.greedy import plan_greedy
 from hybrid_opt.planners.optimal import plan_optimal
@@ -338,3 +340,36 @@ def test_summary_keys_are_kept(paper, optimal_path):
     }
     assert before <= keys
     assert {"duration_toppra_s", "time_correction", "corrected_intervals"} <= keys
+
+
+def _fast_greedy_fails():
+    problem = ho.load_problem(PROBLEMS / "greedy_fails.yaml")
+    path, _ = timing_path(problem, plan_optimal(problem, objective="fast"))
+    return problem, path
+
+
+@pytest.mark.slow
+def test_the_local_correction_is_never_slower_than_the_uniform_stretch(monkeypatch):
+    """A review found the local correction 2.3 % slower than the uniform stretch it replaced
+    (narrow_goal, margin, a_max 50): no knot goes below TOPP-RA's law stretched uniformly."""
+
+    problem = ho.load_problem(PROBLEMS / "narrow_goal.yaml").replace(
+        objective="margin", timing={"a_max": 50}
+    )
+    path, _ = timing_path(problem, plan_optimal(problem))
+    local = time_optimal_profile(problem, path)
+    monkeypatch.setattr(timing, "LOCAL_ROUNDS", 0)
+    uniform = time_optimal_profile(problem, path)
+    assert local.time_correction == "local" and uniform.time_correction == "uniform"
+    assert local.duration_s <= uniform.duration_s * (1 + 1e-9)
+    assert local.duration_s <= 1.003 * local.duration_toppra_s
+
+
+@pytest.mark.slow
+def test_a_fine_grid_does_not_drive_the_law_to_a_standstill():
+    """greedy_fails' fast path at 16,001 grid points: the correction once lowered sdot^2 by
+    1e-13 and asked for a 20 GB dense check; now it ends near TOPP-RA's own duration."""
+    problem, path = _fast_greedy_fails()
+    prof = time_optimal_profile(problem, path, grid_points=16001)
+    assert prof.duration_s <= 1.003 * prof.duration_toppra_s
+    assert prof.max_speed_ratio <= 1 + LIMIT_RTOL and prof.max_accel_ratio <= 1 + LIMIT_RTOL
