@@ -31,13 +31,16 @@ Environment
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import logging
 import os
+import platform
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Iterable
@@ -80,16 +83,26 @@ class CompileStats:
 stats = CompileStats()
 _LOADED: dict[str, ca.Function] = {}
 _NOTICE = {"given": False}
+#: function keys whose compile failed in this process (not tried again)
+_FAILED: set[str] = set()
+#: a temporary file or folder of a compile older than this (s) was left by a killed process
+_STALE_S = 3600.0
 
 
 def cache_dir() -> Path:
-    """The cache folder (created on first use)."""
+    """The cache folder (created on first use): ``$HYBRID_OPT_CACHE``, else
+    ``$XDG_CACHE_HOME/hybrid_opt`` (an absolute one, as the XDG specification asks), else
+    ``~/.cache/hybrid_opt``, else (no home) a folder of this user's in the temporary one."""
     env = os.environ.get("HYBRID_OPT_CACHE")
     if env:
         return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "hybrid_opt"
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg) / "hybrid_opt"
+    home = os.environ.get("HOME") or ""
+    if home and os.path.isabs(home):
+        return Path(home) / ".cache" / "hybrid_opt"
+    return Path(tempfile.gettempdir()) / f"hybrid_opt-cache-{os.getuid()}"
 
 
 def _compiler() -> str | None:
@@ -100,7 +113,7 @@ def _compiler() -> str | None:
 def compile_enabled() -> bool:
     """Whether functions are compiled: ``HYBRID_OPT_COMPILE`` is not ``0`` and a C compiler
     is on the PATH (the first time it is not, a one-line notice says so)."""
-    if os.environ.get("HYBRID_OPT_COMPILE", "1").strip() == "0":
+    if os.environ.get("HYBRID_OPT_COMPILE", "1").strip().lower() in ("0", "false", "no", "off"):
         return False
     if _compiler() is None:
         _notice("no C compiler found (set CC): CasADi's virtual machine is used (slower)")
@@ -152,11 +165,26 @@ def _derive(fn: ca.Function, name: str) -> ca.Function | None:
     return g if g.name() == name else None
 
 
+@functools.lru_cache(maxsize=4)
+def _compiler_id(cc: str) -> str:
+    """The compiler's first ``--version`` line (part of a library's key)."""
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        return (out.stdout.splitlines() or [""])[0]
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
 def _function_key(fn: ca.Function) -> str:
+    """A digest of what a library depends on: the function's serialised expression graph
+    (the robot geometry is in it), CasADi's version, the flags, the compiler, the machine
+    (a cache on a home folder shared between machines of other kinds stays right)."""
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
-    h.update(ca.__version__.encode())
-    h.update(" ".join(CFLAGS).encode())
+    cc = _compiler() or ""
+    for part in (ca.__version__, " ".join(CFLAGS), _compiler_id(cc), platform.machine()):
+        h.update(b"\0" + part.encode())
+    h.update(sys.platform.encode())
     return h.hexdigest()[:24]
 
 
@@ -179,6 +207,7 @@ def _write_atomic(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(text)
+        os.chmod(tmp, 0o644)  # as the libraries: a cache shared by users is read by all
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -200,11 +229,26 @@ def _load(fn_name: str, library: Path) -> ca.Function:
     return _LOADED[key]
 
 
+def _clean_stale(folder: Path) -> None:
+    """Remove the temporary files and folders a killed compile left (older than an hour)."""
+    now = time.time()
+    for p in folder.glob(".*"):
+        try:
+            if now - p.stat().st_mtime > _STALE_S:
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
 def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> None:
     """Generate C for ``functions`` (with the ``fwd1_`` of each one that is differentiated
     further: CasADi enables the derivatives of a loaded function only then) and compile it
     to ``target`` through a temporary file in the same folder, renamed into place."""
     t0 = time.perf_counter()
+    _clean_stale(target.parent)
     funcs = {f.name(): f for f in functions}
     for f in list(funcs.values()):
         if any(other != f.name() and other.endswith("_" + f.name()) for other in funcs):
@@ -247,6 +291,8 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
     if not compile_enabled():
         return None
     key = _function_key(fn)
+    if key in _FAILED:
+        return None
     try:
         folder = cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
@@ -260,8 +306,12 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
             # a library that is not the one compiled (truncated, say: loading it could crash
             # the process) is rebuilt
             if _digest(library) == manifest.get("sha256"):
-                loaded = _load(fn.name(), library)
-            else:
+                try:
+                    loaded = _load(fn.name(), library)
+                except RuntimeError as exc:  # compiled here, not loadable: rebuilt once
+                    _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
+                    loaded = None
+            if loaded is None:
                 library.unlink(missing_ok=True)
                 have, needed = set(), set(have) if needed is None else needed
         if loaded is not None or needed is None:
@@ -284,6 +334,20 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         return _load(fn.name(), target)
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         stats.fallbacks += 1
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        _notice(f"compiling {fn.name()} failed ({detail}): CasADi's virtual machine is used")
+        _FAILED.add(key)
+        _notice(
+            f"compiling {fn.name()} failed ({_first_line(exc)}): CasADi's virtual machine is used"
+        )
         return None
+
+
+def _first_line(exc: BaseException) -> str:
+    """The informative line of an error: CasADi's last (``dlerror``'s message), else the
+    first; the type's name when it says nothing."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if isinstance(exc, subprocess.CalledProcessError) and exc.stderr:
+        err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else exc.stderr
+        lines = [ln.strip() for ln in err.splitlines() if ln.strip()] or lines
+    if not lines:
+        return type(exc).__name__
+    return (lines[-1] if isinstance(exc, RuntimeError) else lines[0])[:200]

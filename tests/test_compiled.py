@@ -4,11 +4,13 @@ without a compiler."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -27,6 +29,7 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
     monkeypatch.setattr(cmod, "_LOADED", {})
     monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
+    monkeypatch.setattr(cmod, "_FAILED", set())
     return folder
 
 
@@ -136,23 +139,27 @@ def test_without_a_compiler_the_sx_function_is_used_after_one_notice(cache, monk
     assert not cache.exists() or not list(cache.glob("*.so"))
 
 
-def test_compiling_can_be_turned_off(cache, monkeypatch):
-    monkeypatch.setenv("HYBRID_OPT_COMPILE", "0")
+@pytest.mark.parametrize("off", ["0", "false", "No", "off"])
+def test_compiling_can_be_turned_off(cache, monkeypatch, off):
+    monkeypatch.setenv("HYBRID_OPT_COMPILE", off)
     assert cmod.compiled(_function()) is None
     assert not cache.exists()
 
 
-def test_a_failed_compile_falls_back(cache, monkeypatch, caplog):
+def test_a_failed_compile_falls_back_and_is_not_tried_again(cache, monkeypatch, caplog):
     fake = cache.parent / "bin"
     fake.mkdir()
     cc = fake / "gcc"
-    cc.write_text("#!/bin/sh\necho broken >&2\nexit 1\n")
+    calls = cache.parent / "calls"
+    cc.write_text(f"#!/bin/sh\necho x >> {calls}\necho 'broken: no' >&2\nexit 1\n")
     cc.chmod(0o755)
     monkeypatch.setenv("CC", str(cc))
     with caplog.at_level(logging.WARNING, logger="hybrid_opt.compiled"):
         assert cmod.compiled(_function()) is None
+        assert cmod.compiled(_function()) is None  # the same function: not compiled again
     assert cmod.stats.fallbacks == 1
-    assert "compiling kernel failed" in caplog.text
+    assert "compiling kernel failed (broken: no)" in caplog.text
+    assert len(calls.read_text().split()) == 2  # --version once (the key), the compile once
     assert not [p for p in cache.iterdir() if p.suffix == ".so" or p.name.startswith(".")]
 
 
@@ -208,6 +215,48 @@ def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert cmod.cache_dir() == tmp_path / "xdg" / "hybrid_opt"
     monkeypatch.delenv("XDG_CACHE_HOME")
-    assert cmod.cache_dir() == Path.home() / ".cache" / "hybrid_opt"
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cmod.cache_dir() == tmp_path / "home" / ".cache" / "hybrid_opt"
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(tmp_path / "mine"))
     assert cmod.cache_dir() == tmp_path / "mine"
+
+
+def test_a_library_that_cannot_be_loaded_is_rebuilt(cache, caplog):
+    """Its checksum matches the manifest but the loader refuses it (another machine's, on a
+    shared home folder): rebuilt, not the SX VM from then on."""
+    f = _function(7.0)
+    assert cmod.compiled(f) is not None
+    lib = next(cache.glob("*.so"))
+    manifest = next(cache.glob("kernel-*.json"))
+    junk = lib.with_suffix(".junk")
+    junk.write_bytes(b"not a library at all" * 100)
+    os.replace(junk, lib)
+    record = json.loads(manifest.read_text())
+    record["sha256"] = hashlib.sha256(lib.read_bytes()).hexdigest()
+    manifest.write_text(json.dumps(record))
+    cmod._LOADED.clear()
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt.compiled"):
+        g = cmod.compiled(f, None)
+    assert g is not None and float(g([1, 2, 3])[0]) == pytest.approx(np.sin(1.0) * 14)
+    assert "loading" in caplog.text and "rebuilt" in caplog.text
+    assert cmod.stats.compiled == 2
+
+
+def test_the_key_names_the_machine_and_the_compiler(monkeypatch):
+    f = _function()
+    key = cmod._function_key(f)
+    monkeypatch.setattr(cmod.platform, "machine", lambda: "aarch64")
+    assert cmod._function_key(f) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(cmod, "_compiler_id", lambda cc: "clang version 99")
+    assert cmod._function_key(f) != key
+
+
+def test_a_relative_xdg_folder_or_no_home_is_not_followed(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_OPT_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/cache")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert cmod.cache_dir() == tmp_path / ".cache" / "hybrid_opt"
+    monkeypatch.setenv("HOME", "")
+    folder = cmod.cache_dir()
+    assert folder.is_absolute() and folder.parent == Path(tempfile.gettempdir())
