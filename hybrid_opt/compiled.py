@@ -61,8 +61,8 @@ __all__ = [
 
 _LOG = logging.getLogger(__name__)
 
-#: compiler flags: -O1 took 4x longer to compile than -O0 for a 4x-larger binary's worth of
-#: no measured gain on the NLP (README, "Speed"), so the code is compiled without optimisation
+#: compiler flags: -O1 took about 4x longer to compile (7-9 s against ~2 s for the per-point
+#: kernel) for a ~20 % faster Hessian (README, "Speed"): compiled without optimisation
 CFLAGS = ("-O0", "-shared", "-fPIC")
 #: a compile taking longer than this is abandoned (the SX function is used)
 COMPILE_TIMEOUT_S = 300
