@@ -18,13 +18,15 @@ from functools import cache
 
 import numpy as np
 
+from hybrid_opt.enclosure import clamped_uniform_knots
+
 DEGREE = 3
 
 
 def knots(n_ctrl: int, degree: int = DEGREE) -> np.ndarray:
-    """Clamped uniform knots on [0, 1] for ``n_ctrl`` control points."""
-    inner = np.linspace(0.0, 1.0, n_ctrl - degree + 1)
-    return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+    """Clamped uniform knots on [0, 1] for ``n_ctrl`` control points (the enclosures' own,
+    :func:`hybrid_opt.enclosure.clamped_uniform_knots`: one definition for both)."""
+    return clamped_uniform_knots(n_ctrl, degree)
 
 
 def _local_basis(u: np.ndarray, t: np.ndarray, degree: int) -> tuple[np.ndarray, np.ndarray]:
