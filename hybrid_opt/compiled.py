@@ -304,8 +304,10 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         loaded = None
         if found and (needed is None or set(needed) - {fn.name()} <= have):
             # a library that is not the one compiled (truncated, say: loading it could crash
-            # the process) is rebuilt
-            if _digest(library) == manifest.get("sha256"):
+            # the process) is rebuilt; one this process has loaded was checked then
+            if str(library) in _LOADED:
+                loaded = _LOADED[str(library)]
+            elif _digest(library) == manifest.get("sha256"):
                 try:
                     loaded = _load(fn.name(), library)
                 except RuntimeError as exc:  # compiled here, not loadable: rebuilt once
