@@ -618,39 +618,38 @@ def _spots(robot, path, limits, la, lb, lower, fail, broken, lmid, probe_points)
     if len(violated):
         pts = viol_u[violated]
         upper[:, violated] = _evaluate_path(robot, path, limits, pts, pts).upper_mid
-    spots: list[UnprovenSpot] = []
-    for row in range(n_rows):
-        measure, leg = _row_name(row)
-        for run in _runs(np.flatnonzero(viol_rows[row]), la, lb):
-            worst = run[np.argmin(upper[row, run])]
-            spots.append(
-                UnprovenSpot(
-                    float(la[run[0]]),
-                    float(lb[run[-1]]),
-                    measure,
-                    leg,
-                    float(np.min(lower[row, run])),
-                    violated=True,
-                    u_violated=float(viol_u[worst]),
-                    upper_bound=float(upper[row, worst]),
-                    points=len(run),
+
+    def runs_of(mask, extra=None) -> list[UnprovenSpot]:
+        """One spot per run of adjacent leaves of each row's ``mask``; ``extra(row, run)``:
+        the violated spot's own fields."""
+        out = []
+        for row in range(n_rows):
+            measure, leg = _row_name(row)
+            for run in _runs(np.flatnonzero(mask[row]), la, lb):
+                out.append(
+                    UnprovenSpot(
+                        float(la[run[0]]),
+                        float(lb[run[-1]]),
+                        measure,
+                        leg,
+                        float(np.min(lower[row, run])),
+                        **(extra(row, run) if extra else {}),
+                    )
                 )
-            )
+        return out
+
+    def proven_broken(row, run) -> dict:
+        worst = run[np.argmin(upper[row, run])]
+        return {
+            "violated": True,
+            "u_violated": float(viol_u[worst]),
+            "upper_bound": float(upper[row, worst]),
+            "points": len(run),
+        }
+
+    spots = runs_of(viol_rows, proven_broken)
     # runs of adjacent unproven leaves per failing row, leaves proven broken left out
-    is_violated = ~np.isnan(viol_u)
-    runs: list[UnprovenSpot] = []
-    for row in range(n_rows):
-        measure, leg = _row_name(row)
-        for run in _runs(np.flatnonzero(fail[row] & ~is_violated), la, lb):
-            runs.append(
-                UnprovenSpot(
-                    float(la[run[0]]),
-                    float(lb[run[-1]]),
-                    measure,
-                    leg,
-                    float(np.min(lower[row, run])),
-                )
-            )
+    runs = runs_of(fail & np.isnan(viol_u)[None, :])
     spots.sort(key=lambda s: (s.u_lo, s.measure, s.leg or 0))
     runs.sort(key=lambda s: (s.u_lo, s.measure, s.leg or 0))
     return spots + runs
