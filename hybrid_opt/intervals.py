@@ -600,8 +600,8 @@ check_float_environment()
 
 #: the model on interval boxes: pose and delta components are :class:`Interval` s of shape
 #: (N,); leg quantities come out with shape (m, N)
-INTERVAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column)
+INTERVAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column, stacked=True)
 
 #: the model on interval duals: components are :class:`Dual` s (or Intervals for constant
 #: inputs); the same functions as :data:`INTERVAL_OPS`, which dispatch on the argument type
-DUAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column)
+DUAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column, stacked=True)

@@ -32,6 +32,10 @@ class Ops:
     cos: Any
     sqrt: Any
     column: Any  # np.ndarray (m,) -> a constant over m legs
+    #: compute the determinant's minors stacked, a few array operations on gathered rows
+    #: (the interval back-ends, whose cost is per operation); numpy batches are faster
+    #: minor by minor (gathering copies (20, N) arrays: 25 % slower at 200,000 poses)
+    stacked: bool = False
 
     def joints(self, rows: np.ndarray) -> Vec:
         """Joint positions (m, 3) as three constants over the m legs; 0.0 for a zero column."""
@@ -267,10 +271,13 @@ class Kinematics:
     tri_legs: Scalar
     hex_rows: list
     tri_columns: list
+    stacked: bool = False  # the back-end's :attr:`Ops.stacked`
 
     def det_hex(self) -> Scalar:
         """``det H``, mm^3 (the three moment rows of H are in mm)."""
-        return det6_laplace(list(self.hex_rows))
+        if self.stacked:
+            return det6_laplace(list(self.hex_rows))
+        return det6_laplace([[row[c] for c in range(6)] for row in self.hex_rows])
 
     def det_tri(self) -> Scalar:
         """``det J_T``, mm^2 (J_T maps (mm, rad, rad) to mm)."""
@@ -290,7 +297,12 @@ def inverse_kinematics(ops: Ops, geo: Geometry, pose: tuple, delta: Vec) -> Kine
     inv_t = 1.0 / tri_legs
     cols = [_dot(v, dv[k]) * inv_t for k in range(3)]
     return Kinematics(
-        split=sp, hex_legs=hex_legs, tri_legs=tri_legs, hex_rows=[*s, *m], tri_columns=cols
+        split=sp,
+        hex_legs=hex_legs,
+        tri_legs=tri_legs,
+        hex_rows=[*s, *m],
+        tri_columns=cols,
+        stacked=ops.stacked,
     )
 
 
@@ -344,19 +356,37 @@ def _minors3(r0, r1, r2):
     return r0[ix["ta"]] * m2[ix["bc"]] - r0[ix["tb"]] * m2[ix["ac"]] + r0[ix["tc"]] * m2[ix["ab"]]
 
 
+def _minors3_entries(rows: list) -> list:
+    """:func:`_minors3` of a block given entry by entry (``rows[r][c]`` scalars), minor by
+    minor in the same order and with the same operations."""
+    r0, r1, r2 = rows
+    ix = _LAPLACE
+    m2 = [r1[a] * r2[b] - r1[b] * r2[a] for a, b in zip(ix["pair_a"], ix["pair_b"], strict=True)]
+    return [
+        r0[a] * m2[bc] - r0[b] * m2[ac] + r0[c] * m2[ab]
+        for a, b, c, bc, ac, ab in zip(
+            ix["ta"], ix["tb"], ix["tc"], ix["bc"], ix["ac"], ix["ab"], strict=True
+        )
+    ]
+
+
 def det6_laplace(rows: list) -> Scalar:
-    """Determinant of a 6x6 matrix given as its six rows, each over the six columns (a
-    numpy or interval array with the columns along axis 0, or a 6x1 CasADi SX).
+    """Determinant of a 6x6 matrix given as its six rows: each either indexable by a list of
+    columns (a numpy or interval array with the columns along axis 0, a 6x1 CasADi SX: the
+    minors are computed stacked) or a list of six entries (minor by minor).
 
     Generalised Laplace expansion along the first three rows, with shared 2x2 minors: about
-    330 operations instead of the ~2,000 of a cofactor expansion. The minors are computed
-    stacked (a handful of array operations on the array back-ends, the same scalar
-    operations in CasADi); every back-end does the same operations in the same order. In
-    CasADi every operation is paid again in each derivative, and on numpy batches it is
-    faster than LAPACK's batched LU (176 against 276 ns per matrix, and exact to 5e-15).
+    330 operations instead of the ~2,000 of a cofactor expansion. Both forms do the same
+    operations in the same order (numpy results bitwise equal). In CasADi every operation
+    is paid again in each derivative, and on numpy batches it is faster than LAPACK's
+    batched LU (176 against 276 ns per matrix, and exact to 5e-15).
     """
     ix = _LAPLACE
-    terms = _minors3(*rows[:3]) * _minors3(*rows[3:])[ix["rest"]]
+    if isinstance(rows[0], list):
+        top, bottom = _minors3_entries(rows[:3]), _minors3_entries(rows[3:])
+        terms = [t * bottom[r] for t, r in zip(top, ix["rest"], strict=True)]
+    else:
+        terms = _minors3(*rows[:3]) * _minors3(*rows[3:])[ix["rest"]]
     total = 0.0
     for k, sign in enumerate(ix["sign"]):
         total = total + terms[k] if sign > 0 else total - terms[k]

@@ -168,3 +168,15 @@ def test_laplace_determinant_against_lapack(robot):
     np.testing.assert_allclose(
         robot.det_tri_ratio(poses, 0.4) * robot.det_tri_home, np.linalg.det(j), rtol=1e-10
     )
+
+
+def test_laplace_determinant_stacked_and_entry_by_entry_agree():
+    """The stacked minors (the interval back-ends) and the entry-by-entry ones (numpy and
+    CasADi) are the same operations in the same order: bitwise the same numbers."""
+    from hybrid_opt.kinematics.model import det6_laplace
+
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(6, 6, 50))  # rows, columns, batch
+    stacked = det6_laplace([a[r] for r in range(6)])
+    entries = det6_laplace([[a[r, c] for c in range(6)] for r in range(6)])
+    np.testing.assert_array_equal(stacked, entries)
