@@ -1,27 +1,67 @@
-"""Work handed to a forked child process, which writes files into a private folder that the
-parent collects later (the figures, drawn on the second processor while the first goes on).
+"""Work handed to a forked child process, on the second processor while the first goes on:
+files the child writes into a private folder that the parent collects later (the figures,
+:func:`start`), or a value the child returns (:func:`call`: planned paths, profiles).
 
-Nothing is lost when a child fails: :meth:`Forked.collect` then returns None and the caller
-does the work itself. A child that takes longer than :data:`CHILD_TIMEOUT_S` is killed. The
-child leaves with ``os._exit`` (no atexit handlers, no buffers flushed twice). Without
-``os.fork`` or a second processor, :func:`start` returns None.
+Nothing is lost when a child fails: :meth:`Forked.collect` then returns None and
+:meth:`Forked.result` raises :class:`ChildFailed`, and the caller does the work itself. A
+child that takes longer than :data:`CHILD_TIMEOUT_S` is killed. The child leaves with
+``os._exit`` (no atexit handlers, no buffers flushed twice). :func:`start` and :func:`call`
+return None (the caller works alone) without ``os.fork``, without a second processor, with
+``HYBRID_OPT_PARALLEL=0`` in the environment, or in a process that runs other threads (a Dask
+worker: a forked child gets only the calling thread, and a lock another thread held stays
+held in it for ever).
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import pickle
 import shutil
 import signal
+import sys
 import tempfile
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-__all__ = ["CHILD_TIMEOUT_S", "Forked", "processors", "start"]
+__all__ = [
+    "CHILD_TIMEOUT_S",
+    "ChildFailed",
+    "Forked",
+    "call",
+    "enabled",
+    "processors",
+    "share",
+    "start",
+]
+
+#: the file in a child's folder that holds what :func:`call`'s child returned
+RESULT_FILE = "result.pickle"
 
 #: a child still running this long after it was started is killed (s)
 CHILD_TIMEOUT_S = 120.0
+
+
+class ChildFailed(RuntimeError):
+    """A forked child did not return a value (it raised, crashed, or was killed)."""
+
+
+def enabled() -> bool:
+    """Whether this process may fork workers now: ``os.fork`` exists, it may run on two
+    processors or more, ``HYBRID_OPT_PARALLEL`` is not ``0`` (``false``, ``no``, ``off``),
+    and no other thread runs in it."""
+    if not hasattr(os, "fork") or processors() < 2:
+        return False
+    if os.environ.get("HYBRID_OPT_PARALLEL", "").strip().lower() in ("0", "false", "no", "off"):
+        return False
+    return _single_threaded()
+
+
+def _single_threaded() -> bool:
+    return threading.active_count() == 1
 
 
 def processors() -> int:
@@ -79,6 +119,27 @@ class Forked:
         finally:
             shutil.rmtree(self.folder, ignore_errors=True)
 
+    def result(self, shared: Mapping[str, object] | None = None) -> Any:
+        """Wait for a :func:`call` child and return what it returned (the objects it was given
+        as ``shared`` stand for themselves: the parent's own, not copies).
+
+        Raises
+        ------
+        ChildFailed
+            The child raised, crashed, was killed or left no value.
+        """
+        try:
+            code = self._wait()
+            if code != 0:
+                raise ChildFailed(f"the forked child {self.pid} ended with code {code}")
+            try:
+                with open(self.folder / RESULT_FILE, "rb") as fh:
+                    return _Unpickler(fh, shared or {}).load()
+            except (OSError, EOFError, pickle.UnpicklingError) as exc:
+                raise ChildFailed(f"the forked child {self.pid} left no value: {exc}") from None
+        finally:
+            shutil.rmtree(self.folder, ignore_errors=True)
+
     def cancel(self) -> None:
         """Kill the child (if it still runs) and forget its folder."""
         if self._status is None:
@@ -90,12 +151,86 @@ class Forked:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
+class _Pickler(pickle.Pickler):
+    def __init__(self, fh, shared: Mapping[str, object]):
+        super().__init__(fh, protocol=pickle.HIGHEST_PROTOCOL)
+        self._ids = {id(obj): key for key, obj in shared.items()}
+
+    def persistent_id(self, obj):
+        return self._ids.get(id(obj))
+
+
+class _Unpickler(pickle.Unpickler):
+    def __init__(self, fh, shared: Mapping[str, object]):
+        super().__init__(fh)
+        self._shared = shared
+
+    def persistent_load(self, pid):
+        return self._shared[pid]
+
+
+def call(fn: Callable[[], object], shared: Mapping[str, object] | None = None) -> Forked | None:
+    """Run ``fn()`` in a forked child, which pickles what it returns for
+    :meth:`Forked.result`; the objects in ``shared`` (both processes hold them: the child is
+    a copy of this one) are pickled by name, not by value. None when :func:`enabled` is not
+    (the caller calls ``fn`` itself)."""
+    shared = dict(shared or {})
+
+    def work(folder: Path) -> None:
+        value = fn()
+        part = folder / f".{RESULT_FILE}"
+        with open(part, "wb") as fh:
+            _Pickler(fh, shared).dump(value)
+        part.rename(folder / RESULT_FILE)
+
+    return start(work)
+
+
+def share(
+    jobs: Sequence[Callable[[], object]],
+    *,
+    shared: Mapping[str, object] | None = None,
+    meanwhile: Callable[[], object] | None = None,
+    keep_first: bool = False,
+) -> list:
+    """The values of ``jobs``, in order, each computed in a forked child (:func:`call`)
+    while this process runs ``meanwhile()`` and, with ``keep_first``, the first job.
+
+    A job whose child failed (or every job, when :func:`enabled` is not, or when forking
+    would overlap nothing) is run in this process afterwards, so what it raises there is what
+    the caller gets. An exception or interrupt in this process kills the children first.
+    """
+    jobs = list(jobs)
+    here = 1 if keep_first else 0
+    overlap = meanwhile is not None or len(jobs) - here > 1 or here
+    children: list[Forked | None] = [None] * len(jobs)
+    try:
+        if overlap and len(jobs) > here and enabled():
+            children[here:] = [call(job, shared) for job in jobs[here:]]
+        if meanwhile is not None:
+            meanwhile()
+        values = [job() for job in jobs[:here]] + [None] * (len(jobs) - here)
+        for k in range(here, len(jobs)):
+            try:
+                if children[k] is None:
+                    raise ChildFailed("not forked")
+                values[k] = children[k].result(shared)
+            except ChildFailed:  # done here instead
+                values[k] = jobs[k]()
+        return values
+    finally:
+        for child in children:
+            if child is not None:
+                child.cancel()  # a collected child is gone: nothing happens
+
+
 def start(work: Callable[[Path], object]) -> Forked | None:
-    """Run ``work(folder)`` in a forked child; None (the caller does the work) without
-    ``os.fork`` or a second processor, or when the fork fails."""
-    if not hasattr(os, "fork") or processors() < 2:
+    """Run ``work(folder)`` in a forked child; None (the caller does the work) when
+    :func:`enabled` is not, or when the fork fails."""
+    if not enabled():
         return None
     folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
+    _flush()  # what this process has buffered is written once, not once more by the child
     try:
         pid = os.fork()
     except OSError:
@@ -109,5 +244,12 @@ def start(work: Callable[[Path], object]) -> Forked | None:
         except BaseException:  # any failure at all: the parent does the work instead
             code = 1
         finally:
+            _flush()  # the child's own notices (a kernel compiled, say)
             os._exit(code)
     return Forked(pid, folder)
+
+
+def _flush() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # a closed or replaced stream: nothing to flush
+            stream.flush()

@@ -3,9 +3,11 @@ planned paths that depart from it (:class:`PlannedPath`)."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,7 +17,7 @@ if TYPE_CHECKING:
     from hybrid_opt.enclosure import PathEnclosure
     from hybrid_opt.problem import Problem
 
-__all__ = ["PlannedPath", "nominal_poses", "offset_path", "sample_u", "septic"]
+__all__ = ["PlannedPath", "nominal_poses", "offset_path", "rebuildable", "sample_u", "septic"]
 
 
 def septic(u) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -97,6 +99,10 @@ class PlannedPath:
         The same curve as polynomial pieces (:mod:`hybrid_opt.enclosure`), which
         certification's interval proof bounds over every interval of u; a path without one
         cannot be certified.
+    recipe : tuple or None
+        ``(builder, args, kwargs)``: the call that built this path (set by the builders
+        marked :func:`rebuildable`). A path pickles as that call, since its curve is a
+        closure; one without a recipe does not pickle.
     """
 
     method: str
@@ -108,6 +114,35 @@ class PlannedPath:
         default=None, repr=False
     )
     enclosure: PathEnclosure | None = field(default=None, repr=False)
+    recipe: tuple[Callable[..., PlannedPath], tuple, dict[str, Any]] | None = field(
+        default=None, repr=False, compare=False
+    )
+
+    def __reduce__(self):
+        if self.recipe is None:
+            raise TypeError(
+                f"the {self.method} path cannot be pickled: it was not built by a rebuildable "
+                "builder (its curve is a closure)"
+            )
+        builder, args, kwargs = self.recipe
+        return _rebuild, (builder, args, kwargs)
+
+
+def _rebuild(builder, args, kwargs) -> PlannedPath:
+    return builder(*args, **kwargs)
+
+
+def rebuildable(builder: Callable[..., PlannedPath]) -> Callable[..., PlannedPath]:
+    """Mark a module-level function that builds a :class:`PlannedPath` from picklable
+    arguments: the paths it returns carry the call as their ``recipe``, so they pickle (to a
+    forked child's parent, a Dask client) and unpickle as the same call, bitwise the same
+    path."""
+
+    @functools.wraps(builder)
+    def build(*args, **kwargs) -> PlannedPath:
+        return dataclasses.replace(builder(*args, **kwargs), recipe=(build, args, kwargs))
+
+    return build
 
 
 def offset_path(

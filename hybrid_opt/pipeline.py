@@ -8,12 +8,14 @@ there. The command line, the examples and batch runs all go through here.
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from hybrid_opt import forked
 from hybrid_opt.certify import certify
 from hybrid_opt.errors import InputError, TimingError
 from hybrid_opt.output import write_path_csv, write_profile_csv, write_summary
@@ -34,8 +36,11 @@ __all__ = [
     "RunResult",
     "TimingOutcome",
     "UnknownMethodError",
+    "later_imports",
     "methods_for",
+    "plan_all",
     "run",
+    "time_all",
     "time_result",
     "timing_path",
     "write",
@@ -187,6 +192,82 @@ def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
     return TimingOutcome(True, profile, "ok")
 
 
+#: planned by a forked child of its own (:func:`plan_all`): the longest IPOPT solves
+SOLO = ("optimal_fast",)
+#: what the timing stage imports: scipy.interpolate (the greedy spline) and toppra (which
+#: imports matplotlib.pyplot); and the figures
+TIMING_IMPORTS = ("scipy.interpolate", "toppra.algorithm", "toppra.constraint", "hybrid_opt.timing")
+PLOT_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "hybrid_opt.plotting")
+
+
+def later_imports(*, timing: bool, plots: bool) -> tuple[str, ...]:
+    """The modules the stages after planning import (about 0.9 s on the 2-core machine),
+    imported by :func:`run` while forked children plan."""
+    return (TIMING_IMPORTS if timing else ()) + (PLOT_IMPORTS if plots else ())
+
+
+def _import_all(modules: Iterable[str]) -> None:
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # the stage that needs it imports it again and says why
+            pass
+
+
+def _plan_group(problem: Problem, names: list[str]) -> dict[str, PlanResult]:
+    return {name: PLANNERS[name](problem) for name in names}
+
+
+def plan_all(
+    problem: Problem, names: list[str], *, meanwhile: Callable[[], object] | None = None
+) -> dict[str, PlanResult]:
+    """Each method's result, in the order of ``names``.
+
+    With two processors (:func:`hybrid_opt.forked.enabled`), the methods in :data:`SOLO`
+    are planned by a forked child each and the others by one more, while this process runs
+    ``meanwhile()`` (:func:`run`: the later stages' imports); the results come back pickled
+    (a path as the call that built it, :func:`hybrid_opt.path.rebuildable`). A child that
+    fails leaves its methods to this process. Each ``solve_time_s`` is then measured beside
+    the other children (on a loaded machine, longer than alone).
+    """
+    groups = [[n] for n in names if n in SOLO] + [[n for n in names if n not in SOLO]]
+    groups = [g for g in groups if g]
+    values = forked.share(
+        [partial(_plan_group, problem, g) for g in groups],
+        shared={"problem": problem},
+        meanwhile=meanwhile,
+    )
+    results = {k: v for part in values for k, v in part.items()}
+    return {name: results[name] for name in names}
+
+
+def _time_group(problem: Problem, results: dict[str, PlanResult], names: list[str]):
+    return {name: time_result(problem, results[name]) for name in names}
+
+
+def time_all(problem: Problem, results: dict[str, PlanResult]) -> dict[str, TimingOutcome]:
+    """Each result's :func:`time_result`, in order; with two processors, the certified ones
+    are shared between this process and a forked child (a greedy path, whose spline is built
+    and certified first, counts twice)."""
+    weight = {
+        n: (2 if r.path.derivatives is None else 1) if r.certified else 0
+        for n, r in results.items()
+    }
+    parts: list[list[str]] = [[], []]
+    loads = [0, 0]
+    for name in sorted(results, key=lambda n: -weight[n]):  # longest first, to the lighter
+        k = 0 if loads[0] <= loads[1] else 1
+        parts[k].append(name)
+        loads[k] += weight[name]
+    values = forked.share(
+        [partial(_time_group, problem, results, part) for part in parts if part],
+        shared={"problem": problem},
+        keep_first=True,
+    )
+    timed = {k: v for part in values for k, v in part.items()}
+    return {name: timed[name] for name in results}
+
+
 def run(
     problem: Problem,
     methods: str | Iterable[str] = "all",
@@ -204,11 +285,10 @@ def run(
         A method not in :data:`PLANNERS`.
     """
     names = methods_for(problem, methods)
-    runs = {}
-    for name in names:
-        result = PLANNERS[name](problem)
-        timed = time_result(problem, result) if timing else TimingOutcome(False)
-        runs[name] = MethodRun(result, result.metrics(problem), timed)
+    later = later_imports(timing=timing, plots=plots and out is not None)
+    results = plan_all(problem, names, meanwhile=partial(_import_all, later))
+    timed = time_all(problem, results) if timing else dict.fromkeys(names, TimingOutcome(False))
+    runs = {n: MethodRun(results[n], results[n].metrics(problem), timed[n]) for n in names}
     outcome = RunResult(problem, runs)
     if out is not None:
         write(outcome, out, plots=plots)

@@ -13,6 +13,12 @@ import hybrid_opt.plotting as plotting
 FIGURES = ["delta.png", "measures.png", "platforms.png", "profiles.png"]
 
 
+@pytest.fixture(autouse=True)
+def alone(monkeypatch):
+    """Forks allowed although an earlier test left a thread behind (Dask's offload pool)."""
+    monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+
+
 @pytest.fixture(scope="module")
 def drawn(paper_run):
     outcome, _, _ = paper_run

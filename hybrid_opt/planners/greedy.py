@@ -25,7 +25,7 @@ import numpy as np
 from hybrid_opt.certify import DENSE_FACTOR, certify
 from hybrid_opt.enclosure import PathEnclosure, PPolyPiece
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.path import PlannedPath, offset_path, sample_u
+from hybrid_opt.path import PlannedPath, offset_path, rebuildable, sample_u
 from hybrid_opt.planners.endpoints import scalar_verdict
 from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
@@ -58,6 +58,7 @@ class GreedyInfo(PlannerInfo):
     first_detour_u: float | None = None
 
 
+@rebuildable
 def piecewise_linear_path(problem: Problem, method: str, u, offsets, deltas) -> PlannedPath:
     """A path whose offsets (N, 3) mm and Deltas (N, 3) are linear between samples u (N,)."""
     u = np.asarray(u, dtype=float)
@@ -266,6 +267,7 @@ def plan_greedy(problem: Problem) -> PlanResult:
     return PlanResult("greedy", status, reason, path, cert, elapsed, info)
 
 
+@rebuildable
 def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     """The greedy samples joined by C2 cubic splines (zero slope at both ends), for timing.
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from hybrid_opt.certify import certify
 from hybrid_opt.enclosure import ConstantPiece, PathEnclosure
-from hybrid_opt.path import PlannedPath, offset_path, sample_u
+from hybrid_opt.path import PlannedPath, offset_path, rebuildable, sample_u
 from hybrid_opt.planners.endpoints import Feasibility, scalar_verdict
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 __all__ = ["infeasible_result", "nominal_path", "plan_nominal"]
 
 
+@rebuildable
 def nominal_path(
     problem: Problem, samples: int | None = None, method: str = "nominal"
 ) -> PlannedPath:

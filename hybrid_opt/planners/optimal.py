@@ -27,7 +27,7 @@ from hybrid_opt.enclosure import (
 )
 from hybrid_opt.errors import InputError
 from hybrid_opt.feasibility import check_poses
-from hybrid_opt.path import PlannedPath, offset_path, sample_u
+from hybrid_opt.path import PlannedPath, offset_path, rebuildable, sample_u
 from hybrid_opt.planners.endpoints import Feasibility, check_endpoints
 from hybrid_opt.planners.nominal import infeasible_result
 from hybrid_opt.planners.optimal_nlp import Seed, Structure, get_nlp, robot_fingerprint
@@ -111,6 +111,7 @@ class _Outcome:
     rounds: list[SolveRound]
 
 
+@rebuildable
 def spline_path(
     problem: Problem,
     c_delta: np.ndarray,

@@ -1,0 +1,215 @@
+"""Work shared with forked children (issue 9): planned paths pickle as the call that built
+them, a child's value comes back with the shared objects as themselves, a failing child's
+work is done here, and a solve in several processes writes what one process writes."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import threading
+
+import numpy as np
+import pytest
+
+import hybrid_opt.forked as forked
+from hybrid_opt import pipeline
+from hybrid_opt.path import PlannedPath, offset_path
+from hybrid_opt.planners.greedy import smoothed_greedy_path
+
+PARENT = os.getpid()
+
+
+@pytest.fixture
+def two(monkeypatch):
+    """Two processors and no other thread (an earlier test may leave Dask's offload pool)."""
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+    monkeypatch.delenv("HYBRID_OPT_PARALLEL", raising=False)
+
+
+def _same_curve(a: PlannedPath, b: PlannedPath) -> None:
+    u = np.linspace(0.0, 1.0, 1237)
+    for x, y in zip(a.curve(u), b.curve(u), strict=True):
+        assert np.array_equal(x, y)
+    assert (a.derivatives is None) == (b.derivatives is None)
+    if a.derivatives is not None:
+        for x, y in zip(a.derivatives(u, 3), b.derivatives(u, 3), strict=True):
+            assert np.array_equal(x, y)
+    assert np.array_equal(a.u, b.u) and np.array_equal(a.poses, b.poses)
+    assert a.method == b.method
+
+
+def test_every_planned_path_pickles_as_the_same_path(paper_run):
+    outcome, _, _ = paper_run
+    problem = outcome.problem
+    for result in outcome.results.values():
+        back = pickle.loads(pickle.dumps(result))
+        _same_curve(result.path, back.path)
+        assert back.certificate == result.certificate
+        assert back.status == result.status and back.reason == result.reason
+    greedy = outcome.results["greedy"].path
+    smooth = smoothed_greedy_path(problem, greedy)
+    _same_curve(smooth, pickle.loads(pickle.dumps(smooth)))  # a path built from a path
+
+
+def test_a_path_without_a_recipe_says_why_it_does_not_pickle(paper):
+    path = offset_path(
+        paper,
+        "hand-made",
+        [0.0, 1.0],
+        lambda u, k: np.zeros((len(u), 3)),
+        lambda u, k: np.ones((len(u), 3)),
+    )
+    with pytest.raises(TypeError, match="hand-made path cannot be pickled"):
+        pickle.dumps(path)
+
+
+def test_a_child_returns_its_value_with_the_shared_objects_as_themselves(two):
+    big = np.arange(10.0)
+    child = forked.call(lambda: {"pid": os.getpid(), "big": big, "sum": big.sum()}, {"big": big})
+    assert child is not None
+    value = child.result({"big": big})
+    assert value["pid"] != PARENT
+    assert value["big"] is big  # by name, not a copy
+    assert value["sum"] == 45.0
+    assert not child.folder.exists()
+
+
+def test_a_failing_child_raises_child_failed(two):
+    def fails():
+        raise ValueError("no")
+
+    child = forked.call(fails)
+    with pytest.raises(forked.ChildFailed, match="ended with code 1"):
+        child.result()
+    assert not child.folder.exists()
+
+
+def test_share_does_a_failed_childs_job_here_and_keeps_the_order(two):
+    def where(tag, fail_in_child=False):
+        def job():
+            if fail_in_child and os.getpid() != PARENT:
+                raise RuntimeError("a child that cannot")
+            return tag, os.getpid() == PARENT
+
+        return job
+
+    ran = []
+    values = forked.share(
+        [where("a"), where("b", fail_in_child=True), where("c")],
+        meanwhile=lambda: ran.append(os.getpid()),
+        keep_first=True,
+    )
+    assert values == [("a", True), ("b", True), ("c", False)]  # b redone here, c by a child
+    assert ran == [PARENT]
+
+
+def test_share_kills_the_children_when_this_process_fails(two):
+    pids = []
+    real = forked.call
+
+    def recording(fn, shared=None):
+        child = real(fn, shared)
+        pids.append(child.pid)
+        return child
+
+    def slow():
+        import time
+
+        time.sleep(30)
+
+    def breaks():
+        raise KeyboardInterrupt
+
+    forked.call = recording
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            forked.share([slow, slow], meanwhile=breaks)
+    finally:
+        forked.call = real
+    assert len(pids) == 2
+    for pid in pids:  # reaped: no such child any more
+        with pytest.raises(ChildProcessError):
+            os.waitpid(pid, os.WNOHANG)
+
+
+def test_no_fork_with_another_thread_or_when_switched_off(monkeypatch):
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.delenv("HYBRID_OPT_PARALLEL", raising=False)
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert not forked.enabled()  # a forked child would get this thread's locks, not it
+    finally:
+        stop.set()
+        other.join()
+    monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+    assert forked.enabled()
+    for off in ("0", "false", "Off"):
+        monkeypatch.setenv("HYBRID_OPT_PARALLEL", off)
+        assert not forked.enabled()
+        assert forked.call(lambda: 1) is None
+        assert forked.share([lambda: os.getpid()]) == [PARENT]
+
+
+def _strip_times(value):
+    """``value`` without the entries that measure time (``*time_s``): they differ per run."""
+    if isinstance(value, dict):
+        return {k: _strip_times(v) for k, v in value.items() if not k.endswith("time_s")}
+    if isinstance(value, list):
+        return [_strip_times(v) for v in value]
+    return value
+
+
+def test_a_solve_in_several_processes_writes_what_one_process_writes(
+    paper, tmp_path, monkeypatch, two
+):
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        forks.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    several = pipeline.run(paper, "all", out=tmp_path / "several")
+    # planning: optimal_fast alone, the other three together; timing: one child; profiles.png
+    assert len(forks) == 4
+    monkeypatch.setenv("HYBRID_OPT_PARALLEL", "0")
+    one = pipeline.run(paper, "all", out=tmp_path / "one")
+    assert len(forks) == 4
+    assert list(several.runs) == list(one.runs) == ["nominal", "greedy", "optimal", "optimal_fast"]
+    assert _strip_times(several.summaries()) == _strip_times(one.summaries())
+    for name in (
+        "summary.json",
+        "optimal_path.csv",
+        "optimal_fast_profile.csv",
+        "greedy_profile.csv",
+    ):
+        a, b = (tmp_path / d / name for d in ("several", "one"))
+        if name == "summary.json":
+            ja, jb = (json.loads(p.read_text())["results"] for p in (a, b))
+            assert _strip_times(ja) == _strip_times(jb)
+        else:
+            assert a.read_bytes() == b.read_bytes()
+    for name in ("delta.png", "profiles.png"):
+        assert (tmp_path / "several" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
+
+
+def test_a_planner_that_fails_in_its_child_is_planned_here(paper, monkeypatch, two):
+    real = pipeline.PLANNERS["optimal_fast"]
+    calls = []
+
+    def fails_in_a_child(problem):
+        calls.append(os.getpid())
+        if os.getpid() != PARENT:
+            os._exit(3)  # a crash: no value, no exception
+        return real(problem)
+
+    monkeypatch.setitem(pipeline.PLANNERS, "optimal_fast", fails_in_a_child)
+    results = pipeline.plan_all(paper, ["optimal", "optimal_fast"])
+    assert list(results) == ["optimal", "optimal_fast"]
+    assert calls == [PARENT]  # the child's call died with it; the parent's is recorded
+    assert results["optimal_fast"].certified
