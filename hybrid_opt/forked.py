@@ -38,8 +38,9 @@ __all__ = [
     "start",
 ]
 
-#: the file in a child's folder that holds what :func:`call`'s child returned
-RESULT_FILE = "result.pickle"
+#: the file in a child's folder that holds what :func:`call`'s child returned (a dot file:
+#: :meth:`Forked.collect` leaves it)
+RESULT_FILE = ".result.pickle"
 
 #: a child still running this long after it was started is killed (s)
 CHILD_TIMEOUT_S = 120.0
@@ -80,10 +81,12 @@ class Forked:
         self.folder = folder
         self.started = time.monotonic()
         self._status: int | None = None
+        #: whether the child goes on after its value (:func:`call`'s ``then``)
+        self.more = False
 
-    def _wait(self) -> int:
-        """The child's exit code (waiting for it, at most until the deadline); -9 when it
-        was killed."""
+    def _wait(self, ready: Callable[[], bool] | None = None) -> int | None:
+        """The child's exit code (waiting for it, at most until the deadline; -9 when it
+        was killed), or None as soon as ``ready()`` is true while it still runs."""
         if self._status is not None:
             return self._status
         deadline = self.started + CHILD_TIMEOUT_S
@@ -93,6 +96,8 @@ class Forked:
                 if done:
                     self._status = os.waitstatus_to_exitcode(status)
                     return self._status
+                if ready is not None and ready():
+                    return None
                 if time.monotonic() > deadline:
                     self.cancel()
                     return self._status
@@ -120,25 +125,29 @@ class Forked:
             shutil.rmtree(self.folder, ignore_errors=True)
 
     def result(self, shared: Mapping[str, object] | None = None) -> Any:
-        """Wait for a :func:`call` child and return what it returned (the objects it was given
-        as ``shared`` stand for themselves: the parent's own, not copies).
+        """Wait for a :func:`call` child's value and return it (the objects it was given as
+        ``shared`` stand for themselves: the parent's own, not copies). A child with more to
+        do after its value (``then``) goes on; :meth:`collect` its files later.
 
         Raises
         ------
         ChildFailed
             The child raised, crashed, was killed or left no value.
         """
-        try:
-            code = self._wait()
-            if code != 0:
-                raise ChildFailed(f"the forked child {self.pid} ended with code {code}")
-            try:
-                with open(self.folder / RESULT_FILE, "rb") as fh:
-                    return _Unpickler(fh, shared or {}).load()
-            except (OSError, EOFError, pickle.UnpicklingError) as exc:
-                raise ChildFailed(f"the forked child {self.pid} left no value: {exc}") from None
-        finally:
+        done = self.folder / RESULT_FILE
+        code = self._wait(ready=done.exists if self.more else None)
+        if not done.exists():
             shutil.rmtree(self.folder, ignore_errors=True)
+            raise ChildFailed(f"the forked child {self.pid} ended with code {code}")
+        try:
+            with open(done, "rb") as fh:
+                return _Unpickler(fh, shared or {}).load()
+        except (OSError, EOFError, pickle.UnpicklingError) as exc:
+            self.cancel()
+            raise ChildFailed(f"the forked child {self.pid} left no value: {exc}") from None
+        finally:
+            if code is not None:  # the child is gone: its folder too
+                shutil.rmtree(self.folder, ignore_errors=True)
 
     def cancel(self) -> None:
         """Kill the child (if it still runs) and forget its folder."""
@@ -169,21 +178,31 @@ class _Unpickler(pickle.Unpickler):
         return self._shared[pid]
 
 
-def call(fn: Callable[[], object], shared: Mapping[str, object] | None = None) -> Forked | None:
+def call(
+    fn: Callable[[], object],
+    shared: Mapping[str, object] | None = None,
+    then: Callable[[Path], object] | None = None,
+) -> Forked | None:
     """Run ``fn()`` in a forked child, which pickles what it returns for
-    :meth:`Forked.result`; the objects in ``shared`` (both processes hold them: the child is
-    a copy of this one) are pickled by name, not by value. None when :func:`enabled` is not
-    (the caller calls ``fn`` itself)."""
+    :meth:`Forked.result` and then (``then``) runs ``then(folder)``, whose files
+    :meth:`Forked.collect` moves; the objects in ``shared`` (both processes hold them: the
+    child is a copy of this one) are pickled by name, not by value. None when
+    :func:`enabled` is not (the caller calls ``fn`` itself)."""
     shared = dict(shared or {})
 
     def work(folder: Path) -> None:
         value = fn()
-        part = folder / f".{RESULT_FILE}"
+        part = folder / f"{RESULT_FILE}.part"
         with open(part, "wb") as fh:
             _Pickler(fh, shared).dump(value)
-        part.rename(folder / RESULT_FILE)
+        part.rename(folder / RESULT_FILE)  # whole, or not there
+        if then is not None:
+            then(folder)
 
-    return start(work)
+    child = start(work)
+    if child is not None:
+        child.more = then is not None
+    return child
 
 
 def share(

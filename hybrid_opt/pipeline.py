@@ -247,25 +247,57 @@ def _time_group(problem: Problem, results: dict[str, PlanResult], names: list[st
 
 def time_all(problem: Problem, results: dict[str, PlanResult]) -> dict[str, TimingOutcome]:
     """Each result's :func:`time_result`, in order; with two processors, the certified ones
-    are shared between this process and a forked child (a greedy path, whose spline is built
-    and certified first, counts twice)."""
+    are shared between this process and a forked child (:func:`time_and_draw`)."""
+    return time_and_draw(problem, results)[0]
+
+
+def time_and_draw(
+    problem: Problem, results: dict[str, PlanResult], *, draw: bool = False
+) -> tuple[dict[str, TimingOutcome], forked.Forked | None]:
+    """Each result's :func:`time_result`, in order, and (``draw``) a forked child drawing
+    the path figures (:func:`hybrid_opt.plotting.plot_paths`), to be collected by
+    :func:`write` (``drawn``); None when this process must draw them.
+
+    With two processors (:func:`hybrid_opt.forked.enabled`), the results to time go to
+    this process and a forked child in turn, longest first, to the one with less (a greedy
+    path, whose spline is built and certified first, counts twice); the child sends its
+    profiles back as soon as they are done and then draws the path figures, while this
+    process goes on to the profiles figure, which needs every profile. A child that fails
+    leaves its share to this process.
+    """
     weight = {
         n: (2 if r.path.derivatives is None else 1) if r.certified else 0
         for n, r in results.items()
     }
     parts: list[list[str]] = [[], []]
     loads = [0, 0]
-    for name in sorted(results, key=lambda n: -weight[n]):  # longest first, to the lighter
+    for name in sorted(results, key=lambda n: -weight[n]):
         k = 0 if loads[0] <= loads[1] else 1
         parts[k].append(name)
         loads[k] += weight[name]
-    values = forked.share(
-        [partial(_time_group, problem, results, part) for part in parts if part],
-        shared={"problem": problem},
-        keep_first=True,
-    )
-    timed = {k: v for part in values for k, v in part.items()}
-    return {name: timed[name] for name in results}
+    shared = {"problem": problem}
+    child = None
+    if (loads[1] or draw) and forked.enabled():
+        then = None
+        if draw:
+            from hybrid_opt.plotting import plot_paths
+
+            then = partial(plot_paths, problem=problem, results=results)
+        child = forked.call(partial(_time_group, problem, results, parts[1]), shared, then)
+    try:
+        timed = _time_group(problem, results, parts[0])
+        try:
+            if child is None:
+                raise forked.ChildFailed("not forked")
+            timed.update(child.result(shared))
+        except forked.ChildFailed:
+            child = None
+            timed.update(_time_group(problem, results, parts[1]))
+    except BaseException:
+        if child is not None:
+            child.cancel()
+        raise
+    return {name: timed[name] for name in results}, (child if draw else None)
 
 
 def run(
@@ -287,17 +319,33 @@ def run(
     names = methods_for(problem, methods)
     later = later_imports(timing=timing, plots=plots and out is not None)
     results = plan_all(problem, names, meanwhile=partial(_import_all, later))
-    timed = time_all(problem, results) if timing else dict.fromkeys(names, TimingOutcome(False))
-    runs = {n: MethodRun(results[n], results[n].metrics(problem), timed[n]) for n in names}
-    outcome = RunResult(problem, runs)
-    if out is not None:
-        write(outcome, out, plots=plots)
+    drawn = None
+    try:
+        if timing:
+            timed, drawn = time_and_draw(problem, results, draw=plots and out is not None)
+        else:
+            timed = dict.fromkeys(names, TimingOutcome(False))
+        runs = {n: MethodRun(results[n], results[n].metrics(problem), timed[n]) for n in names}
+        outcome = RunResult(problem, runs)
+        if out is not None:
+            write(outcome, out, plots=plots, drawn=drawn)
+    finally:
+        if drawn is not None:
+            drawn.cancel()  # collected by now, unless something failed first
     return outcome
 
 
-def write(outcome: RunResult, out: str | Path, *, plots: bool = True, wait_s: float = 60.0) -> Path:
+def write(
+    outcome: RunResult,
+    out: str | Path,
+    *,
+    plots: bool = True,
+    wait_s: float = 60.0,
+    drawn: forked.Forked | None = None,
+) -> Path:
     """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
-    ``<method>_profile.csv`` and (``plots``) the figures.
+    ``<method>_profile.csv`` and (``plots``) the figures; ``drawn``: a forked child drawing the
+    path figures (:func:`time_and_draw`), whose files are collected (drawn here if it fails).
 
     The files are staged on ``out``'s own file system and switched in at once
     (:func:`hybrid_opt.staging.write_staged`): a failure, an interrupt or a kill at any
@@ -309,10 +357,12 @@ def write(outcome: RunResult, out: str | Path, *, plots: bool = True, wait_s: fl
     InputError
         ``out`` exists and is not a directory, cannot be written, or is busy.
     """
-    return write_staged(out, lambda staging: _write_into(staging, outcome, plots), wait_s=wait_s)
+    return write_staged(
+        out, lambda staging: _write_into(staging, outcome, plots, drawn), wait_s=wait_s
+    )
 
 
-def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
+def _write_into(directory: Path, outcome: RunResult, plots: bool, drawn) -> None:
     problem = outcome.problem
     for res in outcome.results.values():
         write_path_csv(directory, problem, res.path)
@@ -322,7 +372,7 @@ def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
     if plots:
         from hybrid_opt.plotting import plot_results
 
-        plot_results(directory, problem, outcome.results, outcome.profiles)
+        plot_results(directory, problem, outcome.results, outcome.profiles, drawn=drawn)
         from hybrid_opt.views import write_views  # animation.html, report.html (never raises)
 
         write_views(directory, outcome)

@@ -175,11 +175,11 @@ def test_a_solve_in_several_processes_writes_what_one_process_writes(
 
     monkeypatch.setattr(os, "fork", counting_fork)
     several = pipeline.run(paper, "all", out=tmp_path / "several")
-    # planning: optimal_fast alone, the other three together; timing: one child; profiles.png
-    assert len(forks) == 4
+    # planning: optimal_fast alone, the other three together; timing and the path figures
+    assert len(forks) == 3
     monkeypatch.setenv("HYBRID_OPT_PARALLEL", "0")
     one = pipeline.run(paper, "all", out=tmp_path / "one")
-    assert len(forks) == 4
+    assert len(forks) == 3
     assert list(several.runs) == list(one.runs) == ["nominal", "greedy", "optimal", "optimal_fast"]
     assert _strip_times(several.summaries()) == _strip_times(one.summaries())
     for name in (
@@ -194,7 +194,7 @@ def test_a_solve_in_several_processes_writes_what_one_process_writes(
             assert _strip_times(ja) == _strip_times(jb)
         else:
             assert a.read_bytes() == b.read_bytes()
-    for name in ("delta.png", "profiles.png"):
+    for name in ("delta.png", "platforms.png", "measures.png", "profiles.png"):
         assert (tmp_path / "several" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
 
 
@@ -213,3 +213,48 @@ def test_a_planner_that_fails_in_its_child_is_planned_here(paper, monkeypatch, t
     assert list(results) == ["optimal", "optimal_fast"]
     assert calls == [PARENT]  # the child's call died with it; the parent's is recorded
     assert results["optimal_fast"].certified
+
+
+def test_a_childs_value_arrives_before_the_rest_of_its_work(two, tmp_path):
+    import time
+
+    def then(folder):
+        time.sleep(1.0)
+        (folder / "late.txt").write_text("drawn")
+
+    t0 = time.monotonic()
+    child = forked.call(lambda: "early", then=then)
+    assert child.result() == "early"
+    assert time.monotonic() - t0 < 0.9  # not waiting for then
+    assert [p.name for p in child.collect(tmp_path)] == ["late.txt"]  # not the value file
+    assert (tmp_path / "late.txt").read_text() == "drawn"
+    assert not child.folder.exists()
+
+
+def test_path_figures_whose_child_fails_are_drawn_here(paper_run, tmp_path, monkeypatch, two):
+    import hybrid_opt.plotting as plotting
+
+    outcome, _, _ = paper_run
+    real = plotting.plot_paths
+
+    def fails_in_a_child(*args, **kwargs):
+        if os.getpid() != PARENT:
+            raise RuntimeError("a child that cannot draw")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(plotting, "plot_paths", fails_in_a_child)
+    timed, drawn = pipeline.time_and_draw(outcome.problem, outcome.results, draw=True)
+    assert drawn is not None
+    assert {m: t.profile is not None for m, t in timed.items()} == {
+        m: r.timing.profile is not None for m, r in outcome.runs.items()
+    }
+    paths = plotting.plot_results(
+        tmp_path, outcome.problem, outcome.results, outcome.profiles, drawn=drawn
+    )
+    assert sorted(p.name for p in paths) == [
+        "delta.png",
+        "measures.png",
+        "platforms.png",
+        "profiles.png",
+    ]
+    assert all(p.stat().st_size > 10_000 for p in paths)
