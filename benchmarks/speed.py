@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -196,10 +197,18 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     # 4. whole processes
     paper_file = str(problems / "paper.yaml")
 
-    def process(*args: str, env=None) -> float:
+    def timed_process(*args: str, env=None) -> tuple[float, float]:
+        """(wall s, CPU s of the process and every child it waited for)."""
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, *args], check=False, capture_output=True, env=env)
-        return time.perf_counter() - t0
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
+        return wall, cpu
+
+    def process(*args: str, env=None) -> float:
+        return timed_process(*args, env=env)[0]
 
     def best_process(*args, env=None, n=repeat):
         return min(process(*args, env=env) for _ in range(n))
@@ -216,11 +225,32 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         t_cold = process(*solve, env=cold_env)  # compiles the kernels into the empty cache
         t_warm = best_process(*solve, env=cold_env)
         t_sx = best_process(*solve, env={**os.environ, "HYBRID_OPT_COMPILE": "0"})
+        # one process against forked children, in turn (the machine's speed drifts)
+        one_env = {**cold_env, "HYBRID_OPT_PARALLEL": "0"}
+        pairs = [
+            (timed_process(*solve, env=one_env), timed_process(*solve, env=cold_env))
+            for _ in range(repeat)
+        ]
+    ones, forks = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+    (w1, c1), (w2, c2) = np.median(ones, axis=0), np.median(forks, axis=0)
+    ratio = float(np.median([b[0] / a[0] for a, b in pairs]))
     out["process"] = {"import_s": t_import, "check_s": t_check, "solve_cold_s": t_cold}
     out["process"].update(solve_warm_s=t_warm, solve_sx_s=t_sx)
+    out["process"].update(
+        solve_one_process_wall_s=float(w1),
+        solve_one_process_cpu_s=float(c1),
+        solve_forked_wall_s=float(w2),
+        solve_forked_cpu_s=float(c2),
+        solve_forked_over_one=ratio,
+    )
     print(
         f"  process: solve paper (plots, profiles): cold cache {t_cold:.2f} s, warm cache "
         f"{t_warm:.2f} s (x{t_cold / t_warm:.2f} faster), SX VM {t_sx:.2f} s "
         f"(x{t_sx / t_warm:.2f}); {_verdict('solve paper (process)', t_warm)}"
+    )
+    print(
+        f"  process: solve paper, one process (HYBRID_OPT_PARALLEL=0) {w1:.2f} s wall, "
+        f"{c1:.2f} s CPU -> forked children {w2:.2f} s wall, {c2:.2f} s CPU (medians of "
+        f"{len(pairs)} pairs in turn; wall x{ratio:.2f} pair by pair)"
     )
     return out

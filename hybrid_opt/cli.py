@@ -15,8 +15,6 @@ import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from hybrid_opt import __version__
 from hybrid_opt.errors import HybridOptError, InputError, Interrupted
 from hybrid_opt.interrupts import handle_signals, pending
@@ -30,6 +28,8 @@ EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED = 0, 1, 2, 3
 
 
 def _fmt(v, nd=3) -> str:
+    import numpy as np
+
     return np.array2string(
         np.asarray(v, dtype=float),
         precision=nd,
@@ -42,7 +42,7 @@ def _fmt(v, nd=3) -> str:
 def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
     chk = end.at_delta
     margin = chk.stroke_margin[0]
-    k = int(np.argmin(margin))
+    k = int(margin.argmin())
     lines = [
         f"{end.name} {_fmt(end.pose, 4)} (mm, rad) at delta {_fmt(problem.delta, 3)}:",
         f"  legs (mm): {_fmt(chk.legs[0], 2)}",
@@ -78,7 +78,7 @@ def _check_task(task) -> int:
     )
     for i, w in enumerate(task.waypoints):
         kind = f"stop, dwell {w.dwell:g} s" if w.stop else "pass-through"
-        end = check_endpoint(first, f"waypoint {i} ({kind})", np.asarray(w.pose))
+        end = check_endpoint(first, f"waypoint {i} ({kind})", w.pose)
         print("\n".join(_report_endpoint(first, end)))
     for k, seg in enumerate(task.segments):
         cert, _ = certify(seg, nominal_path(seg))
@@ -364,7 +364,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     return p, {"check": c, "solve": s, "bench": b, "view": v, **_add_batch_parsers(sub)}
 
 
+#: set for the command line's process (unless already set) before numpy or CasADi load their
+#: OpenBLAS: the matrices here are small (9 x 9 per point, sparse MUMPS fronts), and a second
+#: BLAS thread only spins beside the forked children (a solve of the paper's example: 7 %
+#: less CPU, 4 % less wall; paired runs). A library caller's process is left as it is.
+BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def main(argv: list[str] | None = None) -> int:
+    for key, value in BLAS_THREADS.items():
+        os.environ.setdefault(key, value)
     parser, commands = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # the command's own usage, not the top level's

@@ -15,6 +15,7 @@ held in it for ever).
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import pickle
 import shutil
@@ -250,9 +251,18 @@ def start(work: Callable[[Path], object]) -> Forked | None:
         return None
     folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
     _flush()  # what this process has buffered is written once, not once more by the child
+    # the child's collector leaves what exists now alone (gc.freeze): it would otherwise walk
+    # the whole inherited heap, copying every page it touches; this process's is as it was
+    # (unless someone else froze objects first: then their freeze stands and so does ours)
+    thaw = gc.get_freeze_count() == 0
+    gc.freeze()
     try:
         pid = os.fork()
     except OSError:
+        pid = -1
+    if pid and thaw:
+        gc.unfreeze()
+    if pid < 0:
         shutil.rmtree(folder, ignore_errors=True)
         return None
     if pid == 0:  # the child

@@ -79,3 +79,28 @@ def test_certify_is_the_function_whichever_is_imported_first():
     )
     assert _loaded(code) == []
     assert not isinstance(ho.certify, type(ho)) and ho.certify.__name__ == "certify"
+
+
+def test_the_command_line_runs_blas_on_one_thread_unless_told_otherwise():
+    # numpy is not loaded before main() sets OPENBLAS_NUM_THREADS (it reads it when it loads)
+    code = (
+        "import os, sys, contextlib, io\n"
+        "os.environ.pop('OPENBLAS_NUM_THREADS', None)\n"
+        "import hybrid_opt.cli as cli\n"
+        "before = 'numpy' in sys.modules\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    rc = cli.main(['check', {str(PROBLEMS / 'paper.yaml')!r}])\n"
+        "print(before, os.environ['OPENBLAS_NUM_THREADS'], len(os.listdir('/proc/self/task')))\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["False", "1", "1"]  # one thread: no BLAS thread started
+    preset = code.replace(
+        "os.environ.pop('OPENBLAS_NUM_THREADS', None)", "os.environ['OPENBLAS_NUM_THREADS'] = '2'"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", preset], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert done.stdout.split()[1] == "2"  # the user's setting stands
