@@ -364,10 +364,12 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     return p, {"check": c, "solve": s, "bench": b, "view": v, **_add_batch_parsers(sub)}
 
 
-#: set for the command line's process (unless already set) before numpy or CasADi load their
-#: OpenBLAS: the matrices here are small (9 x 9 per point, sparse MUMPS fronts), and a second
-#: BLAS thread only spins beside the forked children (a solve of the paper's example: 7 %
-#: less CPU, 4 % less wall; paired runs). A library caller's process is left as it is.
+#: set by :func:`main` in ``os.environ`` (unless already set; so the processes it starts
+#: inherit it) before numpy or CasADi load their OpenBLAS: the matrices here are small (9 x 9
+#: per point, sparse MUMPS fronts), and a second BLAS thread only spins beside the forked
+#: children (a solve of the paper's example: 7 % less CPU, 4 % less wall; paired runs). A
+#: program that imports hybrid_opt without calling main keeps its own setting; results can
+#: then differ from the command line's in the last bits (a sum in another order, ~1e-16).
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1"}
 
 

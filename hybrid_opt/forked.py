@@ -15,6 +15,7 @@ held in it for ever).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import gc
 import os
 import pickle
@@ -24,7 +25,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,11 +34,14 @@ __all__ = [
     "ChildFailed",
     "Forked",
     "call",
+    "disabled",
     "enabled",
     "processors",
     "share",
     "start",
 ]
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 #: the file in a child's folder that holds what :func:`call`'s child returned (a dot file:
 #: :meth:`Forked.collect` leaves it)
@@ -52,14 +56,28 @@ class ChildFailed(RuntimeError):
 
 
 def enabled() -> bool:
-    """Whether this process may fork workers now: ``os.fork`` exists, it may run on two
-    processors or more, ``HYBRID_OPT_PARALLEL`` is not ``0`` (``false``, ``no``, ``off``),
-    and no other thread runs in it."""
-    if not hasattr(os, "fork") or processors() < 2:
+    """Whether this process may fork workers now: not within :func:`disabled`, ``os.fork``
+    exists, it may run on two processors or more, ``HYBRID_OPT_PARALLEL`` is not ``0``
+    (``false``, ``no``, ``off``), and no other thread runs in it."""
+    if _disabled or not hasattr(os, "fork") or processors() < 2:
         return False
     if os.environ.get("HYBRID_OPT_PARALLEL", "").strip().lower() in ("0", "false", "no", "off"):
         return False
     return _single_threaded()
+
+
+_disabled = 0  # how many disabled() blocks this process is in
+
+
+@contextlib.contextmanager
+def disabled() -> Iterator[None]:
+    """Within the block, :func:`enabled` is False: everything is done in this process."""
+    global _disabled
+    _disabled += 1
+    try:
+        yield
+    finally:
+        _disabled -= 1
 
 
 def _single_threaded() -> bool:
@@ -126,9 +144,11 @@ class Forked:
             shutil.rmtree(self.folder, ignore_errors=True)
 
     def result(self, shared: Mapping[str, object] | None = None) -> Any:
-        """Wait for a :func:`call` child's value and return it (the objects it was given as
-        ``shared`` stand for themselves: the parent's own, not copies). A child with more to
-        do after its value (``then``) goes on; :meth:`collect` its files later.
+        """Wait for a :func:`call` child's value and return it. The objects named in
+        ``shared`` stand for themselves (the parent's own, not copies); an object the value
+        holds directly rather than through one of them (a problem's robot, say) comes back as
+        a copy unless it is named too. A child with more to do after its value (``then``)
+        goes on; :meth:`collect` its files later.
 
         Raises
         ------
@@ -143,7 +163,7 @@ class Forked:
         try:
             with open(done, "rb") as fh:
                 return _Unpickler(fh, shared or {}).load()
-        except (OSError, EOFError, pickle.UnpicklingError) as exc:
+        except Exception as exc:  # unreadable, or an object that cannot be rebuilt here
             self.cancel()
             raise ChildFailed(f"the forked child {self.pid} left no value: {exc}") from None
         finally:
@@ -226,7 +246,8 @@ def share(
     children: list[Forked | None] = [None] * len(jobs)
     try:
         if overlap and len(jobs) > here and enabled():
-            children[here:] = [call(job, shared) for job in jobs[here:]]
+            for k in range(here, len(jobs)):  # each one kept at once: killed if the next fails
+                children[k] = call(jobs[k], shared)
         if meanwhile is not None:
             meanwhile()
         values = [job() for job in jobs[:here]] + [None] * (len(jobs) - here)
@@ -249,12 +270,16 @@ def start(work: Callable[[Path], object]) -> Forked | None:
     :func:`enabled` is not, or when the fork fails."""
     if not enabled():
         return None
-    folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
+    try:
+        folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
+    except OSError:  # no room for the child's folder: the caller does the work
+        return None
     _flush()  # what this process has buffered is written once, not once more by the child
     # the child's collector leaves what exists now alone (gc.freeze): it would otherwise walk
     # the whole inherited heap, copying every page it touches; this process's is as it was
     # (unless someone else froze objects first: then their freeze stands and so does ours)
     thaw = gc.get_freeze_count() == 0
+    parent = os.getpid()
     gc.freeze()
     try:
         pid = os.fork()
@@ -268,6 +293,7 @@ def start(work: Callable[[Path], object]) -> Forked | None:
     if pid == 0:  # the child
         code = 1
         try:
+            _die_with(parent)
             work(folder)
             code = 0
         except BaseException:  # any failure at all: the parent does the work instead
@@ -276,6 +302,18 @@ def start(work: Callable[[Path], object]) -> Forked | None:
             _flush()  # the child's own notices (a kernel compiled, say)
             os._exit(code)
     return Forked(pid, folder)
+
+
+def _die_with(parent: int) -> None:
+    """Have the kernel kill this child when its parent dies, even by SIGKILL (Linux's
+    ``PR_SET_PDEATHSIG``; elsewhere nothing); a parent already gone ends the child now."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # it died before the request was made
+        os._exit(1)
 
 
 def _flush() -> None:

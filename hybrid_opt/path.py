@@ -140,7 +140,12 @@ def rebuildable(builder: Callable[..., PlannedPath]) -> Callable[..., PlannedPat
 
     @functools.wraps(builder)
     def build(*args, **kwargs) -> PlannedPath:
-        return dataclasses.replace(builder(*args, **kwargs), recipe=(build, args, kwargs))
+        path = builder(*args, **kwargs)
+        # copies of the arrays: a caller that changes its array later (the greedy walker's
+        # offsets) must not change the path the recipe rebuilds
+        args = tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args)
+        kwargs = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in kwargs.items()}
+        return dataclasses.replace(path, recipe=(build, args, kwargs))
 
     return build
 

@@ -9,6 +9,7 @@ there. The command line, the examples and batch runs all go through here.
 from __future__ import annotations
 
 import importlib
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import partial
@@ -221,24 +222,37 @@ def _plan_group(problem: Problem, names: list[str]) -> dict[str, PlanResult]:
 def plan_all(
     problem: Problem, names: list[str], *, meanwhile: Callable[[], object] | None = None
 ) -> dict[str, PlanResult]:
-    """Each method's result, in the order of ``names``.
+    """Each method's result, in the order of ``names`` (and planned in that order here).
 
-    With two processors (:func:`hybrid_opt.forked.enabled`), the methods in :data:`SOLO`
-    are planned by a forked child each and the others by one more, while this process runs
-    ``meanwhile()`` (:func:`run`: the later stages' imports); the results come back pickled
-    (a path as the call that built it, :func:`hybrid_opt.path.rebuildable`). A child that
-    fails leaves its methods to this process. Each ``solve_time_s`` is then measured beside
-    the other children (on a loaded machine, longer than alone).
+    Given ``meanwhile`` (:func:`run`: the later stages' imports, while they are still to
+    do) and two processors (:func:`hybrid_opt.forked.enabled`), the methods in
+    :data:`SOLO` are planned by a forked child each and the others by one more while this
+    process runs ``meanwhile()``; the results come back pickled (a path as the call that
+    built it, :func:`hybrid_opt.path.rebuildable`). A child that fails leaves its methods to
+    this process, so an error a planner raises is raised here as without children. Without
+    ``meanwhile`` (a task's next segment, a second run in one process) every method is
+    planned here, where the NLPs built before are cached: children would build theirs
+    again. In a child, ``solve_time_s`` includes what the first planner of a process pays
+    (imports, the NLP's build) and the other children beside it.
     """
-    groups = [[n] for n in names if n in SOLO] + [[n for n in names if n not in SOLO]]
-    groups = [g for g in groups if g]
+    if meanwhile is None:
+        return _plan_group(problem, names)
+    rest = [n for n in names if n not in SOLO]
+    groups = [rest] if rest else []
+    groups += [[n] for n in names if n in SOLO]
+    groups.sort(key=lambda g: names.index(g[0]))  # redone here in the order of names
     values = forked.share(
         [partial(_plan_group, problem, g) for g in groups],
-        shared={"problem": problem},
+        shared=_shared(problem),
         meanwhile=meanwhile,
     )
     results = {k: v for part in values for k, v in part.items()}
     return {name: results[name] for name in names}
+
+
+def _shared(problem: Problem) -> dict[str, object]:
+    """What a child's values refer to that this process holds: pickled by name."""
+    return {"problem": problem, "robot": problem.robot}
 
 
 def _time_group(problem: Problem, results: dict[str, PlanResult], names: list[str]):
@@ -275,7 +289,7 @@ def time_and_draw(
         k = 0 if loads[0] <= loads[1] else 1
         parts[k].append(name)
         loads[k] += weight[name]
-    shared = {"problem": problem}
+    shared = _shared(problem)
     child = None
     if (loads[1] or draw) and forked.enabled():
         then = None
@@ -307,18 +321,30 @@ def run(
     timing: bool = True,
     out: str | Path | None = None,
     plots: bool = True,
+    children: bool = True,
 ) -> RunResult:
     """Plan, certify and (``timing``) time a problem with each method; with ``out``, write
     the outputs there too (:func:`write`, ``plots`` for the figures).
+
+    With ``children`` (and two processors, :func:`hybrid_opt.forked.enabled`) the work is
+    shared with forked children (:func:`plan_all`, :func:`time_and_draw`); with
+    ``children=False`` it is all done in this process.
 
     Raises
     ------
     UnknownMethodError
         A method not in :data:`PLANNERS`.
     """
+    if not children:
+        with forked.disabled():
+            return run(problem, methods, timing=timing, out=out, plots=plots)
     names = methods_for(problem, methods)
-    later = later_imports(timing=timing, plots=plots and out is not None)
-    results = plan_all(problem, names, meanwhile=partial(_import_all, later))
+    later = [
+        m
+        for m in later_imports(timing=timing, plots=plots and out is not None)
+        if m not in sys.modules
+    ]
+    results = plan_all(problem, names, meanwhile=partial(_import_all, later) if later else None)
     drawn = None
     try:
         if timing:

@@ -142,7 +142,9 @@ def run_task(
         for seg in task.segments:
             if prev is not None and prev.certified:
                 seg = seg.replace(delta_start=tuple(prev.path.deltas[-1]))
-            outcome_k = run(seg, [name], timing=timing)
+            # one segment after another (each needs the one before), all in this process:
+            # children would import and build again what this process has
+            outcome_k = run(seg, [name], timing=timing, children=False)
             runs.append(outcome_k)
             prev = outcome_k.runs[name].result
     segments = tuple(

@@ -174,6 +174,8 @@ def test_a_solve_in_several_processes_writes_what_one_process_writes(
         return real_fork()
 
     monkeypatch.setattr(os, "fork", counting_fork)
+    # as in a fresh process: the later stages' imports still to do (here they are done)
+    monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
     several = pipeline.run(paper, "all", out=tmp_path / "several")
     # planning: optimal_fast alone, the other three together; timing and the path figures
     assert len(forks) == 3
@@ -209,7 +211,7 @@ def test_a_planner_that_fails_in_its_child_is_planned_here(paper, monkeypatch, t
         return real(problem)
 
     monkeypatch.setitem(pipeline.PLANNERS, "optimal_fast", fails_in_a_child)
-    results = pipeline.plan_all(paper, ["optimal", "optimal_fast"])
+    results = pipeline.plan_all(paper, ["optimal", "optimal_fast"], meanwhile=lambda: None)
     assert list(results) == ["optimal", "optimal_fast"]
     assert calls == [PARENT]  # the child's call died with it; the parent's is recorded
     assert results["optimal_fast"].certified
@@ -258,3 +260,127 @@ def test_path_figures_whose_child_fails_are_drawn_here(paper_run, tmp_path, monk
         "profiles.png",
     ]
     assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+def test_planning_stays_here_once_the_imports_are_done(paper, monkeypatch, two):
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        forks.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    pipeline.run(paper, ["nominal", "optimal"], timing=False)  # nothing left to import
+    assert forks == []  # the NLPs cached in this process are used, not built again
+
+
+def test_planners_run_and_fail_in_the_order_asked(paper, monkeypatch, two):
+    order = []
+
+    def failing(name):
+        def plan(problem):
+            order.append(name)
+            raise ValueError(name)
+
+        return plan
+
+    for name in ("nominal", "optimal_fast"):
+        monkeypatch.setitem(pipeline.PLANNERS, name, failing(name))
+    for meanwhile in (None, lambda: None):  # here, or in children that both fail
+        order.clear()
+        with pytest.raises(ValueError, match="nominal"):
+            pipeline.plan_all(paper, ["nominal", "optimal_fast"], meanwhile=meanwhile)
+        assert order == ["nominal"]  # redone here: the first one asked for raises first
+
+
+def test_a_recipe_keeps_its_own_copy_of_the_arrays(paper):
+    from hybrid_opt.planners.greedy import piecewise_linear_path
+
+    u = np.linspace(0.0, 1.0, 5)
+    offsets, deltas = np.zeros((5, 3)), np.full((5, 3), 0.5)
+    path = piecewise_linear_path(paper, "greedy", u, offsets, deltas)
+    offsets[2] = 7.0  # the caller goes on with its array
+    back = pickle.loads(pickle.dumps(path))
+    assert np.array_equal(back.poses, path.poses)
+
+
+def test_a_child_dies_with_its_parent_even_by_sigkill(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "import os, sys, time\n"
+        "import hybrid_opt.forked as forked\n"
+        "forked.processors = lambda: 2\n"
+        "child = forked.call(lambda: time.sleep(60))\n"
+        "print(child.pid, flush=True)\n"
+        "time.sleep(60)\n"
+    )
+    # its folder stays behind (the README says so): in tmp_path, not in /tmp
+    env = {**os.environ, "HYBRID_OPT_PARALLEL": "1", "TMPDIR": str(tmp_path)}
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, env=env)
+    try:
+        pid = int(parent.stdout.readline())
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.05)
+        else:
+            os.kill(pid, signal.SIGKILL)
+            pytest.fail("the child outlived its SIGKILLed parent")
+    finally:
+        parent.kill()
+
+
+def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
+    import tempfile
+
+    made = []
+    real = tempfile.mkdtemp
+
+    def second_fails(*args, **kwargs):
+        if made:
+            raise OSError(28, "No space left on device")
+        made.append(real(*args, **kwargs))
+        return made[-1]
+
+    monkeypatch.setattr(tempfile, "mkdtemp", second_fails)
+    pids = []
+    real_call = forked.call
+
+    def recording(fn, shared=None, then=None):
+        child = real_call(fn, shared, then)
+        pids.append(child.pid if child is not None else None)
+        return child
+
+    monkeypatch.setattr(forked, "call", recording)
+    values = forked.share([lambda: os.getpid(), lambda: os.getpid()], meanwhile=lambda: None)
+    assert values[0] != PARENT and values[1] == PARENT  # the second one done here
+    assert pids[0] is not None and pids[1] is None
+    assert not os.path.exists(made[0])
+    with pytest.raises(ChildProcessError):  # the first child reaped
+        os.waitpid(pids[0], os.WNOHANG)
+
+
+def test_children_false_does_everything_here(paper, tmp_path, monkeypatch, two):
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        forks.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
+    pipeline.run(paper, ["greedy", "optimal"], out=tmp_path, children=False)
+    assert forks == []  # not for planning, timing, nor the figures
+    assert forked.enabled()  # and forking is allowed again afterwards
+    assert (tmp_path / "profiles.png").exists() and (tmp_path / "platforms.png").exists()
