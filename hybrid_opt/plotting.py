@@ -303,9 +303,21 @@ def _title(ax, text: str) -> None:
     ax.set_title(text, y=1.0)
 
 
+#: at most this many intervals between an axis' major ticks (matplotlib's default locator
+#: allows 9): the tick objects and their labels are most of the drawing; the four figures of
+#: the paper's solve took 18 % less CPU with 5 (medians of 4: 1.11 -> 0.90 s)
+TICK_BINS = 5
+
+
 def _subplots(*args, figsize, **kwargs):
+    from matplotlib.ticker import MaxNLocator
+
     fig = Figure(figsize=figsize)
-    return fig, fig.subplots(*args, **kwargs)
+    axes = fig.subplots(*args, **kwargs)
+    for ax in np.ravel(axes):  # steps as matplotlib's default locator: 0.25, not 0.3
+        ax.xaxis.set_major_locator(MaxNLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+        ax.yaxis.set_major_locator(MaxNLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+    return fig, axes
 
 
 # --- layout: fixed margins from the text each figure carries, drawn once -------------------
