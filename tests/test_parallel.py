@@ -28,6 +28,20 @@ def two(monkeypatch):
     monkeypatch.delenv("HYBRID_OPT_PARALLEL", raising=False)
 
 
+@pytest.fixture
+def forks(monkeypatch) -> list:
+    """The forks this test makes, one entry each (os.fork counted)."""
+    made: list = []
+    real_fork = os.fork
+
+    def counting_fork():
+        made.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(os, "fork", counting_fork)
+    return made
+
+
 def _same_curve(a: PlannedPath, b: PlannedPath) -> None:
     u = np.linspace(0.0, 1.0, 1237)
     for x, y in zip(a.curve(u), b.curve(u), strict=True):
@@ -164,16 +178,8 @@ def _strip_times(value):
 
 
 def test_a_solve_in_several_processes_writes_what_one_process_writes(
-    paper, tmp_path, monkeypatch, two
+    paper, tmp_path, monkeypatch, two, forks
 ):
-    forks = []
-    real_fork = os.fork
-
-    def counting_fork():
-        forks.append(1)
-        return real_fork()
-
-    monkeypatch.setattr(os, "fork", counting_fork)
     # as in a fresh process: the later stages' imports still to do (here they are done)
     monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
     several = pipeline.run(paper, "all", out=tmp_path / "several")
@@ -262,15 +268,7 @@ def test_path_figures_whose_child_fails_are_drawn_here(paper_run, tmp_path, monk
     assert all(p.stat().st_size > 10_000 for p in paths)
 
 
-def test_planning_stays_here_once_the_imports_are_done(paper, monkeypatch, two):
-    forks = []
-    real_fork = os.fork
-
-    def counting_fork():
-        forks.append(1)
-        return real_fork()
-
-    monkeypatch.setattr(os, "fork", counting_fork)
+def test_planning_stays_here_once_the_imports_are_done(paper, monkeypatch, two, forks):
     pipeline.run(paper, ["nominal", "optimal"], timing=False)  # nothing left to import
     assert forks == []  # the NLPs cached in this process are used, not built again
 
@@ -370,15 +368,7 @@ def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
         os.waitpid(pids[0], os.WNOHANG)
 
 
-def test_children_false_does_everything_here(paper, tmp_path, monkeypatch, two):
-    forks = []
-    real_fork = os.fork
-
-    def counting_fork():
-        forks.append(1)
-        return real_fork()
-
-    monkeypatch.setattr(os, "fork", counting_fork)
+def test_children_false_does_everything_here(paper, tmp_path, monkeypatch, two, forks):
     monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
     pipeline.run(paper, ["greedy", "optimal"], out=tmp_path, children=False)
     assert forks == []  # not for planning, timing, nor the figures
