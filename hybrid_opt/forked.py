@@ -39,6 +39,7 @@ __all__ = [
     "processors",
     "share",
     "start",
+    "value_of",
 ]
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -226,39 +227,41 @@ def call(
     return child
 
 
+def value_of(
+    child: Forked | None, job: Callable[[], object], shared: Mapping[str, object] | None = None
+) -> Any:
+    """``child``'s value (:meth:`Forked.result`), or ``job()`` run in this process when there
+    is no child or it failed (so what the job raises there is what the caller gets)."""
+    if child is not None:
+        try:
+            return child.result(shared)
+        except ChildFailed:
+            pass
+    return job()
+
+
 def share(
     jobs: Sequence[Callable[[], object]],
     *,
     shared: Mapping[str, object] | None = None,
     meanwhile: Callable[[], object] | None = None,
-    keep_first: bool = False,
 ) -> list:
     """The values of ``jobs``, in order, each computed in a forked child (:func:`call`)
-    while this process runs ``meanwhile()`` and, with ``keep_first``, the first job.
+    while this process runs ``meanwhile()``.
 
     A job whose child failed (or every job, when :func:`enabled` is not, or when forking
-    would overlap nothing) is run in this process afterwards, so what it raises there is what
-    the caller gets. An exception or interrupt in this process kills the children first.
+    would overlap nothing) is run in this process afterwards (:func:`value_of`), in order.
+    An exception or interrupt in this process kills the children first.
     """
     jobs = list(jobs)
-    here = 1 if keep_first else 0
-    overlap = meanwhile is not None or len(jobs) - here > 1 or here
     children: list[Forked | None] = [None] * len(jobs)
     try:
-        if overlap and len(jobs) > here and enabled():
-            for k in range(here, len(jobs)):  # each one kept at once: killed if the next fails
-                children[k] = call(jobs[k], shared)
+        if (meanwhile is not None or len(jobs) > 1) and enabled():
+            for k, job in enumerate(jobs):  # each one kept at once: killed if the next fails
+                children[k] = call(job, shared)
         if meanwhile is not None:
             meanwhile()
-        values = [job() for job in jobs[:here]] + [None] * (len(jobs) - here)
-        for k in range(here, len(jobs)):
-            try:
-                if children[k] is None:
-                    raise ChildFailed("not forked")
-                values[k] = children[k].result(shared)
-            except ChildFailed:  # done here instead
-                values[k] = jobs[k]()
-        return values
+        return [value_of(c, job, shared) for c, job in zip(children, jobs, strict=True)]
     finally:
         for child in children:
             if child is not None:

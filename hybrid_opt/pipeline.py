@@ -41,7 +41,6 @@ __all__ = [
     "methods_for",
     "plan_all",
     "run",
-    "time_all",
     "time_result",
     "timing_path",
     "write",
@@ -259,12 +258,6 @@ def _time_group(problem: Problem, results: dict[str, PlanResult], names: list[st
     return {name: time_result(problem, results[name]) for name in names}
 
 
-def time_all(problem: Problem, results: dict[str, PlanResult]) -> dict[str, TimingOutcome]:
-    """Each result's :func:`time_result`, in order; with two processors, the certified ones
-    are shared between this process and a forked child (:func:`time_and_draw`)."""
-    return time_and_draw(problem, results)[0]
-
-
 def time_and_draw(
     problem: Problem, results: dict[str, PlanResult], *, draw: bool = False
 ) -> tuple[dict[str, TimingOutcome], forked.Forked | None]:
@@ -300,13 +293,9 @@ def time_and_draw(
         child = forked.call(partial(_time_group, problem, results, parts[1]), shared, then)
     try:
         timed = _time_group(problem, results, parts[0])
-        try:
-            if child is None:
-                raise forked.ChildFailed("not forked")
-            timed.update(child.result(shared))
-        except forked.ChildFailed:
-            child = None
-            timed.update(_time_group(problem, results, parts[1]))
+        # a failed child is collected as failed: write draws its figures here
+        mine = partial(_time_group, problem, results, parts[1])
+        timed.update(forked.value_of(child, mine, shared))
     except BaseException:
         if child is not None:
             child.cancel()

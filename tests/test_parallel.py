@@ -113,9 +113,8 @@ def test_share_does_a_failed_childs_job_here_and_keeps_the_order(two):
     values = forked.share(
         [where("a"), where("b", fail_in_child=True), where("c")],
         meanwhile=lambda: ran.append(os.getpid()),
-        keep_first=True,
     )
-    assert values == [("a", True), ("b", True), ("c", False)]  # b redone here, c by a child
+    assert values == [("a", False), ("b", True), ("c", False)]  # b redone here, a, c children
     assert ran == [PARENT]
 
 
