@@ -49,6 +49,8 @@ from pathlib import Path
 
 import casadi as ca
 
+from hybrid_opt.switches import switched_off
+
 __all__ = [
     "CFLAGS",
     "CompileStats",
@@ -113,7 +115,7 @@ def _compiler() -> str | None:
 def compile_enabled() -> bool:
     """Whether functions are compiled: ``HYBRID_OPT_COMPILE`` is not ``0`` and a C compiler
     is on the PATH (the first time it is not, a one-line notice says so)."""
-    if os.environ.get("HYBRID_OPT_COMPILE", "1").strip().lower() in ("0", "false", "no", "off"):
+    if switched_off("HYBRID_OPT_COMPILE"):
         return False
     if _compiler() is None:
         _notice("no C compiler found (set CC): CasADi's virtual machine is used (slower)")

@@ -29,6 +29,8 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from hybrid_opt.switches import switched_off
+
 __all__ = [
     "CHILD_TIMEOUT_S",
     "ChildFailed",
@@ -62,7 +64,7 @@ def enabled() -> bool:
     (``false``, ``no``, ``off``), and no other thread runs in it."""
     if _disabled or not hasattr(os, "fork") or processors() < 2:
         return False
-    if os.environ.get("HYBRID_OPT_PARALLEL", "").strip().lower() in ("0", "false", "no", "off"):
+    if switched_off("HYBRID_OPT_PARALLEL"):
         return False
     return _single_threaded()
 
