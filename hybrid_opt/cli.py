@@ -8,6 +8,7 @@ An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
 from __future__ import annotations
 
 import argparse
+import atexit
 import os
 import signal
 import sys
@@ -435,5 +436,23 @@ def _silence_stdout() -> None:
         pass
 
 
+def console() -> None:
+    """The ``hybrid-opt`` command: :func:`main`, then the process ends at once.
+
+    Every file is written and closed by then, the children reaped and the exit handlers
+    run; what is skipped is the interpreter's teardown of its modules (CasADi, matplotlib,
+    scipy: 0.2-0.3 s of a solve on the 2-core machine, issue 9). Streams are flushed first;
+    a reader that has gone by then (a closed pipe) loses nothing it was owed.
+    """
+    code = main()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: no one to tell
+            pass
+    atexit._run_exitfuncs()  # CPython's own (private) runner: os._exit would skip the handlers
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

@@ -40,6 +40,7 @@ __all__ = [
     "later_imports",
     "methods_for",
     "plan_all",
+    "plan_and_time",
     "run",
     "time_result",
     "timing_path",
@@ -192,18 +193,18 @@ def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
     return TimingOutcome(True, profile, "ok")
 
 
-#: planned by a forked child of its own (:func:`plan_all`): the longest IPOPT solves
+#: planned (and timed) by a forked child of its own (:func:`plan_and_time`): the longest
+#: IPOPT solve
 SOLO = ("optimal_fast",)
-#: what the timing stage imports: scipy.interpolate (the greedy spline) and toppra (which
-#: imports matplotlib.pyplot); and the figures
-TIMING_IMPORTS = ("scipy.interpolate", "toppra.algorithm", "toppra.constraint", "hybrid_opt.timing")
+#: what the figures import (about 0.35 s of CPU), imported by :func:`run` while forked
+#: children plan
 PLOT_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "hybrid_opt.plotting")
 
 
-def later_imports(*, timing: bool, plots: bool) -> tuple[str, ...]:
-    """The modules the stages after planning import (about 0.9 s on the 2-core machine),
-    imported by :func:`run` while forked children plan."""
-    return (TIMING_IMPORTS if timing else ()) + (PLOT_IMPORTS if plots else ())
+def later_imports(*, plots: bool) -> tuple[str, ...]:
+    """The modules the stages after planning import, imported by :func:`run` while forked
+    children plan and time the paths."""
+    return PLOT_IMPORTS if plots else ()
 
 
 def _import_all(modules: Iterable[str]) -> None:
@@ -214,93 +215,71 @@ def _import_all(modules: Iterable[str]) -> None:
             pass
 
 
-def _plan_group(problem: Problem, names: list[str]) -> dict[str, PlanResult]:
-    return {name: PLANNERS[name](problem) for name in names}
+def _fresh() -> bool:
+    """No optimal NLP built in this process yet: forked children lose nothing. (Once one
+    is, planning stays here, where :func:`~hybrid_opt.planners.optimal_nlp.get_nlp` has it
+    cached: children would build theirs again.)"""
+    nlp = sys.modules.get("hybrid_opt.planners.optimal_nlp")
+    return nlp is None or not nlp.cached()
 
 
-def plan_all(
-    problem: Problem, names: list[str], *, meanwhile: Callable[[], object] | None = None
-) -> dict[str, PlanResult]:
-    """Each method's result, in the order of ``names`` (and planned in that order here).
+def _plan_group(problem: Problem, names: list[str], timing: bool) -> dict[str, MethodRun]:
+    out = {}
+    for name in names:
+        result = PLANNERS[name](problem)
+        timed = time_result(problem, result) if timing else TimingOutcome(False)
+        out[name] = MethodRun(result, result.metrics(problem), timed)
+    return out
 
-    Given ``meanwhile`` (:func:`run`: the later stages' imports, while they are still to
-    do) and two processors (:func:`hybrid_opt.forked.enabled`), the methods in
-    :data:`SOLO` are planned by a forked child each and the others by one more while this
-    process runs ``meanwhile()``; the results come back pickled (a path as the call that
-    built it, :func:`hybrid_opt.path.rebuildable`). A child that fails leaves its methods to
-    this process, so an error a planner raises is raised here as without children. Without
+
+def plan_and_time(
+    problem: Problem,
+    names: list[str],
+    *,
+    timing: bool = True,
+    meanwhile: Callable[[], object] | None = None,
+) -> dict[str, MethodRun]:
+    """Each method's result, metrics and (``timing``) timing, in the order of ``names``
+    (planned, and each timed as soon as it is planned, in that order here).
+
+    Given ``meanwhile`` (:func:`run`: the figures' imports, in a fresh process) and two
+    processors (:func:`hybrid_opt.forked.enabled`), the methods in :data:`SOLO` are planned
+    and timed by a forked child each and the others by one more while this process runs
+    ``meanwhile()``; the results come back pickled (a path as the call that built it,
+    :func:`hybrid_opt.path.rebuildable`). A child that fails leaves its methods to this
+    process, so an error a planner raises is raised here as without children. Without
     ``meanwhile`` (a task's next segment, a second run in one process) every method is
     planned here, where the NLPs built before are cached: children would build theirs
     again. In a child, ``solve_time_s`` includes what the first planner of a process pays
     (imports, the NLP's build) and the other children beside it.
     """
     if meanwhile is None:
-        return _plan_group(problem, names)
+        return _plan_group(problem, names, timing)
     rest = [n for n in names if n not in SOLO]
     groups = [rest] if rest else []
     groups += [[n] for n in names if n in SOLO]
     groups.sort(key=lambda g: names.index(g[0]))  # redone here in the order of names
     values = forked.share(
-        [partial(_plan_group, problem, g) for g in groups],
+        [partial(_plan_group, problem, g, timing) for g in groups],
         shared=_shared(problem),
         meanwhile=meanwhile,
     )
-    results = {k: v for part in values for k, v in part.items()}
-    return {name: results[name] for name in names}
+    runs = {k: v for part in values for k, v in part.items()}
+    return {name: runs[name] for name in names}
+
+
+def plan_all(
+    problem: Problem, names: list[str], *, meanwhile: Callable[[], object] | None = None
+) -> dict[str, PlanResult]:
+    """Each method's result, in the order of ``names``: :func:`plan_and_time` without the
+    timing."""
+    runs = plan_and_time(problem, names, timing=False, meanwhile=meanwhile)
+    return {name: r.result for name, r in runs.items()}
 
 
 def _shared(problem: Problem) -> dict[str, object]:
     """What a child's values refer to that this process holds: pickled by name."""
     return {"problem": problem, "robot": problem.robot}
-
-
-def _time_group(problem: Problem, results: dict[str, PlanResult], names: list[str]):
-    return {name: time_result(problem, results[name]) for name in names}
-
-
-def time_and_draw(
-    problem: Problem, results: dict[str, PlanResult], *, draw: bool = False
-) -> tuple[dict[str, TimingOutcome], forked.Forked | None]:
-    """Each result's :func:`time_result`, in order, and (``draw``) a forked child drawing
-    the path figures (:func:`hybrid_opt.plotting.plot_paths`), to be collected by
-    :func:`write` (``drawn``); None when this process must draw them.
-
-    With two processors (:func:`hybrid_opt.forked.enabled`), the results to time go to
-    this process and a forked child in turn, longest first, to the one with less (a greedy
-    path, whose spline is built and certified first, counts twice); the child sends its
-    profiles back as soon as they are done and then draws the path figures, while this
-    process goes on to the profiles figure, which needs every profile. A child that fails
-    leaves its share to this process.
-    """
-    weight = {
-        n: (2 if r.path.derivatives is None else 1) if r.certified else 0
-        for n, r in results.items()
-    }
-    parts: list[list[str]] = [[], []]
-    loads = [0, 0]
-    for name in sorted(results, key=lambda n: -weight[n]):
-        k = 0 if loads[0] <= loads[1] else 1
-        parts[k].append(name)
-        loads[k] += weight[name]
-    shared = _shared(problem)
-    child = None
-    if (loads[1] or draw) and forked.enabled():
-        then = None
-        if draw:
-            from hybrid_opt.plotting import plot_paths
-
-            then = partial(plot_paths, problem=problem, results=results)
-        child = forked.call(partial(_time_group, problem, results, parts[1]), shared, then)
-    try:
-        timed = _time_group(problem, results, parts[0])
-        # a failed child is collected as failed: write draws its figures here
-        mine = partial(_time_group, problem, results, parts[1])
-        timed.update(forked.value_of(child, mine, shared))
-    except BaseException:
-        if child is not None:
-            child.cancel()
-        raise
-    return {name: timed[name] for name in results}, (child if draw else None)
 
 
 def run(
@@ -316,8 +295,8 @@ def run(
     the outputs there too (:func:`write`, ``plots`` for the figures).
 
     With ``children`` (and two processors, :func:`hybrid_opt.forked.enabled`) the work is
-    shared with forked children (:func:`plan_all`, :func:`time_and_draw`); with
-    ``children=False`` it is all done in this process.
+    shared with forked children (:func:`plan_and_time`, and the profiles figure, see
+    :func:`write`); with ``children=False`` it is all done in this process.
 
     Raises
     ------
@@ -328,25 +307,16 @@ def run(
         with forked.disabled():
             return run(problem, methods, timing=timing, out=out, plots=plots)
     names = methods_for(problem, methods)
-    later = [
-        m
-        for m in later_imports(timing=timing, plots=plots and out is not None)
-        if m not in sys.modules
-    ]
-    results = plan_all(problem, names, meanwhile=partial(_import_all, later) if later else None)
-    drawn = None
-    try:
-        if timing:
-            timed, drawn = time_and_draw(problem, results, draw=plots and out is not None)
-        else:
-            timed = dict.fromkeys(names, TimingOutcome(False))
-        runs = {n: MethodRun(results[n], results[n].metrics(problem), timed[n]) for n in names}
-        outcome = RunResult(problem, runs)
-        if out is not None:
-            write(outcome, out, plots=plots, drawn=drawn)
-    finally:
-        if drawn is not None:
-            drawn.cancel()  # collected by now, unless something failed first
+    later = [m for m in later_imports(plots=plots and out is not None) if m not in sys.modules]
+    runs = plan_and_time(
+        problem,
+        names,
+        timing=timing,
+        meanwhile=partial(_import_all, later) if _fresh() else None,
+    )
+    outcome = RunResult(problem, runs)
+    if out is not None:
+        write(outcome, out, plots=plots)
     return outcome
 
 
@@ -356,11 +326,10 @@ def write(
     *,
     plots: bool = True,
     wait_s: float = 60.0,
-    drawn: forked.Forked | None = None,
 ) -> Path:
     """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
-    ``<method>_profile.csv`` and (``plots``) the figures; ``drawn``: a forked child drawing the
-    path figures (:func:`time_and_draw`), whose files are collected (drawn here if it fails).
+    ``<method>_profile.csv`` and (``plots``) the figures (two processors: the profiles
+    figure drawn by a forked child, :func:`hybrid_opt.plotting.plot_results`).
 
     The files are staged on ``out``'s own file system and switched in at once
     (:func:`hybrid_opt.staging.write_staged`): a failure, an interrupt or a kill at any
@@ -372,12 +341,10 @@ def write(
     InputError
         ``out`` exists and is not a directory, cannot be written, or is busy.
     """
-    return write_staged(
-        out, lambda staging: _write_into(staging, outcome, plots, drawn), wait_s=wait_s
-    )
+    return write_staged(out, lambda staging: _write_into(staging, outcome, plots), wait_s=wait_s)
 
 
-def _write_into(directory: Path, outcome: RunResult, plots: bool, drawn) -> None:
+def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
     problem = outcome.problem
     for res in outcome.results.values():
         write_path_csv(directory, problem, res.path)
@@ -387,7 +354,7 @@ def _write_into(directory: Path, outcome: RunResult, plots: bool, drawn) -> None
     if plots:
         from hybrid_opt.plotting import plot_results
 
-        plot_results(directory, problem, outcome.results, outcome.profiles, drawn=drawn)
+        plot_results(directory, problem, outcome.results, outcome.profiles)
         from hybrid_opt.views import write_views  # animation.html, report.html (never raises)
 
         write_views(directory, outcome)

@@ -193,25 +193,14 @@ def plot_paths(directory, problem: Problem, results: dict) -> list[Path]:
 
 
 @_literal_text
-def plot_results(
-    directory, problem: Problem, results: dict, profiles: dict, *, drawn=None
-) -> list[Path]:
+def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths.
 
-    ``drawn``: a forked child (:class:`hybrid_opt.forked.Forked`) that draws the path
-    figures (:func:`plot_paths`): its files are collected after this process has drawn the
-    profiles figure (and drawn here when it failed). Otherwise, with two processors or more,
-    the profiles figure (about half the drawing) is drawn by a forked child while this
-    process draws the other three; a child that fails or hangs leaves its figure to this
-    process.
+    With two processors or more, the profiles figure (about half the drawing) is drawn by a
+    forked child while this process draws the other three; a child that fails or hangs
+    leaves its figure to this process.
     """
     directory = Path(directory)
-    if drawn is not None:
-        figs = _existing([plot_profiles(directory, problem, profiles)])
-        paths = drawn.collect(directory)
-        if paths is None:  # the child failed: drawn here
-            paths = plot_paths(directory, problem, results)
-        return sorted(paths) + figs
     child = forked.start(lambda folder: plot_profiles(folder, problem, profiles))
     try:
         figs = plot_paths(directory, problem, results)

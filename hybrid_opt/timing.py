@@ -1,9 +1,10 @@
 """Time-optimal actuator profiles of certified paths, with TOPP-RA.
 
 The nine-actuator path ``l(s)``, s = u in [0, 1], is evaluated with exact derivatives
-through the model (:meth:`Robot.leg_derivatives`); TOPP-RA finds the fastest rest-to-rest
-time law under per-actuator speed and acceleration limits, and toppra's
-``ParametrizeConstAccel``'s law (constant ds2/dt2 between grid points) is the time law.
+through the model (:meth:`Robot.leg_derivatives`); TOPP-RA (:mod:`hybrid_opt.topp`) finds
+the fastest rest-to-rest time law under per-actuator speed and acceleration limits, and the
+law of toppra's ``ParametrizeConstAccel`` (constant d2s/dt2 between grid points) is the
+time law.
 Before anything is written, the profile is verified: speeds and accelerations within the
 limits (tolerance :data:`LIMIT_RTOL`) at every control period and on a dense check of the
 law, at least 20 points per control period of the law's time plus every knot (with both
@@ -17,8 +18,9 @@ their neighbours are repaired where that puts them over a limit, and everything 
 again; a uniform time stretch of TOPP-RA's law, as before issue 9, is the fallback if that
 does not converge (``Profile.time_correction`` says which). The derivatives of the legs are
 evaluated once per point of the path (:class:`_LegCache`), shared by TOPP-RA's grid, the
-dense check and the control periods. toppra (which imports matplotlib.pyplot) is imported
-only when a profile is computed.
+dense check and the control periods. toppra itself (which imports matplotlib.pyplot and
+scipy.interpolate) is not used to time a path: :data:`ActuatorPath` is the path as toppra
+sees it, for checks against toppra (the tests'), and imports it on first use.
 
 Which path of a planner's result is timed (the greedy path is timed as its spline) is the
 pipeline's business (:mod:`hybrid_opt.pipeline`), not this module's.
@@ -26,7 +28,6 @@ pipeline's business (:mod:`hybrid_opt.pipeline`), not this module's.
 
 from __future__ import annotations
 
-import logging
 import time
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
@@ -96,7 +97,8 @@ REPLAY_TOL = (1e-6, 1e-8)
 
 
 class _ActuatorPathBase:
-    """The actuator path ``l(s)`` of a planned path, for toppra; s in [0, 1].
+    """The actuator path ``l(s)`` of a planned path, for toppra (a reference to check
+    :mod:`hybrid_opt.topp` against); s in [0, 1].
 
     A tenth coordinate is s itself, so that a speed limit on it caps ds/dt (see
     :data:`S_RATE_CAP`): near the ends of a septic path the legs hardly move with s, TOPP-RA's
@@ -845,45 +847,31 @@ def time_optimal_profile(
             f"limit of {MAX_ROWS:,}; check the units of v_max (mm/s) and a_max (mm/s^2), or "
             "lower timing.rate_hz"
         )
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-    from toppra.algorithm.algorithm import ParameterizationReturnCode
+    from hybrid_opt.topp import topp_ra
 
     t0 = time.perf_counter()
-    actuators = _actuator_path()(robot, path, cache)
     grid = np.linspace(0.0, 1.0, grid_points or default_grid_points(len(path.u)))
-    scheme = constraint.DiscretizationType.Interpolation
-    alim = np.column_stack([-np.append(a_max, np.inf), np.append(a_max, np.inf)])
-    # TOPP-RA's controllability sets are numerically fragile where the legs hardly move
-    # (near a stop): a path it calls uncontrollable at one ds/dt cap is timed at another
-    # (seen on a task segment whose Delta varies by 1e-6: fails at 50 and 10^4, works at 20
-    # and 200, durations within 0.1 %); the caps are tried in turn, the first one kept.
+    _, dl, ddl = cache(grid)
+    # Where the legs hardly move (near a stop) nothing but the cap bounds ds/dt, and the
+    # controllable sets are badly conditioned: a path found uncontrollable at one ds/dt cap
+    # is timed at another (toppra, seen on a task segment whose Delta varies by 1e-6: failed
+    # at 50 and 10^4, worked at 20 and 200, durations within 0.1 %); the caps are tried in
+    # turn, the first one that works kept.
     for cap in S_RATE_CAPS:
         s_cap = cap / max(lower, 1e-9)
-        vlim = np.column_stack([-np.append(v_max, s_cap), np.append(v_max, s_cap)])
-        cons = [
-            constraint.JointVelocityConstraint(vlim),
-            constraint.JointAccelerationConstraint(alim, discretization_scheme=scheme),
-        ]
-        instance = algo.TOPPRA(
-            cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel"
-        )
-        try:
-            traj = _quiet(instance.compute_trajectory, 0.0, 0.0)
-        except (ValueError, ArithmeticError, RuntimeError) as exc:
-            raise TimingError(f"TOPP-RA raised on the {path.method} path: {exc}") from None
-        code = instance.problem_data.return_code
-        if code == ParameterizationReturnCode.Ok and traj is not None:
+        result = topp_ra(grid, dl, ddl, v_max, a_max, s_cap)
+        if result.ok:
             break
     else:
+        where = grid[result.stage] if result.stage is not None else float("nan")
         raise TimingError(
-            f"TOPP-RA could not time the {path.method} path: {code.value} (at every ds/dt cap "
-            f"{', '.join(f'{c:g}' for c in S_RATE_CAPS)}; check that v_max and a_max are "
-            "positive and that the path has no kink or stop that forces an infinite "
-            "acceleration)"
+            f"TOPP-RA could not time the {path.method} path: {result.code.value} (from "
+            f"s = {where:.4g}, at every ds/dt cap {', '.join(f'{c:g}' for c in S_RATE_CAPS)}; "
+            "check that v_max and a_max are positive and that the path has no kink or stop "
+            "that forces an infinite acceleration)"
         )
     toppra_time = time.perf_counter() - t0
-    sd = np.asarray(instance.problem_data.sd_vec, dtype=float)
+    sd = result.sd
     ts, _ = _time_law(grid, sd)
     duration = float(ts[-1])
     if not np.isfinite(duration) or duration <= 0:
@@ -893,8 +881,6 @@ def time_optimal_profile(
             f"the {path.method} profile would last {duration:.3g} s, over {MAX_ROWS:,} control "
             f"periods at {problem.timing.rate_hz:g} Hz: the path or the limits are not sensible"
         )
-    if abs(duration - traj.duration) > 1e-9 * max(1.0, duration):
-        raise TimingError("the constant-acceleration law disagrees with toppra's trajectory")
     try:
         law = _verified_law(cache, grid, sd, v_max, a_max, 1.0 / problem.timing.rate_hz)
     except TimingError as exc:
@@ -997,14 +983,3 @@ def replay(
         raise TimingError(f"replay of the profile failed: {exc}") from None
     err = fk.poses - poses
     return float(np.max(np.abs(err[:, :3]))), float(np.max(np.abs(err[:, 3:])))
-
-
-def _quiet(fn, *args):
-    """Run a toppra call with its logger's warnings captured (we report failures ourselves)."""
-    tlog = logging.getLogger("toppra")
-    level = tlog.level
-    tlog.setLevel(logging.ERROR)
-    try:
-        return fn(*args)
-    finally:
-        tlog.setLevel(level)

@@ -4,6 +4,7 @@ work is done here, and a solve in several processes writes what one process writ
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pickle
@@ -16,6 +17,7 @@ import hybrid_opt.forked as forked
 from hybrid_opt import pipeline
 from hybrid_opt.path import PlannedPath, offset_path
 from hybrid_opt.planners.greedy import smoothed_greedy_path
+from hybrid_opt.planners.optimal import plan_optimal
 
 PARENT = os.getpid()
 
@@ -179,10 +181,9 @@ def _strip_times(value):
 def test_a_solve_in_several_processes_writes_what_one_process_writes(
     paper, tmp_path, monkeypatch, two, forks
 ):
-    # as in a fresh process: the later stages' imports still to do (here they are done)
-    monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
+    monkeypatch.setattr(pipeline, "_fresh", lambda: True)  # as in a new process
     several = pipeline.run(paper, "all", out=tmp_path / "several")
-    # planning: optimal_fast alone, the other three together; timing and the path figures
+    # planning and timing: optimal_fast alone, the other three together; the profiles figure
     assert len(forks) == 3
     monkeypatch.setenv("HYBRID_OPT_PARALLEL", "0")
     one = pipeline.run(paper, "all", out=tmp_path / "one")
@@ -238,38 +239,26 @@ def test_a_childs_value_arrives_before_the_rest_of_its_work(two, tmp_path):
     assert not child.folder.exists()
 
 
-def test_path_figures_whose_child_fails_are_drawn_here(paper_run, tmp_path, monkeypatch, two):
-    import hybrid_opt.plotting as plotting
-
-    outcome, _, _ = paper_run
-    real = plotting.plot_paths
-
-    def fails_in_a_child(*args, **kwargs):
-        if os.getpid() != PARENT:
-            raise RuntimeError("a child that cannot draw")
-        return real(*args, **kwargs)
-
-    monkeypatch.setattr(plotting, "plot_paths", fails_in_a_child)
-    timed, drawn = pipeline.time_and_draw(outcome.problem, outcome.results, draw=True)
-    assert drawn is not None
-    assert {m: t.profile is not None for m, t in timed.items()} == {
-        m: r.timing.profile is not None for m, r in outcome.runs.items()
-    }
-    paths = plotting.plot_results(
-        tmp_path, outcome.problem, outcome.results, outcome.profiles, drawn=drawn
-    )
-    assert sorted(p.name for p in paths) == [
-        "delta.png",
-        "measures.png",
-        "platforms.png",
-        "profiles.png",
-    ]
-    assert all(p.stat().st_size > 10_000 for p in paths)
-
-
-def test_planning_stays_here_once_the_imports_are_done(paper, monkeypatch, two, forks):
-    pipeline.run(paper, ["nominal", "optimal"], timing=False)  # nothing left to import
+def test_planning_stays_here_once_an_nlp_is_built(paper, monkeypatch, two, forks):
+    plan_optimal(paper)  # an NLP built in this process
+    pipeline.run(paper, ["nominal", "optimal"], timing=False)
     assert forks == []  # the NLPs cached in this process are used, not built again
+
+
+def test_a_fresh_process_plans_and_times_in_children(paper, monkeypatch, two, forks):
+    monkeypatch.setattr(pipeline, "_fresh", lambda: True)  # as in a new process
+    real = pipeline.time_result
+
+    def where(problem, result):  # the timing note says which process timed it
+        outcome = real(problem, result)
+        return dataclasses.replace(outcome, note=f"{outcome.note} in {os.getpid()}")
+
+    monkeypatch.setattr(pipeline, "time_result", where)
+    outcome = pipeline.run(paper, ["greedy", "optimal_fast"])  # no figures: nothing to import
+    assert len(forks) == 2  # greedy in one child, optimal_fast in another
+    pids = {m: int(r.timing.note.split(" in ")[1]) for m, r in outcome.runs.items()}
+    assert PARENT not in pids.values() and len(set(pids.values())) == 2
+    assert all(r.timing.profile is not None for r in outcome.runs.values())
 
 
 def test_planners_run_and_fail_in_the_order_asked(paper, monkeypatch, two):
@@ -368,7 +357,7 @@ def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
 
 
 def test_children_false_does_everything_here(paper, tmp_path, monkeypatch, two, forks):
-    monkeypatch.setattr(pipeline, "later_imports", lambda **_: ("hybrid_opt_no_such_module",))
+    monkeypatch.setattr(pipeline, "_fresh", lambda: True)
     pipeline.run(paper, ["greedy", "optimal"], out=tmp_path, children=False)
     assert forks == []  # not for planning, timing, nor the figures
     assert forked.enabled()  # and forking is allowed again afterwards

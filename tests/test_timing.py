@@ -199,7 +199,8 @@ def test_toppra_failure_is_a_clear_error():
 
     with pytest.raises(
         TimingError,
-        match="TOPP-RA could not time the nominal path: Error: Instance is not controllable",
+        match=r"TOPP-RA could not time the nominal path: the path's derivatives or the limits "
+        r"are not finite \(from s = 0\.50",
     ):
         time_optimal_profile(problem, replace(path, derivatives=broken))
 

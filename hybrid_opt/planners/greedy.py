@@ -28,6 +28,7 @@ from hybrid_opt.feasibility import check_poses
 from hybrid_opt.path import PlannedPath, offset_path, rebuildable, sample_u
 from hybrid_opt.planners.endpoints import scalar_verdict
 from hybrid_opt.planners.nominal import infeasible_result
+from hybrid_opt.planners.splines import ClampedCubic
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:
@@ -276,13 +277,11 @@ def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     interpolation, which must be certified again before it is timed (its splines can
     overshoot where the greedy Delta jumps).
     """
-    from scipy.interpolate import CubicSpline
-
     u = path.u
     nominal = problem.nominal.poses(u)
-    so = CubicSpline(u, path.poses[:, :3] - nominal[:, :3], bc_type="clamped")
+    so = ClampedCubic(u, path.poses[:, :3] - nominal[:, :3])
     scalar = bool(np.all(path.deltas == path.deltas[:, :1]))
-    sd = CubicSpline(u, path.deltas[:, :1] if scalar else path.deltas, bc_type="clamped")
+    sd = ClampedCubic(u, path.deltas[:, :1] if scalar else path.deltas)
 
     def delta(uu, k):
         d = sd(uu, k)

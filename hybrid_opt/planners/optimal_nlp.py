@@ -531,6 +531,11 @@ def get_nlp(robot: Robot, st: Structure) -> tuple[OptimalNLP, bool]:
     return nlp, False
 
 
+def cached() -> int:
+    """How many NLPs this process holds built (:func:`get_nlp`)."""
+    return len(_CACHE)
+
+
 def clear_cache() -> None:
     """Forget every built NLP (benchmarks time the build this way)."""
     _CACHE.clear()

@@ -213,3 +213,83 @@ class OffsetFunction:
                 + bump(u, 0, z)[:, None] * self._b(u, 3)
             )
         raise ValueError(f"deriv must be 0..3, got {deriv}")
+
+
+class ClampedCubic:
+    """The C2 cubic spline through ``(x_i, y_i)`` with zero slope at both ends, in piecewise
+    polynomial form: scipy's ``CubicSpline(x, y, bc_type="clamped")`` without importing
+    ``scipy.interpolate`` (about 0.4 s of CPU, issue 9); the same coefficients to rounding.
+
+    Attributes
+    ----------
+    x : np.ndarray, shape (n,)
+        Breakpoints (increasing).
+    c : np.ndarray, shape (4, n - 1, d)
+        ``c[k, i]`` multiplies ``(t - x_i)^(3 - k)`` on ``[x_i, x_{i+1}]`` (scipy's PPoly
+        layout, which :meth:`hybrid_opt.enclosure.PPolyPiece.from_ppoly` reads).
+    """
+
+    def __init__(self, x, y):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if y.ndim == 1:
+            y = y[:, None]
+        n = len(x)
+        if n < 2 or np.any(np.diff(x) <= 0):
+            raise ValueError("ClampedCubic: x must be increasing, with two points or more")
+        h = np.diff(x)
+        slope = np.diff(y, axis=0) / h[:, None]
+        # the slopes m_i at the points: m_0 = m_{n-1} = 0 and, inside, the C2 conditions
+        # h_i m_{i-1} + 2 (h_{i-1} + h_i) m_i + h_{i-1} m_{i+1} = 3 (h_i s_{i-1} + h_{i-1} s_i)
+        m = np.zeros_like(y)
+        if n > 2:
+            sub = h[2:]  # coefficient of m_{i-1} in row i (i = 2 .. n-2): h_i
+            diag = 2 * (h[:-1] + h[1:])
+            sup = h[:-2]  # coefficient of m_{i+1} in row i (i = 1 .. n-3): h_{i-1}
+            rhs = 3 * (h[1:, None] * slope[:-1] + h[:-1, None] * slope[1:])
+            m[1:-1] = _tridiagonal(sub, diag, sup, rhs)
+        c = np.empty((4, n - 1, y.shape[1]))
+        t = (m[:-1] + m[1:] - 2 * slope) / h[:, None]
+        c[0] = t / h[:, None]
+        c[1] = (slope - m[:-1]) / h[:, None] - t
+        c[2] = m[:-1]
+        c[3] = y[:-1]
+        self.x, self.c = x, c
+
+    def __call__(self, t, nu: int = 0) -> np.ndarray:
+        """The ``nu``-th derivative at t, shape (M, d) (outside [x_0, x_{n-1}], the end
+        pieces' polynomials, as scipy's ``extrapolate=True``)."""
+        t = np.asarray(t, dtype=float).ravel()
+        i = np.clip(np.searchsorted(self.x, t, side="right") - 1, 0, len(self.x) - 2)
+        dt = (t - self.x[i])[:, None]
+        c = self.c[:, i]
+        if nu == 0:
+            return ((c[0] * dt + c[1]) * dt + c[2]) * dt + c[3]
+        if nu == 1:
+            return (3 * c[0] * dt + 2 * c[1]) * dt + c[2]
+        if nu == 2:
+            return 6 * c[0] * dt + 2 * c[1]
+        if nu == 3:
+            return 6 * c[0] + 0 * dt
+        return np.zeros((len(t), c.shape[-1]))
+
+
+def _tridiagonal(sub, diag, sup, rhs) -> np.ndarray:
+    """Solve a tridiagonal system (Thomas algorithm; the spline's is diagonally dominant):
+    ``sub`` below the diagonal (n - 1), ``diag`` (n), ``sup`` above (n - 1), ``rhs`` (n, d)."""
+    n = len(diag)
+    cp = np.empty(max(n - 1, 0))
+    dp = np.empty_like(rhs)
+    cp_prev, dp_prev = 0.0, 0.0
+    for i in range(n):
+        denom = diag[i] - (sub[i - 1] * cp_prev if i else 0.0)
+        if i < n - 1:
+            cp[i] = sup[i] / denom
+        dp[i] = (rhs[i] - (sub[i - 1] * dp_prev if i else 0.0)) / denom
+        cp_prev = cp[i] if i < n - 1 else 0.0
+        dp_prev = dp[i]
+    out = np.empty_like(rhs)
+    out[-1] = dp[-1]
+    for i in range(n - 2, -1, -1):
+        out[i] = dp[i] - cp[i] * out[i + 1]
+    return out

@@ -90,3 +90,25 @@ def test_greedy_never_detours_at_the_goal():
     assert res.status == "failed" and "at u = 1.000" in res.reason
     np.testing.assert_allclose(res.path.poses[-1], problem.goal, atol=1e-12)
     np.testing.assert_allclose(res.path.poses[0], problem.start, atol=1e-12)
+
+
+def test_the_clamped_cubic_is_scipys():
+    """The greedy path's spline (numpy, no scipy.interpolate at run time) against scipy's
+    ``CubicSpline(bc_type="clamped")``: the same coefficients and derivatives to rounding,
+    zero slope at both ends, through every sample."""
+    from scipy.interpolate import CubicSpline
+
+    from hybrid_opt.planners.splines import ClampedCubic
+
+    rng = np.random.default_rng(7)
+    for n in (2, 3, 4, 5, 101):
+        x = np.sort(rng.uniform(0.0, 1.0, n))
+        x[0], x[-1] = 0.0, 1.0
+        y = rng.normal(size=(n, 3)) * 10
+        ours, theirs = ClampedCubic(x, y), CubicSpline(x, y, bc_type="clamped")
+        assert np.allclose(ours.c, theirs.c, rtol=1e-10, atol=1e-9)
+        t = np.linspace(-0.05, 1.05, 777)
+        for k in range(4):
+            assert np.allclose(ours(t, k), theirs(t, k), rtol=1e-10, atol=1e-8)
+        assert np.allclose(ours(x), y, atol=1e-12)
+        assert np.allclose(ours(np.array([0.0, 1.0]), 1), 0.0, atol=1e-12)
