@@ -49,6 +49,23 @@ def test_check_imports_no_planner_timing_or_plotting(name):
     assert _loaded(code) == []
 
 
+def test_a_solve_times_and_draws_without_toppra_scipy_or_pyplot(tmp_path):
+    """The timing is hybrid_opt.topp and the greedy spline numpy: a whole solve (every
+    method, profiles, figures) imports none of toppra, scipy, pyplot; in one
+    process, so that the parent's modules are those of all the work."""
+    out = tmp_path / "o"
+    code = (
+        "import contextlib, io, os\n"
+        "os.environ['HYBRID_OPT_PARALLEL'] = '0'\n"
+        "from hybrid_opt.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        f"    rc = main(['solve', {str(PROBLEMS / 'paper.yaml')!r}, '--out', {str(out)!r}])\n"
+        "assert rc == 0, rc\n"
+    )
+    assert _loaded(code) == ["matplotlib", "casadi"]  # not even scipy
+    assert (out / "greedy_profile.csv").exists() and (out / "profiles.png").exists()
+
+
 def test_public_api_resolves_lazily():
     for name in ho.__all__:
         assert getattr(ho, name) is not None, name

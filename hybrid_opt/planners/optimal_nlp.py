@@ -77,6 +77,14 @@ WARM = {
 }
 
 
+#: MUMPS without its scaling of the KKT matrix, for the ``fast`` objective: the same
+#: iterations on every problem of the suite and the same results to ~1e-7 (relative
+#: durations), 17-19 % less time on the paper's example and on detour.yaml (34 and 44
+#: iterations; most of a ``fast`` solve is MUMPS on its larger KKT system). Not for
+#: ``smooth``: its solution moved on narrow_goal.yaml (one of many equally smooth ones).
+UNSCALED = {"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0}
+
+
 def robot_fingerprint(robot: Robot) -> str:
     """A digest of what the NLP's structure depends on: geometry and limits."""
     h = hashlib.sha1()
@@ -413,6 +421,7 @@ class OptimalNLP:
             # AMD ordering: the KKT system is block-banded; measured the same time as the
             # automatic choice at 101 samples and 12-18 % less at 401-801, with linear growth
             "ipopt.mumps_pivot_order": 0,
+            **(UNSCALED if fast else {}),
         }
         return ca.nlpsol("hybrid_opt", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
 
