@@ -191,6 +191,7 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         f"TOPP-RA's own law {p1.duration_toppra_s:.4f} s; {p1.evaluated_points} leg-derivative "
         "points"
     )
+    out["topp"] = _bench_topp(pb, path, timing, repeat, quick)
     if quick:
         return out
 
@@ -253,4 +254,76 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         f"{c1:.2f} s CPU -> forked children {w2:.2f} s wall, {c2:.2f} s CPU (medians of "
         f"{len(pairs)} pairs in turn; wall x{ratio:.2f} pair by pair)"
     )
+    return out
+
+
+def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
+    """TOPP-RA: :mod:`hybrid_opt.topp` against toppra on the same grid, limits and ds/dt cap
+    (toppra is a dev dependency: skipped without it), and what importing each costs a
+    fresh process (CPU s, best of ``repeat``)."""
+    from hybrid_opt.topp import topp_ra
+
+    grid = np.linspace(0.0, 1.0, timing.default_grid_points(len(path.u)))
+    _, dl, ddl = problem.robot.leg_derivatives(*path.derivatives(grid))
+    cap = 20.0
+    t_ours, res = _best(lambda: topp_ra(grid, dl, ddl, problem.v_max, problem.a_max, cap), repeat)
+    d_ours = float(timing._time_law(grid, res.sd)[0][-1])
+    out = {"ours_s": t_ours, "ours_duration_s": d_ours}
+    try:
+        import toppra.algorithm as algo
+        import toppra.constraint as constraint
+    except ImportError:
+        print(
+            "  TOPP-RA: toppra not installed (a dev dependency): hybrid_opt.topp alone "
+            f"{t_ours * 1e3:.1f} ms, {d_ours:.4f} s"
+        )
+        return out
+    v, a = problem.v_max, problem.a_max
+
+    def theirs():
+        cons = [
+            constraint.JointVelocityConstraint(
+                np.column_stack([-np.append(v, cap), np.append(v, cap)])
+            ),
+            constraint.JointAccelerationConstraint(
+                np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
+                discretization_scheme=constraint.DiscretizationType.Interpolation,
+            ),
+        ]
+        inst = algo.TOPPRA(
+            cons,
+            timing.ActuatorPath(problem.robot, path),
+            gridpoints=grid,
+            parametrizer="ParametrizeConstAccel",
+        )
+        inst.compute_trajectory(0.0, 0.0)
+        return inst.problem_data.sd_vec
+
+    t_theirs, sd = _best(theirs, repeat)
+    d_theirs = float(timing._time_law(grid, np.asarray(sd))[0][-1])
+    out.update(toppra_s=t_theirs, toppra_duration_s=d_theirs)
+    line = (
+        f"  TOPP-RA, paper's optimal path, {len(grid)} grid points: toppra {t_theirs * 1e3:.1f} ms "
+        f"-> hybrid_opt.topp {t_ours * 1e3:.1f} ms = x{t_theirs / t_ours:.2f}; durations "
+        f"{d_theirs:.6f} / {d_ours:.6f} s (x{d_ours / d_theirs:.7f})"
+    )
+    if not quick:
+        costs = {}
+        for name, code in (
+            ("toppra", "import toppra.algorithm, toppra.constraint"),
+            ("topp", "import hybrid_opt.timing, hybrid_opt.topp"),
+        ):
+            runs = []
+            for _ in range(repeat):
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                runs.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+            costs[name] = min(runs)
+        out.update(import_toppra_cpu_s=costs["toppra"], import_topp_cpu_s=costs["topp"])
+        line += (
+            f"; a fresh process importing toppra {costs['toppra']:.2f} s CPU -> the timing "
+            f"stage with hybrid_opt.topp {costs['topp']:.2f} s"
+        )
+    print(line)
     return out
