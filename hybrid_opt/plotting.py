@@ -194,24 +194,36 @@ def plot_paths(directory, problem: Problem, results: dict) -> list[Path]:
 
 @_literal_text
 def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
-    """Write every figure into ``directory``; returns their paths.
+    """Write every figure into ``directory``; returns their paths (platforms, delta,
+    measures, profiles).
 
-    With two processors or more, the profiles figure (about half the drawing) is drawn by a
-    forked child while this process draws the other three; a child that fails or hangs
-    leaves its figure to this process.
+    With two processors or more, a forked child draws the profiles and delta figures
+    (about half the drawing: 0.42 + 0.10 s of CPU on the paper's example, against 0.35 +
+    0.20 s for platforms and measures) while this process draws the other two; a child
+    that fails or hangs leaves its figures to this process.
     """
     directory = Path(directory)
-    child = forked.start(lambda folder: plot_profiles(folder, problem, profiles))
+
+    def theirs(folder: Path) -> list[Path]:
+        return _existing(
+            [plot_delta(folder, problem, results), plot_profiles(folder, problem, profiles)]
+        )
+
+    child = forked.start(theirs)
     try:
-        figs = plot_paths(directory, problem, results)
+        ours = [
+            plot_platforms(directory, problem, results),
+            plot_measures(directory, problem, results),
+        ]
     except BaseException:
         if child is not None:
             child.cancel()
         raise
     drawn = child.collect(directory) if child is not None else None
     if drawn is None:  # no child, or it failed: drawn here
-        drawn = _existing([plot_profiles(directory, problem, profiles)])
-    return figs + drawn
+        drawn = theirs(directory)
+    order = ("platforms.png", "delta.png", "measures.png", "profiles.png")
+    return sorted(ours + drawn, key=lambda p: order.index(p.name))
 
 
 def _existing(paths: list) -> list[Path]:

@@ -42,8 +42,9 @@ def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
     paths = _draw(drawn, tmp_path / "two")
     monkeypatch.setattr(forked, "processors", lambda: 1)
     serial = _draw(drawn, tmp_path / "one")
-    assert forks == [1]  # the profiles figure was drawn by a child, once
-    assert sorted(p.name for p in paths) == sorted(p.name for p in serial) == FIGURES
+    assert forks == [1]  # the profiles and delta figures were drawn by a child, once
+    in_order = ["platforms.png", "delta.png", "measures.png", "profiles.png"]
+    assert [p.name for p in paths] == [p.name for p in serial] == in_order
     for name in FIGURES:  # the same pixels (PNG bytes) however they were drawn
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
     assert not [p for p in (tmp_path / "two").iterdir() if p.name.startswith(".")]
