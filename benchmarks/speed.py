@@ -270,34 +270,17 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
     d_ours = float(timing._time_law(grid, res.sd)[0][-1])
     out = {"ours_s": t_ours, "ours_duration_s": d_ours}
     try:
-        import toppra.algorithm as algo
-        import toppra.constraint as constraint
+        import toppra  # noqa: F401  (a dev dependency: is it here?)
     except ImportError:
         print(
             "  TOPP-RA: toppra not installed (a dev dependency): hybrid_opt.topp alone "
             f"{t_ours * 1e3:.1f} ms, {d_ours:.4f} s"
         )
         return out
-    v, a = problem.v_max, problem.a_max
+    from hybrid_opt.testing import toppra_reference
 
     def theirs():
-        cons = [
-            constraint.JointVelocityConstraint(
-                np.column_stack([-np.append(v, cap), np.append(v, cap)])
-            ),
-            constraint.JointAccelerationConstraint(
-                np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
-                discretization_scheme=constraint.DiscretizationType.Interpolation,
-            ),
-        ]
-        inst = algo.TOPPRA(
-            cons,
-            timing.ActuatorPath(problem.robot, path),
-            gridpoints=grid,
-            parametrizer="ParametrizeConstAccel",
-        )
-        inst.compute_trajectory(0.0, 0.0)
-        return inst.problem_data.sd_vec
+        return toppra_reference(problem, path, grid, cap)[0]
 
     t_theirs, sd = _best(theirs, repeat)
     d_theirs = float(timing._time_law(grid, np.asarray(sd))[0][-1])

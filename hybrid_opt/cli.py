@@ -439,18 +439,20 @@ def _silence_stdout() -> None:
 def console() -> None:
     """The ``hybrid-opt`` command: :func:`main`, then the process ends at once.
 
-    Every file is written and closed by then, the children reaped and the exit handlers
-    run; what is skipped is the interpreter's teardown of its modules (CasADi, matplotlib,
-    scipy: 0.2-0.3 s of a solve on the 2-core machine, issue 9). Streams are flushed first;
-    a reader that has gone by then (a closed pipe) loses nothing it was owed.
+    Every file is written and closed by then and the children reaped; the exit handlers
+    run, then the streams are flushed (a reader that has gone by then, a closed pipe, is
+    ignored). What is skipped is the interpreter's teardown of its modules (CasADi,
+    matplotlib: 0.2-0.3 s of a solve on the 2-core machine, issue 9) and the join of
+    non-daemon threads (``batch`` closes its Dask client and cluster before ``main``
+    returns).
     """
     code = main()
-    for stream in (sys.stdout, sys.stderr):
+    atexit._run_exitfuncs()  # CPython's own (private) runner: os._exit would skip the handlers
+    for stream in (sys.stdout, sys.stderr):  # after the handlers: what they wrote too
         try:
             stream.flush()
         except (OSError, ValueError):  # a closed pipe or stream: no one to tell
             pass
-    atexit._run_exitfuncs()  # CPython's own (private) runner: os._exit would skip the handlers
     os._exit(code)
 
 

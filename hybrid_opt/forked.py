@@ -98,8 +98,11 @@ def processors() -> int:
 class Forked:
     """A forked child writing into :attr:`folder`."""
 
-    def __init__(self, pid: int, folder: Path):
+    def __init__(self, pid: int, folder: Path, timeout_s: float | None = None):
         self.pid = pid
+        #: the child is killed when still running this long after it started (s; by
+        #: default :data:`CHILD_TIMEOUT_S`)
+        self.timeout_s = CHILD_TIMEOUT_S if timeout_s is None else timeout_s
         self.folder = folder
         self.started = time.monotonic()
         self._status: int | None = None
@@ -111,7 +114,7 @@ class Forked:
         was killed), or None as soon as ``ready()`` is true while it still runs."""
         if self._status is not None:
             return self._status
-        deadline = self.started + CHILD_TIMEOUT_S
+        deadline = self.started + self.timeout_s
         try:
             while True:
                 done, status = os.waitpid(self.pid, os.WNOHANG)
@@ -206,11 +209,13 @@ def call(
     fn: Callable[[], object],
     shared: Mapping[str, object] | None = None,
     then: Callable[[Path], object] | None = None,
+    timeout_s: float | None = None,
 ) -> Forked | None:
     """Run ``fn()`` in a forked child, which pickles what it returns for
     :meth:`Forked.result` and then (``then``) runs ``then(folder)``, whose files
     :meth:`Forked.collect` moves; the objects in ``shared`` (both processes hold them: the
-    child is a copy of this one) are pickled by name, not by value. None when
+    child is a copy of this one) are pickled by name, not by value; a child still running
+    ``timeout_s`` after it started (default :data:`CHILD_TIMEOUT_S`) is killed. None when
     :func:`enabled` is not (the caller calls ``fn`` itself)."""
     shared = dict(shared or {})
 
@@ -223,7 +228,7 @@ def call(
         if then is not None:
             then(folder)
 
-    child = start(work)
+    child = start(work, timeout_s)
     if child is not None:
         child.more = then is not None
     return child
@@ -247,9 +252,10 @@ def share(
     *,
     shared: Mapping[str, object] | None = None,
     meanwhile: Callable[[], object] | None = None,
+    timeout_s: float | None = None,
 ) -> list:
-    """The values of ``jobs``, in order, each computed in a forked child (:func:`call`)
-    while this process runs ``meanwhile()``.
+    """The values of ``jobs``, in order, each computed in a forked child (:func:`call`,
+    ``timeout_s``) while this process runs ``meanwhile()``.
 
     A job whose child failed (or every job, when :func:`enabled` is not, or when forking
     would overlap nothing) is run in this process afterwards (:func:`value_of`), in order.
@@ -260,7 +266,7 @@ def share(
     try:
         if (meanwhile is not None or len(jobs) > 1) and enabled():
             for k, job in enumerate(jobs):  # each one kept at once: killed if the next fails
-                children[k] = call(job, shared)
+                children[k] = call(job, shared, timeout_s=timeout_s)
         if meanwhile is not None:
             meanwhile()
         return [value_of(c, job, shared) for c, job in zip(children, jobs, strict=True)]
@@ -270,7 +276,7 @@ def share(
                 child.cancel()  # a collected child is gone: nothing happens
 
 
-def start(work: Callable[[Path], object]) -> Forked | None:
+def start(work: Callable[[Path], object], timeout_s: float | None = None) -> Forked | None:
     """Run ``work(folder)`` in a forked child; None (the caller does the work) when
     :func:`enabled` is not, or when the fork fails."""
     if not enabled():
@@ -306,7 +312,7 @@ def start(work: Callable[[Path], object]) -> Forked | None:
         finally:
             _flush()  # the child's own notices (a kernel compiled, say)
             os._exit(code)
-    return Forked(pid, folder)
+    return Forked(pid, folder, timeout_s)
 
 
 def _die_with(parent: int) -> None:

@@ -181,7 +181,7 @@ def timing_path(problem: Problem, result: PlanResult) -> tuple[PlannedPath | Non
 
 def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
     """Time a result with TOPP-RA (verified), or say why it is not timed."""
-    from hybrid_opt.timing import time_optimal_profile  # toppra is slow to import
+    from hybrid_opt.timing import time_optimal_profile  # not needed by check
 
     path, why = timing_path(problem, result)
     if path is None:
@@ -196,6 +196,9 @@ def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
 #: planned (and timed) by a forked child of its own (:func:`plan_and_time`): the longest
 #: IPOPT solve
 SOLO = ("optimal_fast",)
+#: a planning child still running after this long (s) is given up (a deadlock: it would
+#: otherwise be as slow as this process) and its work done here
+PLAN_TIMEOUT_S = 3600.0
 #: what the figures import (about 0.35 s of CPU), imported by :func:`run` while forked
 #: children plan
 PLOT_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "hybrid_opt.plotting")
@@ -213,6 +216,10 @@ def _import_all(modules: Iterable[str]) -> None:
             importlib.import_module(name)
         except ImportError:  # the stage that needs it imports it again and says why
             pass
+
+
+def _nothing() -> None:
+    """:func:`run`'s ``meanwhile`` when the figures' modules are loaded, or not wanted."""
 
 
 def _fresh() -> bool:
@@ -253,18 +260,19 @@ def plan_and_time(
     again. In a child, ``solve_time_s`` includes what the first planner of a process pays
     (imports, the NLP's build) and the other children beside it.
     """
-    if meanwhile is None:
-        return _plan_group(problem, names, timing)
-    if forked.enabled():
-        _endpoints_once(problem)
     rest = [n for n in names if n not in SOLO]
     groups = [rest] if rest else []
     groups += [[n] for n in names if n in SOLO]
+    if meanwhile is None or (len(groups) == 1 and meanwhile is _nothing):
+        return _plan_group(problem, names, timing)  # a child would overlap nothing
     groups.sort(key=lambda g: names.index(g[0]))  # redone here in the order of names
+    if forked.enabled():
+        _endpoints_once(problem)
     values = forked.share(
         [partial(_plan_group, problem, g, timing) for g in groups],
         shared=_shared(problem),
         meanwhile=meanwhile,
+        timeout_s=PLAN_TIMEOUT_S,
     )
     runs = {k: v for part in values for k, v in part.items()}
     return {name: runs[name] for name in names}
@@ -326,7 +334,7 @@ def run(
         problem,
         names,
         timing=timing,
-        meanwhile=partial(_import_all, later) if _fresh() else None,
+        meanwhile=(partial(_import_all, later) if later else _nothing) if _fresh() else None,
     )
     outcome = RunResult(problem, runs)
     if out is not None:

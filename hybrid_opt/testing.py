@@ -19,7 +19,14 @@ from hybrid_opt.output import read_path_csv
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
 
-__all__ = ["DELTA", "POSE", "assert_csv_certified", "recheck_csv", "spline_between"]
+__all__ = [
+    "DELTA",
+    "POSE",
+    "assert_csv_certified",
+    "recheck_csv",
+    "spline_between",
+    "toppra_reference",
+]
 
 POSE = ("x", "y", "z", "alpha", "beta", "gamma")
 DELTA = ("delta_z", "delta_alpha", "delta_beta")
@@ -147,3 +154,42 @@ def assert_csv_certified(
     lo, hi = problem.delta_bounds
     assert np.all((chk["deltas"] >= lo) & (chk["deltas"] <= hi)), "Delta outside delta_bounds"
     return chk
+
+
+def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
+    """toppra's own TOPP-RA (interpolation discretisation, rest to rest) on ``grid`` under
+    the problem's ``v_max`` (mm/s) and ``a_max`` (mm/s^2) and a cap on ds/dt ``s_cap``
+    (1/s): an independent check of :mod:`hybrid_opt.topp`, which the timing stage uses.
+    Needs toppra (``toppra==0.6.10``, a dev dependency).
+
+    Returns
+    -------
+    sd : np.ndarray, shape (N + 1,)
+        ds/dt at the grid points, 1/s.
+    controllable : np.ndarray, shape (N + 1, 2)
+        toppra's controllable sets of (ds/dt)^2.
+    duration : float
+        Its ``ParametrizeConstAccel`` trajectory's duration, s.
+    """
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    from hybrid_opt.timing import ActuatorPath
+
+    v, a = problem.v_max, problem.a_max
+    cons = [
+        constraint.JointVelocityConstraint(
+            np.column_stack([-np.append(v, s_cap), np.append(v, s_cap)])
+        ),
+        constraint.JointAccelerationConstraint(
+            np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
+            discretization_scheme=constraint.DiscretizationType.Interpolation,
+        ),
+    ]
+    actuators = ActuatorPath(problem.robot, path)
+    inst = algo.TOPPRA(cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    traj = inst.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise RuntimeError(f"toppra failed: {inst.problem_data.return_code}")
+    data = inst.problem_data
+    return np.asarray(data.sd_vec), np.asarray(data.K), float(traj.duration)

@@ -43,7 +43,9 @@ if TYPE_CHECKING:
     from hybrid_opt.robot import Robot
 
 # ActuatorPath is built on first use (module __getattr__), so that toppra is imported lazily
-__all__ = ["ActuatorPath", "Profile", "path_bounds", "replay", "time_optimal_profile"]  # noqa: F822
+# (``ActuatorPath``, toppra's view of a path, is not in __all__: it needs toppra, a dev
+# dependency; ``from hybrid_opt.timing import ActuatorPath`` imports it on first use)
+__all__ = ["Profile", "path_bounds", "replay", "time_optimal_profile"]
 
 #: TOPP-RA grid points along s: at least this many, and 8 per planning interval, so that the
 #: grid resolves the path's features (a coarser grid leaves overshoots between grid points

@@ -22,9 +22,9 @@ stage from ``x_0 = 0``.
 Why not toppra itself: importing it imports ``scipy.interpolate`` and
 ``matplotlib.pyplot`` (about 0.6 s of CPU on the 2-core machine, more than the timing of
 a path), and it is only this computation that the timing stage used of it. toppra stays
-the tests' reference (:func:`hybrid_opt.timing.toppra_reference`): the same grid gives the
-same controllable sets, and durations agree within toppra's own safety factor (it lowers
-each forward step by 0.01 %).
+the tests' reference (``tests/test_topp.py``, through :data:`hybrid_opt.timing.ActuatorPath`):
+the same grid gives the same controllable sets, and durations agree within toppra's own
+safety factor (it lowers each forward step by 0.01 %).
 """
 
 from __future__ import annotations
@@ -38,7 +38,11 @@ __all__ = ["ToppCode", "ToppResult", "controllable_sets", "topp_ra"]
 
 #: relative size under which two bounds are taken as parallel, or two values as equal
 TOL = 1e-12
-#: attempts to lower a stage's state when rounding leaves it just outside its polygon
+#: a limit's row is taken as free of u where ``|P| <= FREE * |Q|`` (its u term is ~1e-12
+#: of its x term: u would have to be 1e9 times x for it to matter)
+FREE = 1e-12
+#: attempts to lower a stage's state when rounding leaves it outside its polygon by more
+#: than the rounding of its bounds (not seen on the problem suite, nor at 64,001 points)
 MAX_TRIES = 10
 #: stages whose Fourier-Motzkin pairs are formed at once (bounds the memory to ~50 MB)
 CHUNK = 2000
@@ -50,7 +54,8 @@ class ToppCode(enum.Enum):
     OK = "ok"
     UNCONTROLLABLE = "no speed profile can start from rest and stop at the end"
     FORWARD_FAILED = "the forward pass left the controllable sets (rounding)"
-    NOT_FINITE = "the path's derivatives or the limits are not finite"
+    NOT_FINITE = "the path's derivatives or the limits are not finite (or not positive)"
+    UNBOUNDED = "ds/dt is unbounded where no leg moves (no s_cap)"
 
 
 @dataclass(frozen=True)
@@ -97,7 +102,9 @@ def _stages(grid, dl, ddl, v_max, a_max, s_cap) -> _Stages:
     big_p = np.hstack([dl[:-1], dl[1:] + 2 * ds[:, None] * ddl[1:]])
     big_q = np.hstack([ddl[:-1], ddl[1:]])
     a2 = np.concatenate([a, a])[None, :]
-    free = big_p == 0  # a row without u: |Q x| <= a
+    # a row without u, |Q x| <= a; also where P is negligible beside Q (its m = Q / P and
+    # h = a / |P| would be ~1e16 and h - m x, at the ends of K, a difference of huge numbers)
+    free = np.abs(big_p) <= FREE * np.abs(big_q)
     with np.errstate(divide="ignore", invalid="ignore"):
         m = np.where(free, 0.0, big_q / big_p)
         h = np.where(free, np.inf, a2 / np.abs(big_p))
@@ -119,7 +126,7 @@ def _pairs_bound(m: np.ndarray, h: np.ndarray) -> np.ndarray:
         room = hc[:, :, None] + hc[:, None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = np.where(gap > 0, room / gap, np.inf)
-        out[c : c + CHUNK] = np.min(np.nan_to_num(bound, nan=np.inf), axis=(1, 2))
+        out[c : c + CHUNK] = np.min(np.where(np.isnan(bound), np.inf, bound), axis=(1, 2))
     return out
 
 
@@ -199,7 +206,12 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
     finite = np.isfinite(dl).all(axis=1) & np.isfinite(ddl).all(axis=1)
     if not finite.all():
         return ToppResult(ToppCode.NOT_FINITE, stage=int(np.argmin(finite)))
+    limits = np.concatenate([np.ravel(v_max), np.ravel(a_max)]).astype(float)
+    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)) or not s_cap > 0:
+        return ToppResult(ToppCode.NOT_FINITE, stage=0)
     st = _stages(grid, dl, ddl, v_max, a_max, s_cap)
+    if not np.all(np.isfinite(st.x_hi)):
+        return ToppResult(ToppCode.UNBOUNDED, stage=int(np.argmin(np.isfinite(st.x_hi))))
     k, failed = controllable_sets(st)
     if failed is not None or k[0, 0] > TOL:
         return ToppResult(ToppCode.UNCONTROLLABLE, stage=failed or 0, controllable=k)
@@ -213,9 +225,14 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
             mx = m * x
             u_hi = min(float((h - mx).min()), (k[i + 1, 1] - x) / two)
             u_lo = max(float((-h - mx).max()), (k[i + 1, 0] - x) / two)
-            if u_lo <= u_hi + TOL * max(1.0, abs(u_hi)):
+            if u_lo <= u_hi:
                 break
-            x = max(x - 1e-8, 0.999 * x)  # just outside by rounding: a little slower
+            # the bounds carry the rounding of h - m x and of (k - x) / (2 ds): within it,
+            # x is on the polygon's edge and u_hi is the answer
+            scale = float((h + np.abs(mx)).max()) + (abs(k[i + 1, 1]) + abs(x)) / two
+            if u_lo - u_hi <= TOL * scale:
+                break
+            x = max(x - 1e-8, 0.999 * x)  # outside by more: a little slower, as toppra does
         else:
             return ToppResult(ToppCode.FORWARD_FAILED, stage=i, controllable=k)
         xs[i] = x

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 
 import numpy as np
@@ -141,3 +142,26 @@ def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
         == 1
     )
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_command_ends_at_once_after_its_exit_handlers_and_flushes(tmp_path):
+    """``hybrid-opt`` (cli.console) skips the interpreter's teardown with os._exit, after
+    the exit handlers, whose output, like the command's, reaches a piped stdout."""
+    import subprocess
+    import sys
+
+    code = (
+        "import atexit, sys\n"
+        "from hybrid_opt import cli\n"
+        "atexit.register(lambda: print('handler ran'))\n"
+        f"sys.argv = ['hybrid-opt', 'check', {str(PROBLEMS / 'paper.yaml')!r}]\n"
+        "cli.console()\n"
+        "print('not reached')\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # block-buffered
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "paper-example" in done.stdout and done.stdout.rstrip().endswith("handler ran")
+    assert "not reached" not in done.stdout

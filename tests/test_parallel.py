@@ -124,8 +124,8 @@ def test_share_kills_the_children_when_this_process_fails(two):
     pids = []
     real = forked.call
 
-    def recording(fn, shared=None):
-        child = real(fn, shared)
+    def recording(fn, shared=None, then=None, timeout_s=None):
+        child = real(fn, shared, then, timeout_s)
         pids.append(child.pid)
         return child
 
@@ -342,8 +342,8 @@ def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
     pids = []
     real_call = forked.call
 
-    def recording(fn, shared=None, then=None):
-        child = real_call(fn, shared, then)
+    def recording(fn, shared=None, then=None, timeout_s=None):
+        child = real_call(fn, shared, then, timeout_s)
         pids.append(child.pid if child is not None else None)
         return child
 
@@ -362,3 +362,24 @@ def test_children_false_does_everything_here(paper, tmp_path, monkeypatch, two, 
     assert forks == []  # not for planning, timing, nor the figures
     assert forked.enabled()  # and forking is allowed again afterwards
     assert (tmp_path / "profiles.png").exists() and (tmp_path / "platforms.png").exists()
+
+
+def test_one_group_with_nothing_to_import_is_planned_here(paper, monkeypatch, two, forks):
+    monkeypatch.setattr(pipeline, "_fresh", lambda: True)  # as in a new process
+    outcome = pipeline.run(paper, ["nominal"], timing=False)  # one group, no figures
+    assert forks == []  # a child would have overlapped nothing
+    assert outcome.runs["nominal"].result.method == "nominal"
+
+
+def test_planning_children_wait_as_long_as_the_work_takes(paper, monkeypatch, two):
+    seen = []
+    real = forked.call
+
+    def recording(fn, shared=None, then=None, timeout_s=None):
+        child = real(fn, shared, then, timeout_s)
+        seen.append(child.timeout_s)
+        return child
+
+    monkeypatch.setattr(forked, "call", recording)
+    pipeline.plan_and_time(paper, ["nominal", "optimal_fast"], timing=False, meanwhile=lambda: 0)
+    assert seen == [pipeline.PLAN_TIMEOUT_S] * 2 and pipeline.PLAN_TIMEOUT_S >= 3600

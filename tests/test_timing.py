@@ -148,6 +148,7 @@ def test_figures_keep_their_text_inside(paper_run, tmp_path, monkeypatch):
 
     outcome, _, _ = paper_run
     problem = outcome.problem.replace(name="a-rather-long-problem-name " * 6)
+    monkeypatch.setenv("HYBRID_OPT_PARALLEL", "0")  # every figure drawn here, to be captured
     plotting, figs = _drawn_figures(monkeypatch)
     plotting.plot_results(tmp_path / "f", problem, outcome.results, outcome.profiles)
     prof = outcome.profiles["optimal"]
@@ -187,7 +188,7 @@ def test_greedy_spline_that_breaks_is_not_timed():
     assert "leg 1 below its stroke limit" in why
 
 
-def test_toppra_failure_is_a_clear_error():
+def test_a_path_topp_ra_cannot_time_is_a_clear_error():
     problem = ho.load_problem(PROBLEMS / "nominal_ok.yaml")
     path = nominal_path(problem)
 
@@ -200,7 +201,7 @@ def test_toppra_failure_is_a_clear_error():
     with pytest.raises(
         TimingError,
         match=r"TOPP-RA could not time the nominal path: the path's derivatives or the limits "
-        r"are not finite \(from s = 0\.50",
+        r"are not finite \(or not positive\) \(from s = 0\.50",
     ):
         time_optimal_profile(problem, replace(path, derivatives=broken))
 
@@ -259,3 +260,26 @@ def test_platform_centres_of_the_figures():
     tip = poses[:, :3] + [0, 0, g.h_hex + g.h_tri] + g.tool_offset
     r = Rotation.from_euler("XYZ", poses[:, 3:]).as_matrix()
     np.testing.assert_allclose(e, tip - r @ g.tool_offset, atol=1e-9)
+
+
+def test_the_ds_dt_caps_are_tried_in_turn(monkeypatch):
+    """A TOPP-RA failure at one ds/dt cap (rounding near a stop) is tried again at the next
+    cap of S_RATE_CAPS; the first that works is kept."""
+    import hybrid_opt.timing as timing
+    import hybrid_opt.topp as topp
+
+    problem = ho.load_problem(PROBLEMS / "nominal_ok.yaml")
+    path = nominal_path(problem)
+    real, caps = topp.topp_ra, []
+
+    def first_fails(grid, dl, ddl, v, a, s_cap):
+        caps.append(s_cap)
+        if len(caps) == 1:
+            return topp.ToppResult(topp.ToppCode.FORWARD_FAILED, stage=3)
+        return real(grid, dl, ddl, v, a, s_cap)
+
+    monkeypatch.setattr(topp, "topp_ra", first_fails)
+    prof = time_optimal_profile(problem, path)
+    assert len(caps) == 2 and prof.duration_s > 0
+    lower = prof.duration_lower_bound_s
+    assert caps == pytest.approx([c / lower for c in timing.S_RATE_CAPS[:2]])

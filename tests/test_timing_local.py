@@ -56,29 +56,10 @@ def _spy(monkeypatch):
 def _reference_duration(problem, path, lower: float, n: int = REFERENCE_GRID) -> float:
     """TOPP-RA on a much finer grid, same limits (and the same cap on ds/dt): the
     constant-acceleration law converges to the time-optimal one as the grid is refined."""
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    from hybrid_opt.testing import toppra_reference
 
-    v, a = problem.v_max, problem.a_max
-    cap = timing.S_RATE_CAP / lower
-    cons = [
-        constraint.JointVelocityConstraint(
-            np.column_stack([-np.append(v, cap), np.append(v, cap)])
-        ),
-        constraint.JointAccelerationConstraint(
-            np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
-            discretization_scheme=constraint.DiscretizationType.Interpolation,
-        ),
-    ]
-    inst = algo.TOPPRA(
-        cons,
-        timing.ActuatorPath(problem.robot, path),
-        gridpoints=np.linspace(0.0, 1.0, n),
-        parametrizer="ParametrizeConstAccel",
-    )
-    traj = inst.compute_trajectory(0.0, 0.0)
-    assert traj is not None
-    return float(traj.duration)
+    grid = np.linspace(0.0, 1.0, n)
+    return toppra_reference(problem, path, grid, timing.S_RATE_CAP / lower)[2]
 
 
 def _old_style_dense_check(problem, path, grid, sd):

@@ -11,32 +11,8 @@ import hybrid_opt.timing as timing
 from hybrid_opt.pipeline import timing_path
 from hybrid_opt.planners.greedy import plan_greedy
 from hybrid_opt.planners.optimal import plan_optimal
+from hybrid_opt.testing import toppra_reference
 from hybrid_opt.topp import ToppCode, topp_ra
-
-
-def _toppra(problem, path, grid, cap):
-    """toppra's TOPP-RA on the same grid, limits and ds/dt cap: (sd, K)."""
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-
-    v, a = problem.v_max, problem.a_max
-    cons = [
-        constraint.JointVelocityConstraint(
-            np.column_stack([-np.append(v, cap), np.append(v, cap)])
-        ),
-        constraint.JointAccelerationConstraint(
-            np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
-            discretization_scheme=constraint.DiscretizationType.Interpolation,
-        ),
-    ]
-    inst = algo.TOPPRA(
-        cons,
-        timing.ActuatorPath(problem.robot, path),
-        gridpoints=grid,
-        parametrizer="ParametrizeConstAccel",
-    )
-    assert inst.compute_trajectory(0.0, 0.0) is not None
-    return np.asarray(inst.problem_data.sd_vec), np.asarray(inst.problem_data.K)
 
 
 @pytest.fixture(scope="module", params=["greedy", "optimal", "optimal_fast"])
@@ -58,7 +34,7 @@ def test_the_same_sets_and_duration_as_toppra(paper, timed_path, points):
     cap = 20.0
     mine = topp_ra(grid, dl, ddl, paper.v_max, paper.a_max, cap)
     assert mine.code is ToppCode.OK and mine.stage is None
-    sd, k = _toppra(paper, timed_path, grid, cap)
+    sd, k, _ = toppra_reference(paper, timed_path, grid, cap)
     # toppra keeps each forward step 0.01 % below the largest (its safety factor) and its
     # sets carry its LP solver's tolerance: a few 1e-7 of the squared speeds
     scale = np.maximum(1.0, np.abs(k))
@@ -95,12 +71,31 @@ def test_the_limits_hold_at_the_grid_points_and_each_step_is_the_largest(paper, 
     assert over or x_next > res.controllable[i + 1, 1]
 
 
-def test_a_rest_to_rest_profile_starts_and_ends_at_rest(paper, timed_path):
-    grid = np.linspace(0.0, 1.0, 101)
+def test_fine_grids_need_no_retry(paper, timed_path, monkeypatch):
+    """The forward pass's tolerance is the rounding of its bounds: at 16,001 points (ds =
+    6e-5, where a tolerance on u alone failed every ds/dt cap) no state is lowered."""
+    import hybrid_opt.topp as topp
+
+    monkeypatch.setattr(topp, "MAX_TRIES", 0)
+    grid = np.linspace(0.0, 1.0, 16001)
     _, dl, ddl = paper.robot.leg_derivatives(*timed_path.derivatives(grid))
-    res = topp_ra(grid, dl, ddl, paper.v_max, paper.a_max)
-    assert res.sd[0] == 0.0 and res.sd[-1] == 0.0
-    assert np.all(res.sd >= 0) and np.max(res.sd) > 0
+    assert topp_ra(grid, dl, ddl, paper.v_max, paper.a_max, 20.0).ok
+
+
+def test_a_row_with_a_negligible_u_term_is_a_row_without_u():
+    """|P| = 1e-13 beside |Q| = 1: the row is |Q x| <= a (with m, h ~ 1e13, h - m x at the
+    ends of K was a difference of huge numbers: 18 % slower in a random case)."""
+    grid = np.linspace(0.0, 1.0, 201)
+    s = grid[:, None]
+    dl = np.hstack([100 * np.cos(3 * s), 50 * np.ones_like(s)])
+    ddl = np.hstack([-300 * np.sin(3 * s), np.ones_like(s)])
+    tiny, zero = dl.copy(), dl.copy()
+    tiny[100, 1], zero[100, 1] = 1e-13, 0.0
+    v, a = np.array([40.0, 40.0]), np.array([80.0, 80.0])
+    d_tiny, d_zero = (
+        timing._time_law(grid, topp_ra(grid, x, ddl, v, a, 20.0).sd)[0][-1] for x in (tiny, zero)
+    )
+    assert d_tiny == pytest.approx(d_zero, rel=1e-9)
 
 
 def test_the_cap_bounds_ds_dt():
@@ -134,3 +129,16 @@ def test_non_finite_derivatives_are_refused_with_where():
     res = topp_ra(grid, dl, np.zeros((11, 9)), np.ones(9), np.ones(9))
     assert res.code is ToppCode.NOT_FINITE and res.stage == 7 and res.sd is None
     assert not res.ok
+
+
+def test_limits_that_are_not_positive_numbers_are_refused():
+    grid = np.linspace(0.0, 1.0, 11)
+    dl, ddl = np.ones((11, 9)), np.zeros((11, 9))
+    for v, a in ((np.ones(9), np.full(9, np.nan)), (-np.ones(9), np.ones(9))):
+        assert topp_ra(grid, dl, ddl, v, a).code is ToppCode.NOT_FINITE
+
+
+def test_legs_that_never_move_need_a_cap():
+    grid = np.linspace(0.0, 1.0, 11)
+    res = topp_ra(grid, np.zeros((11, 9)), np.zeros((11, 9)), np.ones(9), np.ones(9))
+    assert res.code is ToppCode.UNBOUNDED and res.stage == 0 and not res.ok
