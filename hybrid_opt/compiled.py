@@ -66,6 +66,16 @@ _LOG = logging.getLogger(__name__)
 #: compiler flags: -O1 took about 4x longer to compile (7-9 s against ~2 s for the per-point
 #: kernel) for a ~20 % faster Hessian (README, "Speed"): compiled without optimisation
 CFLAGS = ("-O0", "-shared", "-fPIC")
+#: functions compiled with other flags, by name: the ``fast`` objective's leg rates at -O1
+#: (its Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan 22 %
+#: faster, 0.60 -> 0.47 s, best of 5; its compile about 4x longer, once per machine)
+FLAGS_FOR = {"leg_rates": ("-O1", "-shared", "-fPIC")}
+
+
+def _flags(fn: ca.Function) -> tuple[str, ...]:
+    return FLAGS_FOR.get(fn.name(), CFLAGS)
+
+
 #: a compile taking longer than this is abandoned (the SX function is used)
 COMPILE_TIMEOUT_S = 300
 #: the number of derivative levels collected (the NLP needs the Hessian: two)
@@ -184,7 +194,7 @@ def _function_key(fn: ca.Function) -> str:
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
     cc = _compiler() or ""
-    for part in (ca.__version__, " ".join(CFLAGS), _compiler_id(cc), platform.machine()):
+    for part in (ca.__version__, " ".join(_flags(fn)), _compiler_id(cc), platform.machine()):
         h.update(b"\0" + part.encode())
     h.update(sys.platform.encode())
     return h.hexdigest()[:24]
@@ -266,7 +276,7 @@ def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> N
         source = Path(gen.generate(tmp + os.sep))
         lib = Path(tmp) / (target.name + ".part")
         subprocess.run(
-            [cc, *CFLAGS, str(source), "-o", str(lib), "-lm"],
+            [cc, *_flags(fn), str(source), "-o", str(lib), "-lm"],
             check=True,
             capture_output=True,
             timeout=COMPILE_TIMEOUT_S,

@@ -260,3 +260,25 @@ def test_a_relative_xdg_folder_or_no_home_is_not_followed(monkeypatch, tmp_path)
     monkeypatch.setenv("HOME", "")
     folder = cmod.cache_dir()
     assert folder.is_absolute() and folder.parent == Path(tempfile.gettempdir())
+
+
+def test_the_leg_rates_are_compiled_optimised_and_keyed_by_their_flags(cache, monkeypatch):
+    """The ``fast`` objective's leg rates at -O1 (their Hessian is most of a ``fast``
+    solve's function time), everything else at -O0; the flags are in the key."""
+    commands = []
+    real = subprocess.run
+
+    def recording(cmd, *args, **kwargs):
+        if cmd and str(cmd[0]).endswith(("gcc", "cc", "clang")) and "-shared" in cmd:
+            commands.append(cmd)
+        return real(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(cmod.subprocess, "run", recording)
+    x = ca.SX.sym("x", 2)
+    rates = ca.Function("leg_rates", [x], [ca.sin(x) * x[0]])
+    other = ca.Function("kernel", [x], [ca.sin(x) * x[0]])
+    assert cmod.compiled(rates) is not None and cmod.compiled(other) is not None
+    assert [c[1] for c in commands] == ["-O1", "-O0"]
+    key = cmod._function_key(rates)
+    monkeypatch.setattr(cmod, "FLAGS_FOR", {})
+    assert cmod._function_key(rates) != key
