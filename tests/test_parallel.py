@@ -44,6 +44,21 @@ def forks(monkeypatch) -> list:
     return made
 
 
+@pytest.fixture
+def calls(monkeypatch) -> list:
+    """The children :func:`forked.call` returns in this test (None where it did not fork)."""
+    made: list = []
+    real = forked.call
+
+    def recording(fn, shared=None, then=None, timeout_s=None):
+        child = real(fn, shared, then, timeout_s)
+        made.append(child)
+        return child
+
+    monkeypatch.setattr(forked, "call", recording)
+    return made
+
+
 def _same_curve(a: PlannedPath, b: PlannedPath) -> None:
     u = np.linspace(0.0, 1.0, 1237)
     for x, y in zip(a.curve(u), b.curve(u), strict=True):
@@ -120,15 +135,7 @@ def test_share_does_a_failed_childs_job_here_and_keeps_the_order(two):
     assert ran == [PARENT]
 
 
-def test_share_kills_the_children_when_this_process_fails(two):
-    pids = []
-    real = forked.call
-
-    def recording(fn, shared=None, then=None, timeout_s=None):
-        child = real(fn, shared, then, timeout_s)
-        pids.append(child.pid)
-        return child
-
+def test_share_kills_the_children_when_this_process_fails(two, calls):
     def slow():
         import time
 
@@ -137,12 +144,9 @@ def test_share_kills_the_children_when_this_process_fails(two):
     def breaks():
         raise KeyboardInterrupt
 
-    forked.call = recording
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            forked.share([slow, slow], meanwhile=breaks)
-    finally:
-        forked.call = real
+    with pytest.raises(KeyboardInterrupt):
+        forked.share([slow, slow], meanwhile=breaks)
+    pids = [child.pid for child in calls]
     assert len(pids) == 2
     for pid in pids:  # reaped: no such child any more
         with pytest.raises(ChildProcessError):
@@ -326,7 +330,7 @@ def test_a_child_dies_with_its_parent_even_by_sigkill(tmp_path):
         parent.kill()
 
 
-def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
+def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch, calls):
     import tempfile
 
     made = []
@@ -339,16 +343,8 @@ def test_a_fork_that_cannot_start_leaves_no_child_behind(two, monkeypatch):
         return made[-1]
 
     monkeypatch.setattr(tempfile, "mkdtemp", second_fails)
-    pids = []
-    real_call = forked.call
-
-    def recording(fn, shared=None, then=None, timeout_s=None):
-        child = real_call(fn, shared, then, timeout_s)
-        pids.append(child.pid if child is not None else None)
-        return child
-
-    monkeypatch.setattr(forked, "call", recording)
     values = forked.share([lambda: os.getpid(), lambda: os.getpid()], meanwhile=lambda: None)
+    pids = [child.pid if child is not None else None for child in calls]
     assert values[0] != PARENT and values[1] == PARENT  # the second one done here
     assert pids[0] is not None and pids[1] is None
     assert not os.path.exists(made[0])
@@ -371,15 +367,7 @@ def test_one_group_with_nothing_to_import_is_planned_here(paper, monkeypatch, tw
     assert outcome.runs["nominal"].result.method == "nominal"
 
 
-def test_planning_children_wait_as_long_as_the_work_takes(paper, monkeypatch, two):
-    seen = []
-    real = forked.call
-
-    def recording(fn, shared=None, then=None, timeout_s=None):
-        child = real(fn, shared, then, timeout_s)
-        seen.append(child.timeout_s)
-        return child
-
-    monkeypatch.setattr(forked, "call", recording)
+def test_planning_children_wait_as_long_as_the_work_takes(paper, two, calls):
     pipeline.plan_and_time(paper, ["nominal", "optimal_fast"], timing=False, meanwhile=lambda: 0)
-    assert seen == [pipeline.PLAN_TIMEOUT_S] * 2 and pipeline.PLAN_TIMEOUT_S >= 3600
+    assert [c.timeout_s for c in calls] == [pipeline.PLAN_TIMEOUT_S] * 2
+    assert pipeline.PLAN_TIMEOUT_S >= 3600 > forked.CHILD_TIMEOUT_S
