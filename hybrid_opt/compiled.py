@@ -53,6 +53,7 @@ from hybrid_opt.switches import switched_off
 
 __all__ = [
     "CFLAGS",
+    "FLAGS_FOR",
     "CompileStats",
     "cache_dir",
     "compile_enabled",
@@ -67,8 +68,8 @@ _LOG = logging.getLogger(__name__)
 #: kernel) for a ~20 % faster Hessian (README, "Speed"): compiled without optimisation
 CFLAGS = ("-O0", "-shared", "-fPIC")
 #: functions compiled with other flags, by name: the ``fast`` objective's leg rates at -O1
-#: (its Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan 22 %
-#: faster, 0.60 -> 0.47 s, best of 5; its compile about 4x longer, once per machine)
+#: (their Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan
+#: x0.90, medians of 25 pairs in one process; the compile ~4x longer, once per library)
 FLAGS_FOR = {"leg_rates": ("-O1", "-shared", "-fPIC")}
 
 

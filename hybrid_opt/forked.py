@@ -4,12 +4,12 @@ files the child writes into a private folder that the parent collects later (the
 
 Nothing is lost when a child fails: :meth:`Forked.collect` then returns None and
 :meth:`Forked.result` raises :class:`ChildFailed`, and the caller does the work itself. A
-child that takes longer than :data:`CHILD_TIMEOUT_S` is killed. The child leaves with
-``os._exit`` (no atexit handlers, no buffers flushed twice). :func:`start` and :func:`call`
-return None (the caller works alone) without ``os.fork``, without a second processor, with
-``HYBRID_OPT_PARALLEL=0`` in the environment, or in a process that runs other threads (a Dask
-worker: a forked child gets only the calling thread, and a lock another thread held stays
-held in it for ever).
+child that takes longer than its time limit (by default :data:`CHILD_TIMEOUT_S`) is
+killed. The child leaves with ``os._exit`` (no atexit handlers, no buffers flushed twice).
+:func:`start` and :func:`call` return None (the caller works alone) without ``os.fork``,
+without a second processor, with ``HYBRID_OPT_PARALLEL=0`` in the environment, or in a
+process that runs other threads (a Dask worker: a forked child gets only the calling
+thread, and a lock another thread held stays held in it for ever).
 """
 
 from __future__ import annotations
@@ -106,12 +106,10 @@ class Forked:
         self.folder = folder
         self.started = time.monotonic()
         self._status: int | None = None
-        #: whether the child goes on after its value (:func:`call`'s ``then``)
-        self.more = False
 
-    def _wait(self, ready: Callable[[], bool] | None = None) -> int | None:
+    def _wait(self) -> int | None:
         """The child's exit code (waiting for it, at most until the deadline; -9 when it
-        was killed), or None as soon as ``ready()`` is true while it still runs."""
+        was killed)."""
         if self._status is not None:
             return self._status
         deadline = self.started + self.timeout_s
@@ -121,8 +119,6 @@ class Forked:
                 if done:
                     self._status = os.waitstatus_to_exitcode(status)
                     return self._status
-                if ready is not None and ready():
-                    return None
                 if time.monotonic() > deadline:
                     self.cancel()
                     return self._status
@@ -153,8 +149,7 @@ class Forked:
         """Wait for a :func:`call` child's value and return it. The objects named in
         ``shared`` stand for themselves (the parent's own, not copies); an object the value
         holds directly rather than through one of them (a problem's robot, say) comes back as
-        a copy unless it is named too. A child with more to do after its value (``then``)
-        goes on; :meth:`collect` its files later.
+        a copy unless it is named too.
 
         Raises
         ------
@@ -162,7 +157,7 @@ class Forked:
             The child raised, crashed, was killed or left no value.
         """
         done = self.folder / RESULT_FILE
-        code = self._wait(ready=done.exists if self.more else None)
+        code = self._wait()
         if not done.exists():
             shutil.rmtree(self.folder, ignore_errors=True)
             raise ChildFailed(f"the forked child {self.pid} ended with code {code}")
@@ -208,12 +203,10 @@ class _Unpickler(pickle.Unpickler):
 def call(
     fn: Callable[[], object],
     shared: Mapping[str, object] | None = None,
-    then: Callable[[Path], object] | None = None,
     timeout_s: float | None = None,
 ) -> Forked | None:
     """Run ``fn()`` in a forked child, which pickles what it returns for
-    :meth:`Forked.result` and then (``then``) runs ``then(folder)``, whose files
-    :meth:`Forked.collect` moves; the objects in ``shared`` (both processes hold them: the
+    :meth:`Forked.result`; the objects in ``shared`` (both processes hold them: the
     child is a copy of this one) are pickled by name, not by value; a child still running
     ``timeout_s`` after it started (default :data:`CHILD_TIMEOUT_S`) is killed. None when
     :func:`enabled` is not (the caller calls ``fn`` itself)."""
@@ -225,13 +218,8 @@ def call(
         with open(part, "wb") as fh:
             _Pickler(fh, shared).dump(value)
         part.rename(folder / RESULT_FILE)  # whole, or not there
-        if then is not None:
-            then(folder)
 
-    child = start(work, timeout_s)
-    if child is not None:
-        child.more = then is not None
-    return child
+    return start(work, timeout_s)
 
 
 def value_of(
@@ -266,7 +254,7 @@ def share(
     try:
         if (meanwhile is not None or len(jobs) > 1) and enabled():
             for k, job in enumerate(jobs):  # each one kept at once: killed if the next fails
-                children[k] = call(job, shared, timeout_s=timeout_s)
+                children[k] = call(job, shared, timeout_s)
         if meanwhile is not None:
             meanwhile()
         return [value_of(c, job, shared) for c, job in zip(children, jobs, strict=True)]

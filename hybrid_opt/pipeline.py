@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PLANNERS",
+    "PLAN_TIMEOUT_S",
     "MethodRun",
     "RunResult",
     "TimingOutcome",
@@ -199,8 +200,8 @@ SOLO = ("optimal_fast",)
 #: a planning child still running after this long (s) is given up (a deadlock: it would
 #: otherwise be as slow as this process) and its work done here
 PLAN_TIMEOUT_S = 3600.0
-#: what the figures import (about 0.35 s of CPU), imported by :func:`run` while forked
-#: children plan
+#: what the figures import (0.35-0.65 s of CPU by the machine's speed), imported by
+#: :func:`run` while forked children plan
 PLOT_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "hybrid_opt.plotting")
 
 
@@ -317,7 +318,7 @@ def run(
     the outputs there too (:func:`write`, ``plots`` for the figures).
 
     With ``children`` (and two processors, :func:`hybrid_opt.forked.enabled`) the work is
-    shared with forked children (:func:`plan_and_time`, and the profiles figure, see
+    shared with forked children (:func:`plan_and_time`, and two of the figures, see
     :func:`write`); with ``children=False`` it is all done in this process.
 
     Raises
@@ -350,8 +351,8 @@ def write(
     wait_s: float = 60.0,
 ) -> Path:
     """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
-    ``<method>_profile.csv`` and (``plots``) the figures (two processors: the profiles
-    figure drawn by a forked child, :func:`hybrid_opt.plotting.plot_results`).
+    ``<method>_profile.csv`` and (``plots``) the figures (two processors: delta.png and
+    profiles.png drawn by a forked child, :func:`hybrid_opt.plotting.plot_results`).
 
     The files are staged on ``out``'s own file system and switched in at once
     (:func:`hybrid_opt.staging.write_staged`): a failure, an interrupt or a kill at any

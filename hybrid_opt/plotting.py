@@ -181,18 +181,6 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
 
 
 @_literal_text
-def plot_paths(directory, problem: Problem, results: dict) -> list[Path]:
-    """The figures of the planned paths: ``platforms.png``, ``delta.png``, ``measures.png``."""
-    directory = Path(directory)
-    figs = [
-        plot_platforms(directory, problem, results),
-        plot_delta(directory, problem, results),
-        plot_measures(directory, problem, results),
-    ]
-    return [f for f in figs if f is not None]
-
-
-@_literal_text
 def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths (platforms, delta,
     measures, profiles).

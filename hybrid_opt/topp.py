@@ -20,11 +20,12 @@ involve ``K_{i+1}`` for all stages at once. The forward pass takes the largest u
 stage from ``x_0 = 0``.
 
 Why not toppra itself: importing it imports ``scipy.interpolate`` and
-``matplotlib.pyplot`` (about 0.6 s of CPU on the 2-core machine, more than the timing of
-a path), and it is only this computation that the timing stage used of it. toppra stays
-the tests' reference (``tests/test_topp.py``, through :data:`hybrid_opt.timing.ActuatorPath`):
-the same grid gives the same controllable sets, and durations agree within toppra's own
-safety factor (it lowers each forward step by 0.01 %).
+``matplotlib.pyplot`` (0.87 s of CPU in a fresh process against 0.11 s for the timing
+stage now, one run of ``hybrid-opt bench speed``: more than the timing of a path), and it
+is only this computation that the timing stage used of it. toppra stays the tests'
+reference (:func:`hybrid_opt.testing.toppra_reference`): the same grid gives the same
+controllable sets, and durations agree within toppra's own safety factor (it lowers each
+forward step by 0.01 %).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ToppCode", "ToppResult", "controllable_sets", "topp_ra"]
+__all__ = ["ToppCode", "ToppResult", "topp_ra"]
 
 #: relative size under which two bounds are taken as parallel, or two values as equal
 TOL = 1e-12
@@ -130,7 +131,7 @@ def _pairs_bound(m: np.ndarray, h: np.ndarray) -> np.ndarray:
     return out
 
 
-def controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
+def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
     """The backward pass: ``K`` (N + 1, 2) of x = (ds/dt)^2 (1/s^2) and the stage where a
     set came out empty (None if none did; K is then NaN from there back).
 
@@ -212,7 +213,7 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
     st = _stages(grid, dl, ddl, v_max, a_max, s_cap)
     if not np.all(np.isfinite(st.x_hi)):
         return ToppResult(ToppCode.UNBOUNDED, stage=int(np.argmin(np.isfinite(st.x_hi))))
-    k, failed = controllable_sets(st)
+    k, failed = _controllable_sets(st)
     if failed is not None or k[0, 0] > TOL:
         return ToppResult(ToppCode.UNCONTROLLABLE, stage=failed or 0, controllable=k)
     n = len(st.ds)

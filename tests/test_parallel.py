@@ -50,8 +50,8 @@ def calls(monkeypatch) -> list:
     made: list = []
     real = forked.call
 
-    def recording(fn, shared=None, then=None, timeout_s=None):
-        child = real(fn, shared, then, timeout_s)
+    def recording(fn, shared=None, timeout_s=None):
+        child = real(fn, shared, timeout_s)
         made.append(child)
         return child
 
@@ -225,22 +225,6 @@ def test_a_planner_that_fails_in_its_child_is_planned_here(paper, monkeypatch, t
     assert list(results) == ["optimal", "optimal_fast"]
     assert calls == [PARENT]  # the child's call died with it; the parent's is recorded
     assert results["optimal_fast"].certified
-
-
-def test_a_childs_value_arrives_before_the_rest_of_its_work(two, tmp_path):
-    import time
-
-    def then(folder):
-        time.sleep(1.0)
-        (folder / "late.txt").write_text("drawn")
-
-    t0 = time.monotonic()
-    child = forked.call(lambda: "early", then=then)
-    assert child.result() == "early"
-    assert time.monotonic() - t0 < 0.9  # not waiting for then
-    assert [p.name for p in child.collect(tmp_path)] == ["late.txt"]  # not the value file
-    assert (tmp_path / "late.txt").read_text() == "drawn"
-    assert not child.folder.exists()
 
 
 def test_planning_stays_here_once_an_nlp_is_built(paper, monkeypatch, two, forks):

@@ -49,10 +49,12 @@ if TYPE_CHECKING:
 
 __all__ = [
     "BACKOFF",
+    "UNSCALED",
     "IpoptRun",
     "OptimalNLP",
     "Seed",
     "Structure",
+    "cached",
     "get_nlp",
     "robot_fingerprint",
 ]
@@ -80,7 +82,8 @@ WARM = {
 #: MUMPS without its scaling of the KKT matrix, for the ``fast`` objective: the same
 #: iterations on every problem of the suite and the same results to ~1e-7 (relative
 #: durations), 17-19 % less time on the paper's example and on detour.yaml (34 and 44
-#: iterations; most of a ``fast`` solve is MUMPS on its larger KKT system). Not for
+#: iterations; best of 3 in one process, one run bracketed by two of the default: 0.80 s
+#: against 0.98 / 0.97 s on the paper; most of a ``fast`` solve is MUMPS on its KKT system). Not for
 #: ``smooth``: its solution moved on narrow_goal.yaml (one of many equally smooth ones).
 UNSCALED = {"ipopt.mumps_scaling": 0, "ipopt.mumps_permuting_scaling": 0}
 

@@ -218,7 +218,8 @@ class OffsetFunction:
 class ClampedCubic:
     """The C2 cubic spline through ``(x_i, y_i)`` with zero slope at both ends, in piecewise
     polynomial form: scipy's ``CubicSpline(x, y, bc_type="clamped")`` without importing
-    ``scipy.interpolate`` (about 0.4 s of CPU, issue 9); the same coefficients to rounding.
+    ``scipy.interpolate`` (0.3-0.9 s of CPU by the machine's speed, issue 9); the same
+    coefficients to rounding.
 
     Attributes
     ----------
