@@ -38,7 +38,6 @@ __all__ = [
     "RunResult",
     "TimingOutcome",
     "UnknownMethodError",
-    "later_imports",
     "methods_for",
     "plan_all",
     "plan_and_time",
@@ -201,14 +200,8 @@ SOLO = ("optimal_fast",)
 #: otherwise be as slow as this process) and its work done here
 PLAN_TIMEOUT_S = 3600.0
 #: what the figures import (0.35-0.65 s of CPU by the machine's speed), imported by
-#: :func:`run` while forked children plan
+#: :func:`run` while forked children plan and time the paths
 PLOT_IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg", "hybrid_opt.plotting")
-
-
-def later_imports(*, plots: bool) -> tuple[str, ...]:
-    """The modules the stages after planning import, imported by :func:`run` while forked
-    children plan and time the paths."""
-    return PLOT_IMPORTS if plots else ()
 
 
 def _import_all(modules: Iterable[str]) -> None:
@@ -217,10 +210,6 @@ def _import_all(modules: Iterable[str]) -> None:
             importlib.import_module(name)
         except ImportError:  # the stage that needs it imports it again and says why
             pass
-
-
-def _nothing() -> None:
-    """:func:`run`'s ``meanwhile`` when the figures' modules are loaded, or not wanted."""
 
 
 def _fresh() -> bool:
@@ -245,27 +234,29 @@ def plan_and_time(
     names: list[str],
     *,
     timing: bool = True,
+    fork: bool = True,
     meanwhile: Callable[[], object] | None = None,
 ) -> dict[str, MethodRun]:
     """Each method's result, metrics and (``timing``) timing, in the order of ``names``
     (planned, and each timed as soon as it is planned, in that order here).
 
-    Given ``meanwhile`` (:func:`run`: the figures' imports, in a fresh process) and two
-    processors (:func:`hybrid_opt.forked.enabled`), the methods in :data:`SOLO` are planned
-    and timed by a forked child each and the others by one more while this process runs
-    ``meanwhile()``; the results come back pickled (a path as the call that built it,
+    With ``fork`` and two processors (:func:`hybrid_opt.forked.enabled`), the methods in
+    :data:`SOLO` are planned and timed by a forked child each and the others by one more
+    while this process runs ``meanwhile()`` (:func:`run`: the figures' imports), as
+    :func:`hybrid_opt.forked.share` decides (not one child alone with nothing to overlap);
+    the results come back pickled (a path as the call that built it,
     :func:`hybrid_opt.path.rebuildable`). A child that fails leaves its methods to this
     process, so an error a planner raises is raised here as without children. Without
-    ``meanwhile`` (a task's next segment, a second run in one process) every method is
-    planned here, where the NLPs built before are cached: children would build theirs
-    again. In a child, ``solve_time_s`` includes what the first planner of a process pays
-    (imports, the NLP's build) and the other children beside it.
+    ``fork`` (:func:`run` once an NLP is built in this process, a task's segments) every
+    method is planned here, where the NLPs built before are cached: children would build
+    theirs again. In a child, ``solve_time_s`` includes what the first planner of a process
+    pays (imports, the NLP's build) and the other children beside it.
     """
+    if not fork:
+        return _plan_group(problem, names, timing)
     rest = [n for n in names if n not in SOLO]
     groups = [rest] if rest else []
     groups += [[n] for n in names if n in SOLO]
-    if meanwhile is None or (len(groups) == 1 and meanwhile is _nothing):
-        return _plan_group(problem, names, timing)  # a child would overlap nothing
     groups.sort(key=lambda g: names.index(g[0]))  # redone here in the order of names
     if forked.enabled():
         _endpoints_once(problem)
@@ -292,11 +283,15 @@ def _endpoints_once(problem: Problem) -> None:
 
 
 def plan_all(
-    problem: Problem, names: list[str], *, meanwhile: Callable[[], object] | None = None
+    problem: Problem,
+    names: list[str],
+    *,
+    fork: bool = True,
+    meanwhile: Callable[[], object] | None = None,
 ) -> dict[str, PlanResult]:
     """Each method's result, in the order of ``names``: :func:`plan_and_time` without the
     timing."""
-    runs = plan_and_time(problem, names, timing=False, meanwhile=meanwhile)
+    runs = plan_and_time(problem, names, timing=False, fork=fork, meanwhile=meanwhile)
     return {name: r.result for name, r in runs.items()}
 
 
@@ -330,12 +325,14 @@ def run(
         with forked.disabled():
             return run(problem, methods, timing=timing, out=out, plots=plots)
     names = methods_for(problem, methods)
-    later = [m for m in later_imports(plots=plots and out is not None) if m not in sys.modules]
+    drawing = plots and out is not None
+    later = [m for m in PLOT_IMPORTS if m not in sys.modules] if drawing else []
     runs = plan_and_time(
         problem,
         names,
         timing=timing,
-        meanwhile=(partial(_import_all, later) if later else _nothing) if _fresh() else None,
+        fork=_fresh(),
+        meanwhile=partial(_import_all, later) if later else None,
     )
     outcome = RunResult(problem, runs)
     if out is not None:

@@ -261,10 +261,10 @@ def test_planners_run_and_fail_in_the_order_asked(paper, monkeypatch, two):
 
     for name in ("nominal", "optimal_fast"):
         monkeypatch.setitem(pipeline.PLANNERS, name, failing(name))
-    for meanwhile in (None, lambda: None):  # here, or in children that both fail
+    for fork in (False, True):  # here, or in children that both fail
         order.clear()
         with pytest.raises(ValueError, match="nominal"):
-            pipeline.plan_all(paper, ["nominal", "optimal_fast"], meanwhile=meanwhile)
+            pipeline.plan_all(paper, ["nominal", "optimal_fast"], fork=fork)
         assert order == ["nominal"]  # redone here: the first one asked for raises first
 
 
