@@ -41,7 +41,6 @@ __all__ = [
     "processors",
     "share",
     "start",
-    "value_of",
 ]
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -107,7 +106,7 @@ class Forked:
         self.started = time.monotonic()
         self._status: int | None = None
 
-    def _wait(self) -> int | None:
+    def _wait(self) -> int:
         """The child's exit code (waiting for it, at most until the deadline; -9 when it
         was killed)."""
         if self._status is not None:
@@ -168,8 +167,7 @@ class Forked:
             self.cancel()
             raise ChildFailed(f"the forked child {self.pid} left no value: {exc}") from None
         finally:
-            if code is not None:  # the child is gone: its folder too
-                shutil.rmtree(self.folder, ignore_errors=True)
+            shutil.rmtree(self.folder, ignore_errors=True)  # the child is gone: its folder too
 
     def cancel(self) -> None:
         """Kill the child (if it still runs) and forget its folder."""
@@ -222,8 +220,8 @@ def call(
     return start(work, timeout_s)
 
 
-def value_of(
-    child: Forked | None, job: Callable[[], object], shared: Mapping[str, object] | None = None
+def _value_of(
+    child: Forked | None, job: Callable[[], object], shared: Mapping[str, object] | None
 ) -> Any:
     """``child``'s value (:meth:`Forked.result`), or ``job()`` run in this process when there
     is no child or it failed (so what the job raises there is what the caller gets)."""
@@ -246,7 +244,8 @@ def share(
     ``timeout_s``) while this process runs ``meanwhile()``.
 
     A job whose child failed (or every job, when :func:`enabled` is not, or when forking
-    would overlap nothing) is run in this process afterwards (:func:`value_of`), in order.
+    would overlap nothing) is run in this process afterwards, in order (so what the job raises
+    here is what the caller gets).
     An exception or interrupt in this process kills the children first.
     """
     jobs = list(jobs)
@@ -257,7 +256,7 @@ def share(
                 children[k] = call(job, shared, timeout_s)
         if meanwhile is not None:
             meanwhile()
-        return [value_of(c, job, shared) for c, job in zip(children, jobs, strict=True)]
+        return [_value_of(c, job, shared) for c, job in zip(children, jobs, strict=True)]
     finally:
         for child in children:
             if child is not None:
