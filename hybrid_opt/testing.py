@@ -25,6 +25,7 @@ __all__ = [
     "assert_csv_certified",
     "recheck_csv",
     "spline_between",
+    "toppra_path",
     "toppra_reference",
 ]
 
@@ -156,6 +157,38 @@ def assert_csv_certified(
     return chk
 
 
+def toppra_path(problem: Problem, path):
+    """A planned path's legs ``l(s)``, s = u in [0, 1], as toppra sees a geometric path (an
+    ``AbstractGeometricPath``, importing toppra), with a tenth coordinate, s itself, whose
+    speed limit caps ds/dt (near the ends of a septic path the legs hardly move with s and
+    toppra's solver failed on fine grids without it)."""
+    from toppra.interpolator import AbstractGeometricPath
+
+    if path.derivatives is None:
+        raise ValueError(f"the {path.method} path is not twice differentiable in u")
+
+    class _Legs(AbstractGeometricPath):
+        def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+            s = np.atleast_1d(np.asarray(path_positions, dtype=float))
+            if order not in (0, 1, 2):
+                raise ValueError(f"order {order} is not supported (0, 1 or 2)")
+            derivs = path.derivatives(np.clip(s, 0.0, 1.0))
+            legs = problem.robot.leg_derivatives(*derivs)[order]
+            own = s if order == 0 else np.full_like(s, 1.0 if order == 1 else 0.0)
+            out = np.column_stack([legs, own])
+            return out[0] if np.ndim(path_positions) == 0 else out
+
+        @property
+        def dof(self) -> int:
+            return 10
+
+        @property
+        def path_interval(self) -> np.ndarray:
+            return np.array([0.0, 1.0])
+
+    return _Legs()
+
+
 def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
     """toppra's own TOPP-RA (interpolation discretisation, rest to rest) on ``grid`` under
     the problem's ``v_max`` (mm/s) and ``a_max`` (mm/s^2) and a cap on ds/dt ``s_cap``
@@ -174,8 +207,6 @@ def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
-    from hybrid_opt.timing import ActuatorPath
-
     v, a = problem.v_max, problem.a_max
     cons = [
         constraint.JointVelocityConstraint(
@@ -186,7 +217,7 @@ def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
             discretization_scheme=constraint.DiscretizationType.Interpolation,
         ),
     ]
-    actuators = ActuatorPath(problem.robot, path)
+    actuators = toppra_path(problem, path)
     inst = algo.TOPPRA(cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     traj = inst.compute_trajectory(0.0, 0.0)
     if traj is None:

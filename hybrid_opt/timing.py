@@ -19,8 +19,8 @@ again; a uniform time stretch of TOPP-RA's law, as before issue 9, is the fallba
 does not converge (``Profile.time_correction`` says which). The derivatives of the legs are
 evaluated once per point of the path (:class:`_LegCache`), shared by TOPP-RA's grid, the
 dense check and the control periods. toppra itself (which imports matplotlib.pyplot and
-scipy.interpolate) is not used to time a path: :data:`ActuatorPath` is the path as toppra
-sees it, for checks against toppra (the tests'), and imports it on first use.
+scipy.interpolate) is not used to time a path; :func:`hybrid_opt.testing.toppra_reference`
+runs it on the same path, to check against.
 
 Which path of a planner's result is timed (the greedy path is timed as its spline) is the
 pipeline's business (:mod:`hybrid_opt.pipeline`), not this module's.
@@ -42,9 +42,6 @@ if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
     from hybrid_opt.robot import Robot
 
-# ActuatorPath is built on first use (module __getattr__), so that toppra is imported lazily
-# (``ActuatorPath``, toppra's view of a path, is not in __all__: it needs toppra, a dev
-# dependency; ``from hybrid_opt.timing import ActuatorPath`` imports it on first use)
 __all__ = ["Profile", "path_bounds", "replay", "time_optimal_profile"]
 
 #: TOPP-RA grid points along s: at least this many, and 8 per planning interval, so that the
@@ -84,7 +81,8 @@ LOCAL_MARGIN = 1e-4
 #: factor; a repair that would need more slows the whole interval instead (a steep step of
 #: sdot^2 at one knot is a large acceleration of the next interval)
 MIN_KNOT_FACTOR = 0.5
-#: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see ActuatorPath)
+#: cap on ds/dt, as a multiple of the mean rate 1 / duration_lower_bound_s (see
+#: hybrid_opt.topp and testing.toppra_path)
 S_RATE_CAP = 50.0
 #: the caps tried in turn when TOPP-RA calls a path uncontrollable (see time_optimal_profile)
 S_RATE_CAPS = (S_RATE_CAP, 20.0, 200.0, 10.0)
@@ -96,82 +94,6 @@ MAX_ROWS = 50_000
 DENSE_CHUNK = 100_000
 #: the replay must reproduce the path's pose within these (mm, rad)
 REPLAY_TOL = (1e-6, 1e-8)
-
-
-class _ActuatorPathBase:
-    """The actuator path ``l(s)`` of a planned path, for toppra (a reference to check
-    :mod:`hybrid_opt.topp` against); s in [0, 1].
-
-    A tenth coordinate is s itself, so that a speed limit on it caps ds/dt (see
-    :data:`S_RATE_CAP`): near the ends of a septic path the legs hardly move with s, TOPP-RA's
-    admissible ds/dt grows without bound there, and on fine grids its solver then fails
-    (``FailUncontrollable``, seen at 801 grid points on the paper's example).
-
-    The legs and their derivatives come from a :class:`_LegCache`, so that toppra's three
-    evaluations of the grid (speed constraint: order 1; acceleration constraint: orders 1
-    and 2) and the verification's share one evaluation of the model per point.
-
-    The class toppra sees, :data:`ActuatorPath`, is this one with toppra's
-    ``AbstractGeometricPath`` as a second base, built on first use (:func:`_actuator_path`)
-    so that importing this module does not import toppra (which imports matplotlib.pyplot).
-
-    Parameters
-    ----------
-    robot : Robot
-    path : PlannedPath
-        Must provide ``derivatives`` (twice differentiable in u).
-    cache : _LegCache, optional
-        Shared with the caller; a new one by default.
-    """
-
-    def __init__(self, robot: Robot, path: PlannedPath, cache: _LegCache | None = None):
-        if path.derivatives is None:
-            raise TimingError(f"the {path.method} path is not twice differentiable in u")
-        self.robot = robot
-        self.planned = path
-        self.cache = _LegCache(robot, path) if cache is None else cache
-
-    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-        s = np.atleast_1d(np.asarray(path_positions, dtype=float))
-        scalar = np.ndim(path_positions) == 0
-        if order not in (0, 1, 2):
-            raise TimingError(f"order {order} is not supported (0, 1 or 2)")
-        legs = self.cache(np.clip(s, 0.0, 1.0))[order]
-        own = s if order == 0 else np.full_like(s, 1.0 if order == 1 else 0.0)
-        out = np.column_stack([legs, own])
-        return out[0] if scalar else out
-
-    @property
-    def dof(self) -> int:
-        return 10
-
-    @property
-    def path_interval(self) -> np.ndarray:
-        return np.array([0.0, 1.0])
-
-
-_ACTUATOR_PATH: list = []
-
-
-def _actuator_path() -> type:
-    """The toppra subclass of :class:`_ActuatorPathBase` (imports toppra on first call)."""
-    if not _ACTUATOR_PATH:
-        from toppra.interpolator import AbstractGeometricPath
-
-        cls = type(
-            "ActuatorPath",
-            (_ActuatorPathBase, AbstractGeometricPath),
-            {"__module__": __name__, "__doc__": _ActuatorPathBase.__doc__},
-        )
-        _ACTUATOR_PATH.append(cls)
-    return _ACTUATOR_PATH[0]
-
-
-def __getattr__(name: str):
-    # ``from hybrid_opt.timing import ActuatorPath`` still works; it imports toppra then
-    if name == "ActuatorPath":
-        return _actuator_path()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class _LegCache:

@@ -292,13 +292,15 @@ def test_leg_derivatives_evaluated_once_per_point(paper, optimal_path, monkeypat
 
 def test_importing_timing_does_not_import_toppra():
     code = (
-        "import sys, hybrid_opt.timing as t; "
-        "assert 'toppra' not in sys.modules, 'toppra'; "
-        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'; "
-        "from hybrid_opt.timing import ActuatorPath; "
-        "from toppra.interpolator import AbstractGeometricPath; "
-        "assert issubclass(ActuatorPath, AbstractGeometricPath); "
-        "assert t.ActuatorPath is ActuatorPath"
+        "import sys, numpy as np, hybrid_opt as ho, hybrid_opt.timing, hybrid_opt.testing\n"
+        "assert 'toppra' not in sys.modules, 'toppra'\n"
+        "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'\n"
+        "from hybrid_opt.planners.nominal import nominal_path\n"
+        f"p = ho.load_problem({str(PROBLEMS / 'paper.yaml')!r})\n"
+        "legs = hybrid_opt.testing.toppra_path(p, nominal_path(p))\n"
+        "from toppra.interpolator import AbstractGeometricPath\n"
+        "assert isinstance(legs, AbstractGeometricPath)\n"
+        "assert legs(0.5).shape == (10,) and legs(np.array([0.0, 1.0]), 2).shape == (2, 10)\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
 
