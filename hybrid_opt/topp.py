@@ -37,7 +37,8 @@ import numpy as np
 
 __all__ = ["ToppCode", "ToppResult", "topp_ra"]
 
-#: relative size under which two bounds are taken as parallel, or two values as equal
+#: relative tolerance of the comparisons between bounds (of x in the backward pass, of u in
+#: the forward pass, scaled by the bounds' own size)
 TOL = 1e-12
 #: a limit's row is taken as free of u where ``|P| <= FREE * |Q|`` (its u term is ~1e-12
 #: of its x term: u would have to be 1e9 times x for it to matter)
@@ -71,8 +72,8 @@ class ToppResult:
     stage : int or None
         The stage where it failed (None when OK).
     controllable : np.ndarray or None, shape (N + 1, 2)
-        The controllable sets of x = (ds/dt)^2, 1/s^2 (None when the backward pass failed
-        at its first stages' inputs).
+        The controllable sets of x = (ds/dt)^2, 1/s^2 (NaN from a failed stage back; None
+        when the inputs were refused before the backward pass: NOT_FINITE, UNBOUNDED).
     """
 
     code: ToppCode
