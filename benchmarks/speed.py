@@ -198,18 +198,8 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     # 4. whole processes
     paper_file = str(problems / "paper.yaml")
 
-    def timed_process(*args: str, env=None) -> tuple[float, float]:
-        """(wall s, CPU s of the process and every child it waited for)."""
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, *args], check=False, capture_output=True, env=env)
-        wall = time.perf_counter() - t0
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        cpu = after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
-        return wall, cpu
-
     def process(*args: str, env=None) -> float:
-        return timed_process(*args, env=env)[0]
+        return _timed_process(*args, env=env)[0]
 
     def best_process(*args, env=None, n=repeat):
         return min(process(*args, env=env) for _ in range(n))
@@ -229,7 +219,7 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         # one process against forked children, in turn (the machine's speed drifts)
         one_env = {**cold_env, "HYBRID_OPT_PARALLEL": "0"}
         pairs = [
-            (timed_process(*solve, env=one_env), timed_process(*solve, env=cold_env))
+            (_timed_process(*solve, env=one_env), _timed_process(*solve, env=cold_env))
             for _ in range(repeat)
         ]
     ones, forks = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
@@ -255,6 +245,16 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
         f"{len(pairs)} pairs in turn; wall x{ratio:.2f} pair by pair)"
     )
     return out
+
+
+def _timed_process(*args: str, env=None, check: bool = False) -> tuple[float, float]:
+    """A Python process with ``args``: (wall s, CPU s of it and every child it waited for)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, *args], check=check, capture_output=True, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
 def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
@@ -296,13 +296,7 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
             ("toppra", "import toppra.algorithm, toppra.constraint"),
             ("topp", "import hybrid_opt.timing, hybrid_opt.topp"),
         ):
-            runs = []
-            for _ in range(repeat):
-                before = resource.getrusage(resource.RUSAGE_CHILDREN)
-                subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
-                after = resource.getrusage(resource.RUSAGE_CHILDREN)
-                runs.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
-            costs[name] = min(runs)
+            costs[name] = min(_timed_process("-c", code, check=True)[1] for _ in range(repeat))
         out.update(import_toppra_cpu_s=costs["toppra"], import_topp_cpu_s=costs["topp"])
         line += (
             f"; a fresh process importing toppra {costs['toppra']:.2f} s CPU -> the timing "
