@@ -33,7 +33,7 @@ def _steady(jobs, workers: int) -> tuple[float, list, float]:
     library, their outcomes, and the seconds the cluster took to start and warm up."""
     from distributed import Client
 
-    from hybrid_opt.batch import _dask_stream, _quiet_dask, local_cluster
+    from hybrid_opt.runs._batch import _dask_stream, _quiet_dask, local_cluster
 
     with _quiet_dask():
         t0 = time.perf_counter()
@@ -51,14 +51,14 @@ def _steady(jobs, workers: int) -> tuple[float, list, float]:
 
 
 def _warm() -> None:
-    import hybrid_opt.pipeline
-    import hybrid_opt.timing  # noqa: F401  (the timing stage)
+    import hybrid_opt.runs._pipeline
+    import hybrid_opt.timing._profile  # noqa: F401  (the timing stage)
 
 
 def bench_batch(problems: Path, quick: bool = False) -> dict:
     """Throughput of ``hybrid-opt batch`` (greedy + optimal, timed, no figures) on 1 and 2
     workers, the cluster started and warmed first."""
-    from hybrid_opt.batch import collect_inputs, prepare_jobs
+    from hybrid_opt.runs._batch import collect_inputs, prepare_jobs
 
     n = 8 if quick else 40
     out: dict = {}
@@ -93,7 +93,7 @@ def bench_batch(problems: Path, quick: bool = False) -> dict:
 def bench_workspace(problems: Path, quick: bool = False) -> dict:
     """Workspace poses per second per core: one core (in this process), then all cores, and
     the issue's 10^6 poses x 21 Deltas (not in quick mode)."""
-    from hybrid_opt.workspace import run_workspace
+    from hybrid_opt.runs._workspace import run_workspace
 
     robot = problems / "robots" / "default.yaml"
     res = {}

@@ -12,10 +12,10 @@ __all__ = ["bench_certify"]
 def bench_certify(problems: Path, quick: bool = False) -> dict:
     """The proof for every u of the paper's optimal path (101 samples, 1000 intervals) and the
     dense check of the same path at 10x the samples, best of N each, and their ratio."""
-    from hybrid_opt.certify import dense_u, prove
-    from hybrid_opt.feasibility import check_poses
-    from hybrid_opt.planners.optimal import plan_optimal
-    from hybrid_opt.problem import load_problem
+    from hybrid_opt.certify._certificate import dense_u, prove
+    from hybrid_opt.certify._condition import check_poses
+    from hybrid_opt.planners._optimal import plan_optimal
+    from hybrid_opt.problem._validated import load_problem
 
     problem = load_problem(problems / "paper.yaml")
     path = plan_optimal(problem).path

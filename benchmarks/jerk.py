@@ -24,10 +24,10 @@ def bench_jerk(problems: Path, quick: bool = False) -> dict:
         IPOPT, verification), ``ipopt_s``, ``build_s``, ``iterations``, ``time_stretch``,
         ``stage_cpu_s`` and ``ipopt_cpu_s`` (this process's CPU time; wall clock otherwise).
     """
-    from hybrid_opt.pipeline import timing_path
-    from hybrid_opt.planners.optimal import plan_optimal
-    from hybrid_opt.problem import load_problem
-    from hybrid_opt.timing import time_optimal_profile
+    from hybrid_opt.planners._optimal import plan_optimal
+    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.runs._pipeline import timing_path
+    from hybrid_opt.timing._profile import time_optimal_profile
 
     problem = load_problem(problems / "paper.yaml")
     path, why = timing_path(problem, plan_optimal(problem))

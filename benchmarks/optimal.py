@@ -15,9 +15,9 @@ def bench_optimal(problems: Path, quick: bool = False) -> list[dict]:
     the NLP reused, IPOPT's iterations, and the time per iteration; the growth of both with
     the number of samples, as ratios to 101 samples measured in this one run.
     """
-    from hybrid_opt.planners.optimal import plan_optimal
-    from hybrid_opt.planners.optimal_nlp import clear_cache
-    from hybrid_opt.problem import load_problem
+    from hybrid_opt.planners._optimal import plan_optimal
+    from hybrid_opt.planners._optimal_nlp import clear_cache
+    from hybrid_opt.problem._validated import load_problem
 
     base = load_problem(problems / "paper.yaml")
     rows = []

@@ -50,7 +50,7 @@ def _env(**values):
 
 @contextlib.contextmanager
 def _rounds(subset: bool, warm: bool):
-    from hybrid_opt.planners import optimal
+    from hybrid_opt.planners import _optimal as optimal
 
     old = optimal.SUBSET_STRIDE, optimal.WARM_ROUNDS
     optimal.SUBSET_STRIDE = old[0] if subset else 1
@@ -75,7 +75,7 @@ def _best(fn, repeat: int):
 
 
 def _plan(problem, objective=None):
-    from hybrid_opt.planners.optimal import plan_optimal
+    from hybrid_opt.planners._optimal import plan_optimal
 
     return plan_optimal(problem, objective)
 
@@ -88,8 +88,8 @@ def _verdict(name: str, value: float) -> str:
 
 def bench_speed(problems: Path, quick: bool = False) -> dict:
     """Print and return the figures (see the module docstring)."""
-    from hybrid_opt.planners.optimal_nlp import clear_cache
-    from hybrid_opt.problem import load_problem
+    from hybrid_opt.planners._optimal_nlp import clear_cache
+    from hybrid_opt.problem._validated import load_problem
 
     repeat = 2 if quick else 5
     paper = load_problem(problems / "paper.yaml")
@@ -162,8 +162,8 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     # uniform stretch it replaced (LOCAL_ROUNDS = 0 falls back to it at once; judged by the
     # new, finer dense check, which finds larger overshoots than the old one), and the leg
     # derivatives compiled against the SX virtual machine (a fresh robot for each)
-    from hybrid_opt import timing
-    from hybrid_opt.planners.optimal import plan_optimal
+    from hybrid_opt.planners._optimal import plan_optimal
+    from hybrid_opt.timing import _profile as timing
 
     rows = {}
     for label, compile_mode, local in (
@@ -258,10 +258,10 @@ def _timed_process(*args: str, env=None, check: bool = False) -> tuple[float, fl
 
 
 def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
-    """TOPP-RA: :mod:`hybrid_opt.topp` against toppra on the same grid, limits and ds/dt cap
+    """TOPP-RA: :mod:`hybrid_opt.timing._topp` against toppra on the same grid, limits and ds/dt cap
     (toppra is a dev dependency: skipped without it), and what importing each costs a
     fresh process (CPU s, best of ``repeat``)."""
-    from hybrid_opt.topp import topp_ra
+    from hybrid_opt.timing._topp import topp_ra
 
     grid = np.linspace(0.0, 1.0, timing.default_grid_points(len(path.u)))
     _, dl, ddl = problem.robot.leg_derivatives(*path.derivatives(grid))
@@ -273,7 +273,7 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
         import toppra  # noqa: F401  (a dev dependency: is it here?)
     except ImportError:
         print(
-            "  TOPP-RA: toppra not installed (a dev dependency): hybrid_opt.topp alone "
+            "  TOPP-RA: toppra not installed (a dev dependency): hybrid_opt.timing._topp alone "
             f"{t_ours * 1e3:.1f} ms, {d_ours:.4f} s"
         )
         return out
@@ -287,20 +287,20 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
     out.update(toppra_s=t_theirs, toppra_duration_s=d_theirs)
     line = (
         f"  TOPP-RA, paper's optimal path, {len(grid)} grid points: toppra {t_theirs * 1e3:.1f} ms "
-        f"-> hybrid_opt.topp {t_ours * 1e3:.1f} ms = x{t_theirs / t_ours:.2f}; durations "
+        f"-> hybrid_opt.timing._topp {t_ours * 1e3:.1f} ms = x{t_theirs / t_ours:.2f}; durations "
         f"{d_theirs:.6f} / {d_ours:.6f} s (x{d_ours / d_theirs:.7f})"
     )
     if not quick:
         costs = {}
         for name, code in (
             ("toppra", "import toppra.algorithm, toppra.constraint"),
-            ("topp", "import hybrid_opt.timing, hybrid_opt.topp"),
+            ("topp", "import hybrid_opt.timing._profile, hybrid_opt.timing._topp"),
         ):
             costs[name] = min(_timed_process("-c", code, check=True)[1] for _ in range(repeat))
         out.update(import_toppra_cpu_s=costs["toppra"], import_topp_cpu_s=costs["topp"])
         line += (
             f"; a fresh process importing toppra {costs['toppra']:.2f} s CPU -> the timing "
-            f"stage with hybrid_opt.topp {costs['topp']:.2f} s"
+            f"stage with hybrid_opt.timing._topp {costs['topp']:.2f} s"
         )
     print(line)
     return out

@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hybrid_opt import __version__
+from hybrid_opt._runtime.interrupts import handle_signals, pending
 from hybrid_opt.errors import HybridOptError, InputError, Interrupted
-from hybrid_opt.interrupts import handle_signals, pending
-from hybrid_opt.names import default_out_dir
+from hybrid_opt.outputs import comparison_table, default_out_dir
 
 if TYPE_CHECKING:
-    from hybrid_opt.planners.endpoints import EndpointReport
+    from hybrid_opt.planners import EndpointReport
     from hybrid_opt.problem import Problem
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED = 0, 1, 2, 3
@@ -68,9 +68,8 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
 def _check_task(task) -> int:
     """``check`` of a task: every waypoint (the admissible Delta set proven at each) and
     each segment's nominal path."""
-    from hybrid_opt.certify import certify
-    from hybrid_opt.planners.endpoints import check_endpoint
-    from hybrid_opt.planners.nominal import nominal_path
+    from hybrid_opt.certify import certify_path
+    from hybrid_opt.planners import check_endpoint, nominal_path
 
     first = task.segments[0]
     print(
@@ -82,17 +81,16 @@ def _check_task(task) -> int:
         end = check_endpoint(first, f"waypoint {i} ({kind})", w.pose)
         print("\n".join(_report_endpoint(first, end)))
     for k, seg in enumerate(task.segments):
-        cert, _ = certify(seg, nominal_path(seg))
+        cert, _ = certify_path(seg, nominal_path(seg))
         verdict = "singularity-free" if cert.certified else "NOT singularity-free: " + cert.reason()
         print(f"{task.segment_label(k)}, nominal path: {verdict}")
     return EXIT_OK
 
 
 def cmd_check(args) -> int:
-    from hybrid_opt.certify import certify
-    from hybrid_opt.planners.endpoints import check_endpoints
-    from hybrid_opt.planners.nominal import nominal_path
-    from hybrid_opt.task import load_task
+    from hybrid_opt.certify import certify_path
+    from hybrid_opt.planners import check_endpoints, nominal_path
+    from hybrid_opt.problem import load_task
 
     task = load_task(args.problem)
     if not task.is_single:
@@ -114,7 +112,7 @@ def cmd_check(args) -> int:
     for end in (feas.start, feas.goal):
         print("\n".join(_report_endpoint(problem, end)))
     path = nominal_path(problem)
-    cert, _ = certify(problem, path)
+    cert, _ = certify_path(problem, path)
     head = (
         f"nominal path (septic, constant delta {_fmt(problem.delta)}, "
         f"{cert.n_checked} dense points, then proven for every u):"
@@ -134,45 +132,9 @@ def cmd_check(args) -> int:
     return EXIT_OK
 
 
-def _table(results: dict[str, dict]) -> str:
-    rows = [
-        ("certified", lambda m: "yes" if m["certified"] else "NO"),
-        ("status", lambda m: m["status"]),
-        ("min stroke margin (mm)", lambda m: f"{m['min_stroke_margin']:.3f}"),
-        ("min det_hex_ratio", lambda m: f"{m['min_det_hex_ratio']:.4f}"),
-        ("min det_tri_ratio", lambda m: f"{m['min_det_tri_ratio']:.4f}"),
-        ("max offset (mm)", lambda m: f"{m['max_offset']:.3f}"),
-        ("max delta step", lambda m: f"{m['max_delta_step']:.4f}"),
-        ("max leg step (mm)", lambda m: f"{max(m['max_leg_step']):.3f}"),
-        ("solve time (s)", lambda m: f"{m['solve_time_s']:.3f}"),
-        (
-            "duration (s)",
-            lambda m: "-" if m.get("duration_s") is None else f"{m['duration_s']:.3f}",
-        ),
-        (
-            "naive duration (s)",
-            lambda m: "-" if m.get("duration_naive_s") is None else f"{m['duration_naive_s']:.3f}",
-        ),
-        (
-            "lower bound (s)",
-            lambda m: (
-                "-"
-                if m.get("duration_lower_bound_s") is None
-                else f"{m['duration_lower_bound_s']:.3f}"
-            ),
-        ),
-    ]
-    methods = list(results)
-    w0 = max(len(r[0]) for r in rows)
-    lines = [" " * w0 + "".join(f"  {m:>12}" for m in methods)]
-    for name, fn in rows:
-        lines.append(f"{name:<{w0}}" + "".join(f"  {fn(results[m]):>12}" for m in methods))
-    return "\n".join(lines)
-
-
 def cmd_solve(args) -> int:
-    from hybrid_opt import pipeline
-    from hybrid_opt.task import load_task
+    from hybrid_opt import runs
+    from hybrid_opt.problem import load_task
 
     task = load_task(args.problem)
     if not task.is_single:
@@ -186,19 +148,19 @@ def cmd_solve(args) -> int:
             raise InputError(f"--out {out}: exists and is not a directory")
     except OSError as exc:  # a name too long, a link loop...
         raise InputError(f"--out {str(out)[:200]}: unusable: {exc.strerror or exc}") from None
-    outcome = pipeline.run(
+    outcome = runs.run(
         problem, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
     )
     summaries = outcome.summaries()
     print(f"problem {problem.name}: results in {out}")
-    print(_table(summaries))
+    print(comparison_table(summaries))
     for m, r in outcome.runs.items():
         if not r.result.certified:
             print(f"{m}: {r.result.status}: {r.result.reason}")
         elif r.timing.attempted and r.timing.profile is None:
             print(f"{m}: {r.timing.note}")
     if args.video:  # after the run is written: a slow extra that never loses it
-        from hybrid_opt.views.video import write_video
+        from hybrid_opt.outputs import write_video
 
         print(write_video(outcome, out)[1])
     decisive = "optimal" if args.method == "all" else args.method
@@ -209,7 +171,7 @@ def _solve_task(args, task) -> int:
     """``solve`` of a task of several segments (or with dwells): one motion, one folder."""
     import dataclasses
 
-    from hybrid_opt.task_pipeline import run_task
+    from hybrid_opt.runs import run_task
 
     if args.objective:
         segs = tuple(s.replace(objective=args.objective) for s in task.segments)
@@ -220,7 +182,7 @@ def _solve_task(args, task) -> int:
     )
     summaries = outcome.summaries()
     print(f"task {task.name}: {len(task.segments)} segments, results in {out}")
-    print(_table(summaries))
+    print(comparison_table(summaries))
     for m, s in summaries.items():
         if not s["certified"]:
             print(f"{m}: {s['status']}: {s['reason']}")
@@ -229,7 +191,7 @@ def _solve_task(args, task) -> int:
 
 
 def cmd_view(args) -> int:
-    from hybrid_opt.views import open_report
+    from hybrid_opt.outputs import open_report
 
     report, opened = open_report(args.outdir, browser=not args.no_browser)
     print(f"opened {report}" if opened else str(report))
@@ -247,7 +209,7 @@ def cmd_bench(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from hybrid_opt.batch import run_batch  # imports Dask only when a cluster is used
+    from hybrid_opt.runs import run_batch  # imports Dask only when a cluster is used
 
     methods = [m.strip() for m in args.method.split(",") if m.strip()]
     summary = run_batch(
@@ -265,7 +227,7 @@ def cmd_batch(args) -> int:
 
 
 def cmd_workspace(args) -> int:
-    from hybrid_opt.workspace import run_workspace
+    from hybrid_opt.runs import run_workspace
 
     result = run_workspace(
         args.source,

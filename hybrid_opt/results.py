@@ -1,4 +1,5 @@
-"""What planners return: a status and a reason, the path, its certificate and its metrics.
+"""What planners and runs return: a status and a reason, the path, its certificate, its
+metrics and its timing.
 
 A planner never returns a bare ``None``: :class:`PlanResult` always holds a :class:`Status`
 and, unless certified, the reason (which leg or measure, where).
@@ -13,14 +14,23 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hybrid_opt._runtime.jsonable import jsonable
 from hybrid_opt.certify import Certificate
-from hybrid_opt.output import _jsonable
-from hybrid_opt.path import PlannedPath
+from hybrid_opt.paths import PlannedPath
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
+    from hybrid_opt.timing import Profile
 
-__all__ = ["Metrics", "PlanResult", "PlannerInfo", "Status"]
+__all__ = [
+    "MethodRun",
+    "Metrics",
+    "PlanResult",
+    "PlannerInfo",
+    "RunResult",
+    "Status",
+    "TimingOutcome",
+]
 
 
 class Status(StrEnum):
@@ -42,7 +52,7 @@ class PlannerInfo:
 
     def to_dict(self) -> dict[str, Any]:
         """The facts as the plain mapping written into ``summary.json``."""
-        return _jsonable(dataclasses.asdict(self))
+        return jsonable(dataclasses.asdict(self))
 
 
 @dataclass(frozen=True)
@@ -149,3 +159,67 @@ class PlanResult:
             else bool(np.all(self.path.deltas == self.path.deltas[:, :1]))
         )
         return "scalar" if scalar else "per_freedom"
+
+
+@dataclass(frozen=True)
+class TimingOutcome:
+    """Whether a result was timed: the verified profile, or why not.
+
+    Attributes
+    ----------
+    attempted : bool
+        False when timing was not asked for (``--no-timing``).
+    profile : Profile or None
+        The verified TOPP-RA profile; None when not timed (``note`` says why).
+    note : str
+        ``"ok"`` or ``"not timed: ..."``.
+    """
+
+    attempted: bool
+    profile: Profile | None = None
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The timing entries of ``summary.json`` (durations None when not timed)."""
+        out: dict[str, Any] = {
+            "duration_s": None,
+            "duration_naive_s": None,
+            "duration_lower_bound_s": None,
+        }
+        if self.profile is not None:
+            out.update(self.profile.summary())
+        if self.attempted:
+            out["timing"] = self.note
+        return out
+
+
+@dataclass(frozen=True)
+class MethodRun:
+    """One method's result, its metrics and its timing."""
+
+    result: PlanResult
+    metrics: Metrics
+    timing: TimingOutcome
+
+    def summary(self) -> dict[str, Any]:
+        """``summary.json``'s ``results[method]``."""
+        return {**self.metrics.to_dict(), **self.timing.to_dict()}
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The outcome of :func:`run`: every method's result, metrics and timing, in order."""
+
+    problem: Problem
+    runs: dict[str, MethodRun] = field(default_factory=dict)
+
+    @property
+    def results(self) -> dict[str, PlanResult]:
+        return {m: r.result for m, r in self.runs.items()}
+
+    @property
+    def profiles(self) -> dict[str, Profile]:
+        return {m: r.timing.profile for m, r in self.runs.items() if r.timing.profile}
+
+    def summaries(self) -> dict[str, dict[str, Any]]:
+        return {m: r.summary() for m, r in self.runs.items()}

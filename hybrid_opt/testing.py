@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hybrid_opt.output import read_path_csv
+from hybrid_opt.outputs import read_path_csv
+from hybrid_opt.paths import nominal_of
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -51,7 +52,7 @@ def recheck_csv(
     ----------
     problem : Problem
     csv : dict
-        Columns of a ``<method>_path.csv`` (:func:`~hybrid_opt.output.read_path_csv`).
+        Columns of a ``<method>_path.csv`` (:func:`~hybrid_opt.outputs.read_path_csv`).
     factor : int
     between : callable, optional
 
@@ -77,13 +78,13 @@ def recheck_csv(
     )
     np.testing.assert_allclose(ev["det_hex_ratio"], csv["det_hex_ratio"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(ev["det_tri_ratio"], csv["det_tri_ratio"], rtol=1e-9, atol=1e-12)
-    nominal = problem.nominal.poses(u)
+    nominal = nominal_of(problem).poses(u)
     np.testing.assert_allclose(poses[:, 3:], nominal[:, 3:], atol=1e-12)  # orientation nominal
     np.testing.assert_allclose(poses[0], problem.start, atol=1e-9)  # the start and goal kept
     np.testing.assert_allclose(poses[-1], problem.goal, atol=1e-9)
     offsets = poses[:, :3] - nominal[:, :3]
     ud = np.linspace(0, 1, (len(u) - 1) * factor + 1)
-    dense = problem.nominal.poses(ud)
+    dense = nominal_of(problem).poses(ud)
     if between is None:
         dense[:, :3] += np.column_stack([np.interp(ud, u, offsets[:, k]) for k in range(3)])
         dd = np.column_stack([np.interp(ud, u, deltas[:, k]) for k in range(3)])
@@ -96,7 +97,7 @@ def recheck_csv(
         np.testing.assert_allclose(d_s, deltas, atol=1e-12)
     evd = robot.evaluate(dense, dd)
     legs = np.vstack([ev["legs"], evd["legs"]])
-    nominal_d = problem.nominal.poses(ud)
+    nominal_d = nominal_of(problem).poses(ud)
     return {
         "min_stroke": float(np.min(np.minimum(legs - robot.leg_min, robot.leg_max - legs))),
         "min_hex": float(min(ev["det_hex_ratio"].min(), evd["det_hex_ratio"].min())),
@@ -192,7 +193,7 @@ def toppra_path(problem: Problem, path):
 def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
     """toppra's own TOPP-RA (interpolation discretisation, rest to rest) on ``grid`` under
     the problem's ``v_max`` (mm/s) and ``a_max`` (mm/s^2) and a cap on ds/dt ``s_cap``
-    (1/s): an independent check of :mod:`hybrid_opt.topp`, which the timing stage uses.
+    (1/s): an independent check of :mod:`hybrid_opt.timing._topp`, which the timing stage uses.
     Needs toppra (``toppra==0.6.10``, a dev dependency).
 
     Returns

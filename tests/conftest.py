@@ -13,7 +13,7 @@ import yaml
 
 import hybrid_opt as ho
 from hybrid_opt.cli import main
-from hybrid_opt.output import read_path_csv
+from hybrid_opt.outputs._files import read_path_csv
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "problems"

@@ -1,0 +1,33 @@
+"""The robot's kinematics, written once and evaluated by three back-ends.
+
+The split of a pose between hexapod and tripod, the nine leg lengths (mm), the hexapod matrix
+H and the tripod Jacobian J_T are defined once; numpy evaluates them on batches of poses,
+CasADi on symbols (the optimal planner), intervals and interval duals for the proofs.
+:class:`Robot` is the geometry with its limits; :func:`forward_kinematics` goes back from nine
+leg lengths to a pose.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "_forward": ["ForwardResult", "forward_kinematics"],
+        "_intervals": [
+            "DUAL_OPS",
+            "Dual",
+            "INTERVAL_OPS",
+            "Interval",
+            "check_float_environment",
+            "down",
+            "hull",
+            "intersect_lower",
+            "intersect_upper",
+            "up",
+        ],
+        "_model": ["Geometry", "NUMPY_OPS", "inverse_kinematics", "matmul", "rot_x", "rot_y"],
+        "_numeric": ["DELTA_SLACK", "as_deltas", "mat_array"],
+        "_robot": ["Robot"],
+        "_symbolic": ["leg_derivatives3_function"],
+    },
+)

@@ -36,7 +36,7 @@ def test_tripod_jacobian_against_finite_differences(robot):
     jac = robot.tripod_jacobian(poses, delta)
     geo = robot.geometry
     q = robot.split(poses, delta)["q_tri"]
-    from hybrid_opt.kinematics.model import NUMPY_OPS, tripod_leg_vectors
+    from hybrid_opt.kinematics._model import NUMPY_OPS, tripod_leg_vectors
 
     def legs_of(qq):
         v, _ = tripod_leg_vectors(NUMPY_OPS, geo, tuple(qq[:, k] for k in range(3)))
@@ -146,7 +146,7 @@ def test_nominal_path_derivatives():
 
 def test_laplace_determinant_against_lapack(robot):
     """The model's 6x6 expansion (both back-ends use it) against numpy's LU determinant."""
-    from hybrid_opt.kinematics.model import det3_columns, det6_laplace
+    from hybrid_opt.kinematics._model import det3_columns, det6_laplace
 
     rng = np.random.default_rng(11)
     a = rng.normal(size=(200, 6, 6))
@@ -173,7 +173,7 @@ def test_laplace_determinant_against_lapack(robot):
 def test_laplace_determinant_stacked_and_entry_by_entry_agree():
     """The stacked minors (the interval back-ends) and the entry-by-entry ones (numpy and
     CasADi) are the same operations in the same order: bitwise the same numbers."""
-    from hybrid_opt.kinematics.model import det6_laplace
+    from hybrid_opt.kinematics._model import det6_laplace
 
     rng = np.random.default_rng(5)
     a = rng.normal(size=(6, 6, 50))  # rows, columns, batch

@@ -7,8 +7,8 @@ import pytest
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
-from hybrid_opt.feasibility import check_poses
-from hybrid_opt.planners.greedy import detour_offsets, plan_greedy
+from hybrid_opt.certify._condition import check_poses
+from hybrid_opt.planners._greedy import detour_offsets, plan_greedy
 
 
 def test_paper_needs_the_serial_method(paper, paper_run):
@@ -98,7 +98,7 @@ def test_the_clamped_cubic_is_scipys():
     zero slope at both ends, through every sample."""
     from scipy.interpolate import CubicSpline
 
-    from hybrid_opt.planners.splines import ClampedCubic
+    from hybrid_opt.paths._splines import ClampedCubic
 
     rng = np.random.default_rng(7)
     for n in (2, 3, 4, 5, 101):

@@ -9,8 +9,8 @@ import pytest
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
-from hybrid_opt.planners.greedy import plan_greedy
-from hybrid_opt.planners.optimal import plan_optimal
+from hybrid_opt.planners._greedy import plan_greedy
+from hybrid_opt.planners._optimal import plan_optimal
 
 
 def _with_options(problem, **opts):
@@ -128,7 +128,7 @@ def test_certification_checks_the_offset_bound():
     res = plan_optimal(problem)
     assert res.certified
     tight = problem.replace(detour={"max_offset": 1.0})
-    cert, _ = ho.certify(tight, res.path)
+    cert, _ = ho.certify_path(tight, res.path)
     assert not cert.certified
     assert "offset from the nominal path above detour.max_offset" in cert.reason()
     assert all(v.measure == "offset" for v in cert.violations)
@@ -158,8 +158,8 @@ def test_auto_mode_rescues_a_scalar_failure_with_a_per_freedom_delta():
 def test_smooth_starts_from_a_subset_and_adds_samples_where_it_breaks():
     """detour.yaml: 26 of 101 samples, then the samples around what broke; the path is
     certified whatever points the NLP had (the proof covers every u)."""
-    from hybrid_opt.path import sample_u
-    from hybrid_opt.planners import optimal as opt_mod
+    from hybrid_opt.paths import sample_u
+    from hybrid_opt.planners import _optimal as opt_mod
 
     problem = ho.load_problem(PROBLEMS / "detour.yaml")
     res = plan_optimal(problem)
@@ -180,7 +180,7 @@ def test_the_last_round_has_every_sample(monkeypatch):
 
 
 def test_later_rounds_are_warm_started_and_need_fewer_iterations(monkeypatch):
-    from hybrid_opt.planners import optimal as opt_mod
+    from hybrid_opt.planners import _optimal as opt_mod
 
     problem = ho.load_problem(PROBLEMS / "detour.yaml")
     warm = plan_optimal(problem).info.rounds
@@ -196,8 +196,8 @@ def test_a_warm_start_carries_each_point_to_the_same_point(paper):
     """The primal and dual values of a solve on 11 points, carried to an NLP on 13 (two
     added): every per-point column lands on its own point, the added ones get the seed's
     primal values and zero multipliers, the spline blocks are copied whole."""
-    from hybrid_opt.path import sample_u
-    from hybrid_opt.planners import optimal_nlp as on
+    from hybrid_opt.paths import sample_u
+    from hybrid_opt.planners import _optimal_nlp as on
 
     fp = on.robot_fingerprint(paper.robot)
     opt = paper.optimal
@@ -255,7 +255,7 @@ def test_one_round_only_solves_on_every_sample():
 
 
 def test_a_cold_retry_after_a_failed_warm_start_is_reported_cold(monkeypatch):
-    from hybrid_opt.planners import optimal_nlp as on
+    from hybrid_opt.planners import _optimal_nlp as on
 
     real = on.OptimalNLP.solve
 

@@ -1,0 +1,357 @@
+"""CasADi functions compiled to C once and kept in a persistent on-disk cache.
+
+CasADi evaluates an ``SX`` function (and the derivatives it builds of it) in a virtual
+machine; the same function generated as C and compiled runs several times faster (the
+optimal planner's per-point kinematics: its Hessian 17x, its Jacobian 10x). Compiling costs
+seconds, so a library is built once per function (its serialised expression graph: the robot
+geometry is part of it), CasADi version and compiler flags, and loaded from the cache by
+every later process.
+
+A library holds the function and the derivatives an NLP asks of it: which ones (``fwd4_``,
+``adj1_``, ``fwd4_adj1_`` ...) depends on the NLP's sparsity, so they are *discovered*: the
+NLP is first built with the SX function, the derivatives CasADi made of it are read from its
+cache, and a library with all of them (and those any earlier NLP needed) is compiled. A
+manifest beside the libraries records which derivatives each function's library holds.
+
+Safety: a library is compiled under a temporary name in the cache folder and renamed into
+place (atomic on one file system), so concurrent processes never load a half-written one;
+each set of derivatives gets its own file name, so a library already loaded by another
+process is never overwritten. Without a C compiler (or with ``HYBRID_OPT_COMPILE=0``) the SX
+function is used, after a one-line notice.
+
+Environment
+-----------
+``HYBRID_OPT_CACHE``
+    The cache folder (default ``$XDG_CACHE_HOME/hybrid_opt``, else ``~/.cache/hybrid_opt``).
+``HYBRID_OPT_COMPILE``
+    ``0`` to never compile (the SX virtual machine throughout).
+``CC``
+    The C compiler (default ``gcc``, else ``cc``).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import logging
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt._runtime.switches import switched_off
+
+__all__ = [
+    "CFLAGS",
+    "FLAGS_FOR",
+    "CompileStats",
+    "cache_dir",
+    "compile_enabled",
+    "compiled",
+    "derivative_tree",
+    "stats",
+]
+
+_LOG = logging.getLogger(__name__)
+
+#: compiler flags: -O1 took about 4x longer to compile (7-9 s against ~2 s for the per-point
+#: kernel) for a ~20 % faster Hessian (README, "Speed"): compiled without optimisation
+CFLAGS = ("-O0", "-shared", "-fPIC")
+#: functions compiled with other flags, by name: the ``fast`` objective's leg rates at -O1
+#: (their Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan
+#: x0.90, medians of 25 pairs in one process; the compile ~4x longer, once per library)
+FLAGS_FOR = {"leg_rates": ("-O1", "-shared", "-fPIC")}
+
+
+def _flags(fn: ca.Function) -> tuple[str, ...]:
+    return FLAGS_FOR.get(fn.name(), CFLAGS)
+
+
+#: a compile taking longer than this is abandoned (the SX function is used)
+COMPILE_TIMEOUT_S = 300
+#: the number of derivative levels collected (the NLP needs the Hessian: two)
+_DEPTH = 3
+
+
+@dataclass
+class CompileStats:
+    """What this process compiled and loaded (benchmarks and tests read it)."""
+
+    compiled: int = 0
+    loaded: int = 0
+    compile_time_s: float = 0.0
+    fallbacks: int = 0
+
+
+stats = CompileStats()
+_LOADED: dict[str, ca.Function] = {}
+_NOTICE = {"given": False}
+#: function keys whose compile failed in this process (not tried again)
+_FAILED: set[str] = set()
+#: a temporary file or folder of a compile older than this (s) was left by a killed process
+_STALE_S = 3600.0
+
+
+def cache_dir() -> Path:
+    """The cache folder (created on first use): ``$HYBRID_OPT_CACHE``, else
+    ``$XDG_CACHE_HOME/hybrid_opt`` (an absolute one, as the XDG specification asks), else
+    ``~/.cache/hybrid_opt``, else (no home) a folder of this user's in the temporary one."""
+    env = os.environ.get("HYBRID_OPT_CACHE")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    if xdg and os.path.isabs(xdg):
+        return Path(xdg) / "hybrid_opt"
+    home = os.environ.get("HOME") or ""
+    if home and os.path.isabs(home):
+        return Path(home) / ".cache" / "hybrid_opt"
+    return Path(tempfile.gettempdir()) / f"hybrid_opt-cache-{os.getuid()}"
+
+
+def _compiler() -> str | None:
+    cc = os.environ.get("CC") or "gcc"
+    return shutil.which(cc) or shutil.which("cc")
+
+
+def compile_enabled() -> bool:
+    """Whether functions are compiled: ``HYBRID_OPT_COMPILE`` is not ``0`` and a C compiler
+    is on the PATH (the first time it is not, a one-line notice says so)."""
+    if switched_off("HYBRID_OPT_COMPILE"):
+        return False
+    if _compiler() is None:
+        _notice("no C compiler found (set CC): CasADi's virtual machine is used (slower)")
+        return False
+    return True
+
+
+def _notice(message: str) -> None:
+    if not _NOTICE["given"]:
+        _NOTICE["given"] = True
+        _LOG.warning("hybrid_opt: %s", message)
+
+
+def derivative_tree(fn: ca.Function) -> dict[str, ca.Function]:
+    """``fn`` and the derivative functions CasADi has made of it so far (its cache, and their
+    caches in turn), by name; maps are skipped (they are MX wrappers, not compiled)."""
+    out: dict[str, ca.Function] = {}
+
+    def walk(f: ca.Function, depth: int):
+        out[f.name()] = f
+        if depth >= _DEPTH:
+            return
+        for name, g in f.cache().items():
+            if g.class_name() == "SXFunction" and name not in out:
+                walk(g, depth + 1)
+
+    walk(fn, 0)
+    return out
+
+
+_TOKEN = re.compile(r"^(fwd|adj)(\d+)$")
+
+
+def _derive(fn: ca.Function, name: str) -> ca.Function | None:
+    """The derivative of ``fn`` called ``name`` (``fwd4_adj1_<fn>``: CasADi's naming), or
+    None when the name is not a chain of forward and reverse derivatives."""
+    suffix = "_" + fn.name()
+    if name == fn.name():
+        return fn
+    if not name.endswith(suffix):
+        return None
+    g = fn
+    for token in reversed(name[: -len(suffix)].split("_")):
+        m = _TOKEN.match(token)
+        if m is None:
+            return None
+        k = int(m.group(2))
+        g = g.forward(k) if m.group(1) == "fwd" else g.reverse(k)
+    return g if g.name() == name else None
+
+
+@functools.lru_cache(maxsize=4)
+def _compiler_id(cc: str) -> str:
+    """The compiler's first ``--version`` line (part of a library's key)."""
+    try:
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        return (out.stdout.splitlines() or [""])[0]
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def _function_key(fn: ca.Function) -> str:
+    """A digest of what a library depends on: the function's serialised expression graph
+    (the robot geometry is in it), CasADi's version, the flags, the compiler, the machine
+    (a cache on a home folder shared between machines of other kinds stays right)."""
+    h = hashlib.sha256()
+    h.update(fn.serialize().encode())
+    cc = _compiler() or ""
+    for part in (ca.__version__, " ".join(_flags(fn)), _compiler_id(cc), platform.machine()):
+        h.update(b"\0" + part.encode())
+    h.update(sys.platform.encode())
+    return h.hexdigest()[:24]
+
+
+def _manifest_path(fn: ca.Function, key: str) -> Path:
+    return cache_dir() / f"{fn.name()}-{key}.json"
+
+
+def _read_manifest(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+        if isinstance(data, dict) and isinstance(data.get("derivatives"), list):
+            return data
+    except (OSError, ValueError):
+        pass
+    return {"derivatives": [], "library": None}
+
+
+def _digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _load(fn_name: str, library: Path) -> ca.Function:
+    key = str(library)
+    if key not in _LOADED:
+        _LOADED[key] = ca.external(fn_name, key)
+        stats.loaded += 1
+    return _LOADED[key]
+
+
+def _clean_stale(folder: Path) -> None:
+    """Remove the temporary files and folders a killed compile left (older than an hour)."""
+    now = time.time()
+    for p in folder.glob(".*"):
+        try:
+            if now - p.stat().st_mtime > _STALE_S:
+                if p.is_dir():
+                    shutil.rmtree(p, ignore_errors=True)
+                else:
+                    p.unlink(missing_ok=True)
+        except OSError:
+            pass
+
+
+def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> None:
+    """Generate C for ``functions`` (with the ``fwd1_`` of each one that is differentiated
+    further: CasADi enables the derivatives of a loaded function only then) and compile it
+    to ``target`` through a temporary file in the same folder, renamed into place."""
+    t0 = time.perf_counter()
+    _clean_stale(target.parent)
+    funcs = {f.name(): f for f in functions}
+    for f in list(funcs.values()):
+        if any(other != f.name() and other.endswith("_" + f.name()) for other in funcs):
+            first = f.forward(1)
+            funcs.setdefault(first.name(), first)
+    cc = _compiler()
+    if cc is None:
+        raise OSError("no C compiler")
+    with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
+        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        for f in funcs.values():
+            gen.add(f, True)  # with the Jacobian sparsity, so CasADi colours as for SX
+        source = Path(gen.generate(tmp + os.sep))
+        lib = Path(tmp) / (target.name + ".part")
+        subprocess.run(
+            [cc, *_flags(fn), str(source), "-o", str(lib), "-lm"],
+            check=True,
+            capture_output=True,
+            timeout=COMPILE_TIMEOUT_S,
+        )
+        os.replace(lib, target)
+    stats.compiled += 1
+    stats.compile_time_s += time.perf_counter() - t0
+
+
+def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function | None:
+    """The compiled form of an SX function with (at least) the derivatives ``needed``, from
+    the cache or compiled now; None when nothing is compiled (no compiler, compiling turned
+    off, or the compile failed: the caller keeps the SX function).
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        An SX function (its name names the library).
+    needed : iterable of str, or None
+        Names of derivative functions the library must hold (see :func:`derivative_tree`;
+        empty: the function alone); None to take the library the cache has, if any,
+        without compiling.
+    """
+    if not compile_enabled():
+        return None
+    key = _function_key(fn)
+    if key in _FAILED:
+        return None
+    try:
+        folder = cache_dir()
+        folder.mkdir(parents=True, exist_ok=True)
+        manifest_path = _manifest_path(fn, key)
+        manifest = _read_manifest(manifest_path)
+        have = set(manifest["derivatives"])
+        library = folder / str(manifest["library"]) if manifest["library"] else None
+        found = library is not None and library.is_file()
+        loaded = None
+        if found and (needed is None or set(needed) - {fn.name()} <= have):
+            # a library that is not the one compiled (truncated, say: loading it could crash
+            # the process) is rebuilt; one this process has loaded was checked then
+            if str(library) in _LOADED:
+                loaded = _LOADED[str(library)]
+            elif _digest(library) == manifest.get("sha256"):
+                try:
+                    loaded = _load(fn.name(), library)
+                except RuntimeError as exc:  # compiled here, not loadable: rebuilt once
+                    _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
+                    loaded = None
+            if loaded is None:
+                library.unlink(missing_ok=True)
+                have, needed = set(), set(have) if needed is None else needed
+        if loaded is not None or needed is None:
+            return loaded  # None: nothing cached; the caller discovers what it needs
+        needed = set(needed) - {fn.name()}
+        names = sorted(have | needed)
+        functions = [fn] + [g for g in (_derive(fn, n) for n in names) if g is not None]
+        names = sorted(f.name() for f in functions[1:])
+        set_key = hashlib.sha256(" ".join(names).encode()).hexdigest()[:12]
+        target = folder / f"{fn.name()}-{key}-{set_key}.so"
+        if not target.is_file():
+            _build(fn, functions, target)
+        record = {
+            "derivatives": names,
+            "library": target.name,
+            "sha256": _digest(target),
+            "casadi": ca.__version__,
+        }
+        write_atomic(manifest_path, json.dumps(record))
+        return _load(fn.name(), target)
+    except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
+        stats.fallbacks += 1
+        _FAILED.add(key)
+        _notice(
+            f"compiling {fn.name()} failed ({_first_line(exc)}): CasADi's virtual machine is used"
+        )
+        return None
+
+
+def _first_line(exc: BaseException) -> str:
+    """The informative line of an error: CasADi's last (``dlerror``'s message), else the
+    first; the type's name when it says nothing."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if isinstance(exc, subprocess.CalledProcessError) and exc.stderr:
+        err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else exc.stderr
+        lines = [ln.strip() for ln in err.splitlines() if ln.strip()] or lines
+    if not lines:
+        return type(exc).__name__
+    return (lines[-1] if isinstance(exc, RuntimeError) else lines[0])[:200]

@@ -1,0 +1,278 @@
+"""The singularity-free condition (paper eq. 14 with margins) on batches of poses.
+
+A pose split by Delta is *singularity-free* for a problem when every leg is within its stroke
+limits less the stroke margin, ``det_hex_ratio >= margins.det_hex_ratio``,
+``det_tri_ratio >= margins.det_tri_ratio``, and both ratios keep home's positive sign (which
+the margins imply unless a margin is 0). :func:`check_poses` evaluates the condition and
+says, for each broken pose, which leg or measure breaks it and by how much.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybrid_opt.kinematics import DELTA_SLACK, as_deltas
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One broken part of the singularity-free condition over a run of u.
+
+    Attributes
+    ----------
+    measure : str
+        ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"``,
+        ``"delta_min"`` / ``"delta_max"`` (the split factor outside ``delta_bounds``) or
+        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``).
+    leg : int or None
+        Leg 1..9 for a stroke violation.
+    u_from, u_to : float
+        The run of u where it is broken (the worst of the run at ``u_worst``).
+    u_worst : float
+    value, limit : float
+        The worst value (mm for legs, dimensionless for ratios) and the limit it breaks.
+    """
+
+    measure: str
+    leg: int | None
+    u_from: float
+    u_to: float
+    u_worst: float
+    value: float
+    limit: float
+
+    def describe(self, where: bool = True) -> str:
+        """A one-line account, e.g. ``leg 6 above its stroke limit (326.9 > 326.11 mm) for u
+        in [0.69, 1.00] (worst at u = 1.00)``; ``where=False`` leaves out the u part."""
+        span = (
+            f"at u = {self.u_from:.3f}"
+            if self.u_from == self.u_to
+            else f"for u in [{self.u_from:.3f}, {self.u_to:.3f}]"
+        )
+        if self.measure == "stroke_max":
+            what = f"leg {self.leg} above its stroke limit ({self.value:.3f} > {self.limit:.3f} mm)"
+        elif self.measure == "stroke_min":
+            what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
+        elif self.measure == "offset":
+            what = (
+                f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
+                f"{self.limit:.3f} mm)"
+            )
+        elif self.measure in ("delta_max", "delta_min"):
+            side = "above" if self.measure == "delta_max" else "below"
+            what = f"Delta {side} delta_bounds ({self.value:.4f} vs {self.limit:.4f})"
+        elif self.limit == 0.0 and self.value <= 0.0:
+            what = f"{self.measure} not positive ({self.value:.4g}): home's sign is lost"
+        else:
+            what = f"{self.measure} below its margin ({self.value:.4f} < {self.limit:.4f})"
+        if not where:
+            return what
+        return f"{what} {span} (worst at u = {self.u_worst:.3f})"
+
+    def to_dict(self) -> dict:
+        return {
+            "measure": self.measure,
+            "leg": self.leg,
+            "u_from": self.u_from,
+            "u_to": self.u_to,
+            "u_worst": self.u_worst,
+            "value": self.value,
+            "limit": self.limit,
+        }
+
+
+def violation_runs(
+    measure: str, leg, values, limit: float, above: bool, u, inclusive: bool = False
+) -> list[Violation]:
+    """The runs of consecutive u where ``values`` breaks ``limit`` (``above``: values over it
+    break it; otherwise values under it; ``inclusive``: the limit itself breaks it too), each
+    with its worst point."""
+    if above:
+        bad = values >= limit if inclusive else values > limit
+    else:
+        bad = values <= limit if inclusive else values < limit
+    if not np.any(bad):
+        return []
+    idx = np.flatnonzero(bad)
+    out = []
+    for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+        w = run[np.argmax(values[run]) if above else np.argmin(values[run])]
+        out.append(
+            Violation(
+                measure,
+                leg,
+                float(u[run[0]]),
+                float(u[run[-1]]),
+                float(u[w]),
+                float(values[w]),
+                float(limit),
+            )
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """The singularity-free condition evaluated on N poses.
+
+    Attributes
+    ----------
+    legs : np.ndarray, shape (N, 9)
+        Leg lengths, mm.
+    det_hex_ratio, det_tri_ratio : np.ndarray, shape (N,)
+    stroke_margin : np.ndarray, shape (N, 9)
+        Distance of each leg to its nearer limit, mm (negative outside).
+    ok : np.ndarray of bool, shape (N,)
+        True where the pose is singularity-free with the problem's margins and its split
+        factor within ``delta_bounds``.
+    deltas : np.ndarray, shape (N, 3)
+    delta_bounds : tuple of float
+        The bounds the split factor must keep (with a rounding slack).
+    """
+
+    legs: np.ndarray
+    det_hex_ratio: np.ndarray
+    det_tri_ratio: np.ndarray
+    stroke_margin: np.ndarray
+    ok: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    margin_hex: float
+    margin_tri: float
+    deltas: np.ndarray
+    delta_bounds: tuple[float, float]
+
+    def take(self, index) -> PoseCheck:
+        """The check of some of the poses (``index``: a slice or index array)."""
+        return dataclasses.replace(
+            self,
+            legs=self.legs[index],
+            det_hex_ratio=self.det_hex_ratio[index],
+            det_tri_ratio=self.det_tri_ratio[index],
+            stroke_margin=self.stroke_margin[index],
+            ok=self.ok[index],
+            deltas=self.deltas[index],
+        )
+
+    @property
+    def all_ok(self) -> bool:
+        return bool(np.all(self.ok))
+
+    def violations(self, u: np.ndarray | None = None) -> list[Violation]:
+        """Every broken part of the condition, grouped into runs of consecutive u."""
+        n = self.legs.shape[0]
+        u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
+        # (measure, leg, values, limit, above the limit is the breach, the limit breaks too)
+        tests = [("stroke_max", k + 1, self.legs[:, k], self.hi[k], True, False) for k in range(9)]
+        tests += [
+            ("stroke_min", k + 1, self.legs[:, k], self.lo[k], False, False) for k in range(9)
+        ]
+        # both ratios keep home's positive sign: with a zero margin, a zero ratio breaks it
+        tests += [
+            (
+                "det_hex_ratio",
+                None,
+                self.det_hex_ratio,
+                self.margin_hex,
+                False,
+                self.margin_hex <= 0,
+            ),
+            (
+                "det_tri_ratio",
+                None,
+                self.det_tri_ratio,
+                self.margin_tri,
+                False,
+                self.margin_tri <= 0,
+            ),
+        ]
+        # the split factor within delta_bounds (a spline between samples can overshoot)
+        d_lo, d_hi = self.delta_bounds
+        tests += [
+            ("delta_max", None, self.deltas.max(axis=1), d_hi, True, False),
+            ("delta_min", None, self.deltas.min(axis=1), d_lo, False, False),
+        ]
+        out: list[Violation] = []
+        for measure, leg, values, limit, above, inclusive in tests:
+            out += violation_runs(measure, leg, values, limit, above, u, inclusive)
+        out.sort(key=lambda v: (v.u_from, v.measure, v.leg or 0))
+        return out
+
+    def worst(self, u: np.ndarray | None = None) -> dict:
+        """The smallest normalised margin and where it is (u, measure, leg)."""
+        n = self.legs.shape[0]
+        u = np.arange(n, dtype=float) if u is None else np.asarray(u, dtype=float)
+        half = 0.5 * (self.hi - self.lo)
+        stroke_n = self.stroke_margin_to_limits() / half
+        k = np.unravel_index(np.argmin(stroke_n), stroke_n.shape)
+        cand = [
+            ("stroke", int(k[1]) + 1, float(stroke_n[k]), int(k[0])),
+            (
+                "det_hex_ratio",
+                None,
+                float(np.min(self.det_hex_ratio - self.margin_hex)),
+                int(np.argmin(self.det_hex_ratio)),
+            ),
+            (
+                "det_tri_ratio",
+                None,
+                float(np.min(self.det_tri_ratio - self.margin_tri)),
+                int(np.argmin(self.det_tri_ratio)),
+            ),
+        ]
+        measure, leg, value, i = min(cand, key=lambda c: c[2])
+        return {"u": float(u[i]), "measure": measure, "leg": leg, "normalised_margin": value}
+
+    def stroke_margin_to_limits(self) -> np.ndarray:
+        """Distance of each leg to its limits *less the stroke margin*, mm (N, 9)."""
+        return np.minimum(self.legs - self.lo, self.hi - self.legs)
+
+
+def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
+    """Evaluate the singularity-free condition of a problem on poses (N, 6) split by delta.
+
+    Parameters
+    ----------
+    problem : Problem
+    poses : np.ndarray, shape (N, 6)
+        mm, rad.
+    delta : float or np.ndarray, shape (N,) or (N, 3)
+    """
+    robot = problem.robot
+    poses = np.atleast_2d(np.asarray(poses, dtype=float))
+    deltas = as_deltas(delta, poses.shape[0], bounded=False)
+    ev = robot.evaluate(poses, deltas, any_delta=True)
+    d_lo, d_hi = problem.delta_bounds[0] - DELTA_SLACK, problem.delta_bounds[1] + DELTA_SLACK
+    lo = robot.leg_min + problem.margins.stroke
+    hi = robot.leg_max - problem.margins.stroke
+    legs = ev["legs"]
+    rh, rt = ev["det_hex_ratio"], ev["det_tri_ratio"]
+    ok = (
+        np.all(legs >= lo, axis=1)
+        & np.all(legs <= hi, axis=1)
+        & (rh >= problem.margins.det_hex_ratio)
+        & (rt >= problem.margins.det_tri_ratio)
+        & (rh > 0)
+        & (rt > 0)
+        & np.all((deltas >= d_lo) & (deltas <= d_hi), axis=1)
+    )
+    return PoseCheck(
+        legs=legs,
+        det_hex_ratio=rh,
+        det_tri_ratio=rt,
+        stroke_margin=robot.stroke_margins(legs),
+        ok=ok,
+        lo=lo,
+        hi=hi,
+        margin_hex=problem.margins.det_hex_ratio,
+        margin_tri=problem.margins.det_tri_ratio,
+        deltas=deltas,
+        delta_bounds=(d_lo, d_hi),
+    )

@@ -1,0 +1,165 @@
+"""Batched numpy evaluation of :mod:`hybrid_opt.kinematics._model`.
+
+Poses are arrays of shape (N, 6) ``[x, y, z, alpha, beta, gamma]`` (mm, rad, relative to
+home); the split factor is a scalar, an array (N,) or an array (N, 3) (per freedom z, alpha,
+beta). Work is done in chunks so the intermediate arrays stay in cache.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics._model import NUMPY_OPS, Geometry, inverse_kinematics, split_pose
+
+CHUNK = 8192
+
+
+def _real(value, what: str) -> np.ndarray:
+    """``value`` as a float array, refusing what numpy would silently coerce (complex numbers
+    lose their imaginary part, strings like "0.5" parse)."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise InputError(f"{what} must be real numbers, got an array of {raw.dtype}")
+    return raw.astype(float)
+
+
+def as_poses(poses: np.ndarray) -> np.ndarray:
+    """Coerce poses to a float array of shape (N, 6) and check they are finite.
+
+    Parameters
+    ----------
+    poses : array_like, shape (6,) or (N, 6)
+        Real numbers (mm, rad).
+
+    Returns
+    -------
+    np.ndarray, shape (N, 6)
+
+    Raises
+    ------
+    InputError
+        Not real numbers, another shape, or not finite.
+    """
+    arr = _real(poses, "poses")
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 6:
+        raise InputError(f"poses must have shape (N, 6), got {np.shape(poses)}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError("poses must be finite")
+    return arr
+
+
+#: rounding slack of the [0, 1] check of a split factor (a spline within its control points'
+#: bounds may evaluate to 1 + 2e-16)
+DELTA_SLACK = 1e-9
+
+
+def as_deltas(delta: float | np.ndarray, n: int, bounded: bool = True) -> np.ndarray:
+    """Broadcast a split factor to shape (n, 3) (columns: z, alpha, beta).
+
+    Parameters
+    ----------
+    delta : float or array_like, shape (n,), (n, 3) or (1, 3)
+        A shape (n,) array is one scalar split factor per pose (also when n == 3); give a
+        per-freedom split factor as shape (n, 3) or (1, 3).
+        Real numbers in [0, 1] (the share of z, alpha, beta the hexapod takes).
+    n : int
+        Number of poses.
+    bounded : bool
+        Refuse values outside [0, 1] (less :data:`DELTA_SLACK`); certification turns this
+        off and reports such values as a violation of ``delta_bounds`` instead.
+
+    Raises
+    ------
+    InputError
+        Not real numbers, another shape, not finite or outside [0, 1].
+    """
+    arr = _real(delta, "delta")
+    if arr.ndim == 0:
+        out = np.full((n, 3), float(arr))
+    elif arr.ndim == 1 and arr.shape[0] == n:
+        out = np.repeat(arr[:, None], 3, axis=1)
+    elif arr.ndim == 2 and arr.shape == (n, 3):
+        out = arr.copy()
+    elif arr.ndim == 2 and arr.shape == (1, 3):
+        out = np.repeat(arr, n, axis=0)
+    else:
+        raise InputError(f"delta must be a scalar, shape ({n},) or ({n}, 3), got shape {arr.shape}")
+    if not np.all(np.isfinite(out)):
+        raise InputError("delta must be finite")
+    if bounded and (np.any(out < -DELTA_SLACK) or np.any(out > 1.0 + DELTA_SLACK)):
+        raise InputError(f"delta must lie in [0, 1], got values in [{out.min():g}, {out.max():g}]")
+    return out
+
+
+def _chunk_eval(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, need: str) -> dict:
+    cols = tuple(poses[:, k] for k in range(6))
+    dl = tuple(deltas[:, k] for k in range(3))
+    kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+    result = {"legs": np.concatenate([kin.hex_legs, kin.tri_legs]).T}  # batch first (a view)
+    if "H" in need:
+        result["H"] = np.stack(kin.hex_rows).transpose(2, 0, 1)  # row k of H = hex_rows[k]
+    if "J" in need:
+        result["J"] = np.stack(kin.tri_columns).transpose(2, 1, 0)  # column k = tri_columns[k]
+    if "det" in need:
+        result["det_hex"] = kin.det_hex()
+        result["det_tri"] = kin.det_tri()
+    return result
+
+
+def evaluate_batch(
+    geo: Geometry, poses: np.ndarray, deltas: np.ndarray, need: str = "det"
+) -> dict[str, np.ndarray]:
+    """Evaluate legs (and H, J_T, determinants) for checked poses (N, 6) and deltas (N, 3).
+
+    ``need`` is a string containing any of ``"H"``, ``"J"``, ``"det"``. The result holds
+    ``legs`` (N, 9), and when asked ``H`` (N, 6, 6), ``J`` (N, 3, 3), ``det_hex`` and
+    ``det_tri`` (N,). The determinants come from the model's own expansion
+    (:func:`~hybrid_opt.kinematics._model.det6_laplace`), the same as the CasADi form's.
+    """
+    n = poses.shape[0]
+    shapes = {"legs": (n, 9), "H": (n, 6, 6), "J": (n, 3, 3), "det_hex": (n,), "det_tri": (n,)}
+    keys = ["legs"] + [k for k in ("H", "J") if k in need]
+    if "det" in need:
+        keys += ["det_hex", "det_tri"]
+    out = {k: np.empty(shapes[k]) for k in keys}
+    for lo in range(0, n, CHUNK):
+        hi = min(n, lo + CHUNK)
+        part = _chunk_eval(geo, poses[lo:hi], deltas[lo:hi], need)
+        for k in keys:
+            out[k][lo:hi] = part[k]
+    return out
+
+
+def split_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> dict[str, np.ndarray]:
+    """Platform A poses and tripod coordinates of checked poses (N, 6) and deltas (N, 3).
+
+    Returns ``p_a`` (N, 3) mm, ``r_a`` (N, 3, 3) and ``q_tri`` (N, 3) = (z_T mm, alpha_T rad,
+    beta_T rad).
+    """
+    n = poses.shape[0]
+    sp = split_pose(NUMPY_OPS, geo, tuple(poses.T), tuple(deltas.T))
+    return {
+        "p_a": vec_array(sp.p_a, n),
+        "r_a": mat_array(sp.r_a, n),
+        "q_tri": vec_array(sp.q_tri, n),
+    }
+
+
+def vec_array(v, n: int) -> np.ndarray:
+    """A component vector of the model (three scalars or (N,) arrays) as an array (n, 3)."""
+    out = np.empty((n, 3))
+    for k in range(3):
+        out[:, k] = v[k]
+    return out
+
+
+def mat_array(m, n: int) -> np.ndarray:
+    """A component 3x3 matrix of the model (rows of scalars or (N,) arrays) as (n, 3, 3)."""
+    out = np.empty((n, 3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[:, i, j] = m[i][j]
+    return out

@@ -1,0 +1,223 @@
+"""The hybrid robot: geometry, limits and its vectorised kinematics (MODEL.md)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics._model import Geometry
+from hybrid_opt.kinematics._numeric import as_deltas, as_poses, evaluate_batch, split_batch
+
+
+def _limits(name: str, value) -> np.ndarray:
+    """Nine finite real numbers (mm, mm/s, ...), read-only."""
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf" or raw.shape != (9,) or not np.all(np.isfinite(raw)):
+        raise InputError(f"Robot.{name}: must be 9 finite numbers, got shape {raw.shape}")
+    arr = raw.astype(float)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A 6-UPU hexapod carrying a 3-leg tripod; nine linear actuators.
+
+    Attributes
+    ----------
+    name : str
+    geometry : Geometry
+        Joint positions and heights, mm.
+    leg_min, leg_max : np.ndarray, shape (9,)
+        Stroke limits of legs 1..9, mm (1-6 hexapod, 7-9 tripod).
+    v_max : np.ndarray, shape (9,)
+        Actuator speed limits, mm/s.
+    a_max : np.ndarray, shape (9,)
+        Actuator acceleration limits, mm/s^2.
+    j_max : np.ndarray, shape (9,), or None
+        Actuator jerk limits, mm/s^3; None (the default) when the robot file sets none.
+    """
+
+    name: str
+    geometry: Geometry
+    leg_min: np.ndarray
+    leg_max: np.ndarray
+    v_max: np.ndarray
+    a_max: np.ndarray
+    j_max: np.ndarray | None = None
+    _home: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self):
+        # a hand-built robot is checked as a robot file is, and its arrays are frozen (a
+        # robot is shared by every problem made from it: a change would reach them all)
+        for name in ("leg_min", "leg_max", "v_max", "a_max", "j_max"):
+            value = getattr(self, name)
+            if value is None and name == "j_max":
+                continue
+            arr = _limits(name, value)
+            if name != "leg_max" and np.any(arr <= 0):
+                raise InputError(f"Robot.{name}: must be > 0, got {arr.min():g}")
+            object.__setattr__(self, name, arr)
+        if np.any(self.leg_min >= self.leg_max):
+            raise InputError("Robot.leg_min: must be below leg_max for every leg")
+        geo = self.geometry
+        for name, rows in (
+            ("base_joints", 6),
+            ("platform_joints", 6),
+            ("lower_joints", 3),
+            ("upper_joints", 3),
+            ("tool_offset", None),
+        ):
+            arr = np.array(getattr(geo, name), dtype=float)
+            shape = (3,) if rows is None else (rows, 3)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise InputError(f"Robot.geometry.{name}: must be finite, shape {shape}")
+            arr.setflags(write=False)
+            object.__setattr__(geo, name, arr)
+        if (
+            not (np.isfinite(geo.h_hex) and np.isfinite(geo.h_tri))
+            or min(geo.h_hex, geo.h_tri) <= 0
+        ):
+            raise InputError("Robot.geometry: home heights must be finite and > 0 mm")
+        home = evaluate_batch(self.geometry, np.zeros((1, 6)), np.zeros((1, 3)))
+        self._home.update(
+            legs=home["legs"][0],
+            det_hex=float(home["det_hex"][0]),
+            det_tri=float(home["det_tri"][0]),
+        )
+
+    # --- home -----------------------------------------------------------------------------
+
+    @property
+    def home_legs(self) -> np.ndarray:
+        """Leg lengths at home, shape (9,), mm."""
+        return self._home["legs"].copy()
+
+    @property
+    def det_hex_home(self) -> float:
+        """``det H`` at home (mm^3); the normaliser of ``det_hex_ratio``."""
+        return self._home["det_hex"]
+
+    @property
+    def det_tri_home(self) -> float:
+        """``det J_T`` at home (mm^2); the normaliser of ``det_tri_ratio``."""
+        return self._home["det_tri"]
+
+    # --- batched kinematics ---------------------------------------------------------------
+
+    def evaluate(self, poses, delta=0.5, *, any_delta: bool = False) -> dict[str, np.ndarray]:
+        """Legs and both ratios at once.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6)
+            End-effector poses relative to home, mm and rad.
+        delta : float or array_like, shape (N,) or (N, 3)
+            In [0, 1].
+        any_delta : bool
+            Evaluate a split factor outside [0, 1] too (certification does, to report a
+            curve whose Delta overshoots its bounds as a violation rather than an error).
+
+        Returns
+        -------
+        dict
+            ``legs`` (N, 9) mm, ``det_hex_ratio`` (N,), ``det_tri_ratio`` (N,).
+        """
+        out = self._batch(poses, delta, "det", bounded=not any_delta)
+        return {
+            "legs": out["legs"],
+            "det_hex_ratio": out["det_hex"] / self.det_hex_home,
+            "det_tri_ratio": out["det_tri"] / self.det_tri_home,
+        }
+
+    def _batch(self, poses, delta, need: str, bounded: bool = True) -> dict[str, np.ndarray]:
+        """Check poses and delta at the boundary, then evaluate (see ``evaluate_batch``).
+
+        Raises
+        ------
+        InputError
+            Poses or delta not real, finite and of a known shape; delta outside [0, 1].
+        """
+        p = as_poses(poses)
+        return evaluate_batch(self.geometry, p, as_deltas(delta, p.shape[0], bounded), need)
+
+    def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
+        """The nine leg lengths, shape (N, 9), mm."""
+        return self._batch(poses, delta, "")["legs"]
+
+    def hexapod_matrix(self, poses, delta=0.5) -> np.ndarray:
+        """H of paper eq. 11, shape (N, 6, 6): column i = ``[s_i ; (R_A a_i) x s_i]``."""
+        return self._batch(poses, delta, "H")["H"]
+
+    def tripod_jacobian(self, poses, delta=0.5) -> np.ndarray:
+        """``J_T = d(l7, l8, l9) / d(z_T, alpha_T, beta_T)``, shape (N, 3, 3), analytic."""
+        return self._batch(poses, delta, "J")["J"]
+
+    def det_hex_ratio(self, poses, delta=0.5) -> np.ndarray:
+        """``det H(X) / det H(home)``, shape (N,), dimensionless and signed."""
+        return self.evaluate(poses, delta)["det_hex_ratio"]
+
+    def det_tri_ratio(self, poses, delta=0.5) -> np.ndarray:
+        """``det J_T(X) / det J_T(home)``, shape (N,), dimensionless and signed."""
+        return self.evaluate(poses, delta)["det_tri_ratio"]
+
+    def stroke_margins(self, legs: np.ndarray) -> np.ndarray:
+        """Distance of each leg to its nearer stroke limit, shape (N, 9), mm (< 0: outside)."""
+        legs = np.asarray(legs, dtype=float)
+        return np.minimum(legs - self.leg_min, self.leg_max - legs)
+
+    def split(self, poses, delta=0.5) -> dict[str, np.ndarray]:
+        """Platform A pose and tripod coordinates.
+
+        Returns
+        -------
+        dict
+            ``p_a`` (N, 3) mm, ``r_a`` (N, 3, 3), ``q_tri`` (N, 3) = (z_T mm, alpha_T rad,
+            beta_T rad).
+        """
+        p = as_poses(poses)
+        return split_batch(self.geometry, p, as_deltas(delta, p.shape[0]))
+
+    @cached_property
+    def casadi_function(self):
+        """CasADi ``(pose[6], delta[3]) -> (legs[9], det_hex_ratio, det_tri_ratio)``."""
+        from hybrid_opt.kinematics._symbolic import kinematics_function
+
+        return kinematics_function(self.geometry, self.det_hex_home, self.det_tri_home)
+
+    @cached_property
+    def casadi_leg_derivatives(self):
+        """CasADi ``(q[9], dq[9], ddq[9]) -> (l, dl, ddl)`` along a path, q = [pose, delta]."""
+        from hybrid_opt.kinematics._symbolic import leg_derivatives_function
+
+        return leg_derivatives_function(self.geometry)
+
+    @cached_property
+    def _leg_derivatives_numeric(self):
+        """:attr:`casadi_leg_derivatives` compiled (:mod:`~hybrid_opt._runtime.kernel_cache`), or
+        itself when nothing is compiled."""
+        from hybrid_opt._runtime.kernel_cache import compiled
+
+        fn = self.casadi_leg_derivatives
+        return compiled(fn) or fn
+
+    def leg_derivatives(self, q, dq, ddq) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Legs along a path and their first two derivatives in the path parameter.
+
+        Parameters
+        ----------
+        q, dq, ddq : np.ndarray, shape (M, 9)
+            ``[pose, delta]`` (mm, rad, 1) and its first and second derivatives.
+
+        Returns
+        -------
+        l, dl, ddl : np.ndarray, shape (M, 9)
+            mm, mm per unit of the parameter, and per unit squared.
+        """
+        out = self._leg_derivatives_numeric(
+            np.asarray(q, float).T, np.asarray(dq, float).T, np.asarray(ddq, float).T
+        )
+        return tuple(np.asarray(o).T for o in out)

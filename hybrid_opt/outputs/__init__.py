@@ -1,0 +1,30 @@
+"""Outputs: summary.json and the CSV files, the output folder staged so that a kill leaves the
+old run or the new one, safe folder names, the results table, the figures and the views
+(3D animation, report). Plotting libraries are imported only when something is drawn.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "_figures": ["plot_results", "plot_task"],
+        "_files": [
+            "JERK_COLUMNS",
+            "PATH_COLUMNS",
+            "PROFILE_COLUMNS",
+            "csv_text",
+            "path_table",
+            "read_path_csv",
+            "write_path_csv",
+            "write_profile_csv",
+            "write_summary",
+        ],
+        "_names": ["default_out_dir", "slug"],
+        "_staging": ["write_staged"],
+        "_table": ["comparison_rows", "comparison_table"],
+        "_video": ["write_video"],
+        "_views": ["open_report", "write_views"],
+        "_workspace_figures": ["plot_workspace"],
+    },
+)

@@ -1,0 +1,529 @@
+"""``animation.html``: the robot in 3D along the timed path of each certified method.
+
+One self-contained file that works offline: plotly.js is embedded (the text of plotly's
+``include_plotlyjs=True``, :func:`plotly.offline.get_plotlyjs`), the frames are embedded
+as JSON, and a small script of ours draws them with ``Plotly.restyle``: play/pause, a time
+slider in seconds, a method switch and a playback speed. Drawn: the base, platforms A and E
+as filled polygons, the passive column, the nine legs (one trace for the six hexapod legs,
+one for the three tripod legs) coloured by their stroke margin (red at or within the
+problem's stroke margin), the end-effector trace so far, the whole timed path and the
+nominal path.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.outputs._scene import DEFAULT_FPS, MethodFrames, animated_methods, nominal_tool_path
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.results import RunResult
+
+__all__ = [
+    "ANIMATION_FILE",
+    "AnimationError",
+    "colour_scale",
+    "figure_dict",
+    "plotly_js",
+    "write_animation",
+]
+
+ANIMATION_FILE = "animation.html"
+#: width of the colour ramp above the required stroke margin, mm (greener beyond it)
+COLOUR_SPAN_MM = 20.0
+#: trace indices of the figure (the script restyles them by these)
+TRACES = {
+    "base": 0,
+    "nominal": 1,
+    "plan": 2,
+    "done": 3,
+    "a": 4,
+    "e": 5,
+    "column": 6,
+    "hex": 7,
+    "tri": 8,
+    "tool": 9,
+    "ends": 10,
+}
+METHOD_COLOURS = {
+    "greedy": "#e08214",
+    "optimal": "#2166ac",
+    "optimal_fast": "#1b7837",
+    "nominal": "#777777",
+}
+
+
+class AnimationError(Exception):
+    """The animation cannot be drawn (no timed method, or plotly is missing)."""
+
+
+def plotly_js() -> str:
+    """The minified plotly.js bundled with plotly (what ``include_plotlyjs=True`` embeds).
+
+    Raises
+    ------
+    AnimationError
+        plotly is not installed.
+    """
+    try:
+        from plotly.offline import get_plotlyjs
+    except ImportError as exc:
+        raise AnimationError(f"plotly is not installed ({exc}); pip install plotly") from None
+    return get_plotlyjs()
+
+
+def colour_scale(required_mm: float, span_mm: float = COLOUR_SPAN_MM) -> dict:
+    """The legs' colour mapping: red at or below ``required_mm`` (the problem's stroke
+    margin), then orange, yellow and green at ``required_mm + span_mm`` and beyond.
+
+    Returns
+    -------
+    dict
+        ``cmin``, ``cmax`` (mm) and ``colorscale`` (plotly's [[fraction, colour], ...]).
+    """
+    below = span_mm / 20.0
+    cmin, cmax = required_mm - below, required_mm + span_mm
+    f0 = below / (cmax - cmin)
+    return {
+        "cmin": cmin,
+        "cmax": cmax,
+        "colorscale": [
+            [0.0, "#c00000"],
+            [f0, "#c00000"],
+            [f0 + 1e-4, "#f46d43"],
+            [0.3, "#fdae61"],
+            [0.6, "#d9ef8b"],
+            [1.0, "#1a9850"],
+        ],
+    }
+
+
+def _closed(points: np.ndarray) -> np.ndarray:
+    return np.vstack([points, points[:1]])
+
+
+def _xyz(points: np.ndarray, nd: int = 2) -> dict:
+    p = np.round(np.asarray(points, dtype=float), nd)
+    return {"x": p[:, 0].tolist(), "y": p[:, 1].tolist(), "z": p[:, 2].tolist()}
+
+
+def _line(name: str, points: np.ndarray, colour: str, width: float, **extra) -> dict:
+    trace = {
+        "type": "scatter3d",
+        "mode": "lines",
+        "name": name,
+        "line": {"color": colour, "width": width},
+        "hoverinfo": "name",
+        **_xyz(points),
+    }
+    trace.update(extra)
+    return trace
+
+
+def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
+    """The plotly figure (``data``, ``layout``) at the first frame of the first method.
+
+    Every trace is a ``scatter3d`` (WebGL); the moving ones are replaced frame by frame by
+    the page's script. Axes are fixed to the extent of every frame so the view holds still.
+    """
+    first = next(iter(frames.values()))
+    pts = first.points
+    scale = colour_scale(float(problem.margins.stroke))
+    nominal = nominal_tool_path(problem)
+    everything = np.vstack(
+        [pts.base, nominal]
+        + [
+            np.vstack([f.points.top.reshape(-1, 3), f.points.upper.reshape(-1, 3), f.trace])
+            for f in frames.values()
+        ]
+    )
+    lo, hi = everything.min(axis=0), everything.max(axis=0)
+    pad = 0.08 * float(np.max(hi - lo))
+    lo, hi = lo - pad, hi + pad
+    ext = hi - lo
+    ratio = ext / float(np.max(ext))
+    colour = METHOD_COLOURS.get(first.method, "#762a83")
+    colorbar = {
+        "title": {"text": "leg stroke<br>margin (mm)"},
+        "tickvals": [scale["cmin"] + COLOUR_SPAN_MM / 20, scale["cmax"]],
+        "ticktext": [f"{problem.margins.stroke:g} (limit)", f">= {scale['cmax']:g}"],
+        "len": 0.6,
+    }
+    ends = np.vstack([nominal[0], nominal[-1]])
+    data = [
+        _line(
+            "base",
+            _closed(pts.base),
+            "#555555",
+            4,
+            surfaceaxis=2,
+            surfacecolor="#bbbbbb",
+            opacity=0.9,
+        ),
+        _line(
+            "nominal path",
+            nominal,
+            "#888888",
+            3,
+            line={"color": "#888888", "width": 3, "dash": "dash"},
+        ),
+        _line("timed path", first.trace, colour, 2, opacity=0.5),
+        _line("end-effector trace", first.points.tool[:1], colour, 6),
+        _line(
+            "platform A",
+            _closed(pts.top[0]),
+            "#3a5f8f",
+            4,
+            surfaceaxis=2,
+            surfacecolor="#9ecae1",
+            opacity=0.8,
+        ),
+        _line(
+            "platform E",
+            _closed(pts.upper[0]),
+            "#54278f",
+            4,
+            surfaceaxis=2,
+            surfacecolor="#bcbddc",
+            opacity=0.8,
+        ),
+        _line(
+            "column",
+            np.vstack([pts.centre_a[:1], pts.centre_e[:1]]),
+            "#444444",
+            3,
+        ),
+        {
+            "type": "scatter3d",
+            "mode": "lines",
+            "name": "hexapod legs 1-6",
+            "showlegend": False,
+            "line": {
+                "width": 9,
+                "color": [0.0] * 18,
+                "showscale": True,
+                "colorbar": colorbar,
+                **scale,
+            },
+            "hoverinfo": "text",
+            "x": [0.0] * 18,
+            "y": [0.0] * 18,
+            "z": [0.0] * 18,
+        },
+        {
+            "type": "scatter3d",
+            "mode": "lines",
+            "name": "tripod legs 7-9",
+            "showlegend": False,
+            "line": {"width": 9, "color": [0.0] * 9, "showscale": False, **scale},
+            "hoverinfo": "text",
+            "x": [0.0] * 9,
+            "y": [0.0] * 9,
+            "z": [0.0] * 9,
+        },
+        {
+            "type": "scatter3d",
+            "mode": "markers",
+            "name": "end-effector",
+            "marker": {"size": 5, "color": "#000000"},
+            "hoverinfo": "name",
+            **_xyz(pts.tool[:1]),
+        },
+        {
+            "type": "scatter3d",
+            "mode": "markers+text",
+            "name": "start / goal",
+            "marker": {"size": 4, "color": "#444444", "symbol": "diamond"},
+            "text": ["start", "goal"],
+            "textposition": "top center",
+            "hoverinfo": "text",
+            **_xyz(ends),
+        },
+    ]
+    axis = {"showbackground": True, "backgroundcolor": "#f4f4f4"}
+    layout = {
+        "margin": {"l": 0, "r": 0, "t": 10, "b": 0},
+        "showlegend": True,
+        "legend": {"x": 0.0, "y": 1.0},
+        "uirevision": "keep",
+        "scene": {
+            "xaxis": {**axis, "title": {"text": "x (mm)"}, "range": [lo[0], hi[0]]},
+            "yaxis": {**axis, "title": {"text": "y (mm)"}, "range": [lo[1], hi[1]]},
+            "zaxis": {**axis, "title": {"text": "z (mm)"}, "range": [lo[2], hi[2]]},
+            "aspectmode": "manual",
+            "aspectratio": {"x": ratio[0], "y": ratio[1], "z": ratio[2]},
+            "camera": {"eye": {"x": 1.5, "y": -1.5, "z": 0.9}},
+        },
+    }
+    return {"data": data, "layout": layout}
+
+
+def _method_data(f: MethodFrames) -> dict:
+    p = f.points
+    flat = np.concatenate(
+        [
+            p.top.reshape(len(f.t), -1),
+            p.lower.reshape(len(f.t), -1),
+            p.upper.reshape(len(f.t), -1),
+            p.centre_a,
+            p.centre_e,
+            p.tool,
+        ],
+        axis=1,
+    )
+    return {
+        "duration": round(float(f.t[-1]), 4),
+        "t": np.round(f.t, 4).tolist(),
+        "u": np.round(f.u, 4).tolist(),
+        "pts": np.round(flat, 2).tolist(),
+        "legs": np.round(p.legs, 2).tolist(),
+        "margins": np.round(f.margins, 3).tolist(),
+        "trace": _xyz(f.trace, 1),
+        "colour": METHOD_COLOURS.get(f.method, "#762a83"),
+    }
+
+
+def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[str, str]) -> str:
+    """The whole page: plotly.js, the figure, the frames and the controls."""
+    fig = figure_dict(problem, frames)
+    payload = {
+        "problem": problem.name,
+        "stroke_required": float(problem.margins.stroke),
+        "order": list(frames),
+        "methods": {m: _method_data(f) for m, f in frames.items()},
+        "traces": TRACES,
+        "figure": fig,
+        "config": {"displaylogo": False, "responsive": True, "showSendToCloud": False},
+    }
+    blob = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+    options = "".join(
+        f'<option value="{html.escape(m)}">{html.escape(m)} ({f.duration_s:.2f} s)</option>'
+        for m, f in frames.items()
+    )
+    notes = "".join(
+        f"<li>{html.escape(m)}: not animated, {html.escape(why)}</li>" for m, why in skipped.items()
+    )
+    name = html.escape(problem.name)
+    return _PAGE.format(
+        title=f"{name}: robot animation",
+        name=name,
+        plotlyjs=plotly_js(),
+        options=options,
+        notes=f"<ul class='notes'>{notes}</ul>" if notes else "",
+        data=blob,
+        script=_SCRIPT,
+        stroke=f"{problem.margins.stroke:g}",
+    )
+
+
+def write_animation(
+    directory: str | Path, outcome: RunResult, fps: float = DEFAULT_FPS
+) -> tuple[Path, dict[str, str]]:
+    """Write ``animation.html`` of every timed method of a run into ``directory``.
+
+    Parameters
+    ----------
+    directory : path
+    outcome : RunResult
+    fps : float
+        Frames per second drawn from each profile (it is decimated to this rate).
+
+    Returns
+    -------
+    path : Path
+    skipped : dict
+        method -> why it is not animated.
+
+    Raises
+    ------
+    AnimationError
+        No method has a timed profile, or plotly is missing.
+    """
+    frames, skipped = animated_methods(outcome, fps)
+    if not frames:
+        why = "; ".join(f"{m}: {w}" for m, w in skipped.items()) or "no methods were run"
+        raise AnimationError(f"no timed path to animate ({why})")
+    target = Path(directory) / ANIMATION_FILE
+    write_atomic(target, page_html(outcome.problem, frames, skipped))
+    return target, skipped
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+ body {{ font-family: sans-serif; margin: 0.6em 1em; }}
+ h1 {{ font-size: 1.2em; margin: 0.2em 0; }}
+ #controls {{ display: flex; flex-wrap: wrap; gap: 0.8em; align-items: center; }}
+ #time {{ width: 40em; max-width: 70vw; }}
+ #status {{ margin: 0.3em 0; font-family: monospace; }}
+ #status.warn {{ color: #c00000; font-weight: bold; }}
+ #robot {{ width: 100%; height: 78vh; }}
+ .notes {{ color: #555; margin: 0.2em 0; }}
+ .legend {{ color: #444; font-size: 0.9em; }}
+</style>
+<script>window.PlotlyConfig = {{MathJaxConfig: 'local'}};</script>
+<script>{plotlyjs}</script>
+</head>
+<body>
+<h1>{name}: the robot along each certified, timed path</h1>
+<div id="controls">
+ <button id="play" type="button">Play</button>
+ <label>method <select id="method">{options}</select></label>
+ <input id="time" type="range" min="0" max="1" step="any" value="0" aria-label="time (s)">
+ <span id="tlabel">t = 0.00 s</span>
+ <label>speed <select id="speed"><option value="0.25">0.25x</option>
+ <option value="0.5">0.5x</option><option value="1" selected>1x</option>
+ <option value="2">2x</option></select></label>
+</div>
+<div id="status"></div>
+<div class="legend">Legs are coloured by their stroke margin (distance to the nearer stroke
+limit, mm); red means at or within the required margin of {stroke} mm. Grey dashes: the
+nominal path; thin line: the method's timed path; thick line: the end-effector so far.
+Drag to turn the view, scroll to zoom.</div>
+{notes}
+<div id="robot"></div>
+<script type="application/json" id="hv-data">{data}</script>
+<script>{script}</script>
+</body>
+</html>
+"""
+
+_SCRIPT = r"""
+(function () {
+  "use strict";
+  var D = JSON.parse(document.getElementById("hv-data").textContent);
+  var gd = document.getElementById("robot");
+  var T = D.traces;
+  var slider = document.getElementById("time");
+  var label = document.getElementById("tlabel");
+  var status = document.getElementById("status");
+  var playBtn = document.getElementById("play");
+  var methodSel = document.getElementById("method");
+  var speedSel = document.getElementById("speed");
+  var first = D.order.indexOf("optimal") >= 0 ? "optimal" : D.order[0];
+  var state = {method: first, t: 0, playing: false, last: null, frame: 0, ready: false};
+
+  function frameAt(m, t) {
+    var ts = m.t, lo = 0, hi = ts.length - 1;
+    if (t >= ts[hi]) return hi;
+    while (hi - lo > 1) {
+      var mid = (lo + hi) >> 1;
+      if (ts[mid] <= t) lo = mid; else hi = mid;
+    }
+    return lo;
+  }
+  function pt(p, i) { return [p[3 * i], p[3 * i + 1], p[3 * i + 2]]; }
+  function seg(out, a, b) {
+    out.x.push(a[0], b[0], null); out.y.push(a[1], b[1], null); out.z.push(a[2], b[2], null);
+  }
+  function poly(idx, p) {
+    var o = {x: [], y: [], z: []};
+    for (var j = 0; j <= idx.length; j++) {
+      var q = pt(p, idx[j % idx.length]);
+      o.x.push(q[0]); o.y.push(q[1]); o.z.push(q[2]);
+    }
+    return o;
+  }
+  var BASE = D.figure.data[T.base];
+  function legText(i, lg, mg) {
+    return "leg " + (i + 1) + ": " + lg[i].toFixed(2) + " mm, margin " + mg[i].toFixed(2) + " mm";
+  }
+  function draw() {
+    var m = D.methods[state.method];
+    var k = frameAt(m, state.t);
+    state.frame = k;
+    var p = m.pts[k], mg = m.margins[k], lg = m.legs[k];
+    var hex = {x: [], y: [], z: []}, tri = {x: [], y: [], z: []};
+    var hc = [], tc = [], ht = [], tt = [];
+    for (var i = 0; i < 6; i++) {
+      seg(hex, [BASE.x[i], BASE.y[i], BASE.z[i]], pt(p, i));
+      var s = legText(i, lg, mg);
+      hc.push(mg[i], mg[i], mg[i]); ht.push(s, s, "");
+    }
+    for (var j = 0; j < 3; j++) {
+      seg(tri, pt(p, 6 + j), pt(p, 9 + j));
+      var s2 = legText(6 + j, lg, mg);
+      tc.push(mg[6 + j], mg[6 + j], mg[6 + j]); tt.push(s2, s2, "");
+    }
+    var a = poly([0, 1, 2, 3, 4, 5], p), e = poly([9, 10, 11], p);
+    var ca = pt(p, 12), ce = pt(p, 13), tool = pt(p, 14);
+    var done = {x: [], y: [], z: []};
+    for (var f = 0; f <= k; f++) {
+      var q = m.pts[f];
+      done.x.push(q[42]); done.y.push(q[43]); done.z.push(q[44]);
+    }
+    var ids = [T.hex, T.tri, T.a, T.e, T.column, T.tool, T.done];
+    var traces = [hex, tri, a, e, {x: [ca[0], ce[0]], y: [ca[1], ce[1]], z: [ca[2], ce[2]]},
+                  {x: [tool[0]], y: [tool[1]], z: [tool[2]]}, done];
+    Plotly.restyle(gd, {
+      x: traces.map(function (o) { return o.x; }),
+      y: traces.map(function (o) { return o.y; }),
+      z: traces.map(function (o) { return o.z; }),
+      "line.color": [hc, tc, "#3a5f8f", "#54278f", "#444444", "#000000", m.colour],
+      text: [ht, tt, "", "", "", "", ""]
+    }, ids);
+    var worst = 0;
+    for (var w = 1; w < 9; w++) if (mg[w] < mg[worst]) worst = w;
+    var warn = mg[worst] <= D.stroke_required;
+    status.className = warn ? "warn" : "";
+    status.textContent = state.method + ": t = " + m.t[k].toFixed(2) + " s, u = " +
+      m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
+      (worst + 1) + ")" +
+      (warn ? "  WITHIN THE STROKE MARGIN" : "");
+    label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s";
+  }
+  function setTime(t) {
+    var m = D.methods[state.method];
+    state.t = Math.max(0, Math.min(m.duration, t));
+    slider.value = state.t;
+    draw();
+  }
+  function setMethod(name) {
+    state.method = name;
+    var m = D.methods[name];
+    slider.max = m.duration;
+    Plotly.restyle(gd, {x: [m.trace.x], y: [m.trace.y], z: [m.trace.z], "line.color": m.colour},
+                   [T.plan]);
+    setTime(Math.min(state.t, m.duration));
+  }
+  function tick(ts) {
+    if (!state.playing) return;
+    if (state.last !== null) {
+      var dt = (ts - state.last) / 1000 * parseFloat(speedSel.value);
+      var m = D.methods[state.method];
+      var t = state.t + dt;
+      if (t >= m.duration) { t = m.duration; pause(); }
+      setTime(t);
+    }
+    state.last = ts;
+    if (state.playing) window.requestAnimationFrame(tick);
+  }
+  function play() {
+    var m = D.methods[state.method];
+    if (state.t >= m.duration) setTime(0);
+    state.playing = true; state.last = null; playBtn.textContent = "Pause";
+    window.requestAnimationFrame(tick);
+  }
+  function pause() { state.playing = false; playBtn.textContent = "Play"; }
+  playBtn.addEventListener("click", function () { if (state.playing) pause(); else play(); });
+  slider.addEventListener("input", function () { pause(); setTime(parseFloat(slider.value)); });
+  methodSel.addEventListener("change", function () { setMethod(methodSel.value); });
+  methodSel.value = state.method;
+  Plotly.newPlot(gd, D.figure.data, D.figure.layout, D.config).then(function () {
+    setMethod(state.method);
+    state.ready = true;
+  });
+  window.hybridView = {state: state, setTime: setTime, setMethod: setMethod, play: play,
+                       pause: pause, data: D};
+})();
+"""

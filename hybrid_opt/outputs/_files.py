@@ -1,0 +1,104 @@
+"""Writing results: ``summary.json`` and the CSV files of MODEL.md, each written atomically.
+
+Column units: u dimensionless in [0, 1]; x, y, z and l1..l9 in mm; alpha, beta, gamma in
+rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt._runtime.jsonable import jsonable
+
+if TYPE_CHECKING:
+    from hybrid_opt.paths import PlannedPath
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.timing import Profile
+
+__all__ = [
+    "JERK_COLUMNS",
+    "PATH_COLUMNS",
+    "PROFILE_COLUMNS",
+    "csv_text",
+    "path_table",
+    "read_path_csv",
+    "write_path_csv",
+    "write_profile_csv",
+    "write_summary",
+]
+
+PATH_COLUMNS = (
+    ["u", "x", "y", "z", "alpha", "beta", "gamma", "delta_z", "delta_alpha", "delta_beta"]
+    + [f"l{i}" for i in range(1, 10)]
+    + ["det_hex_ratio", "det_tri_ratio"]
+)
+PROFILE_COLUMNS = (
+    ["t", "u"]
+    + [f"l{i}" for i in range(1, 10)]
+    + [f"v{i}" for i in range(1, 10)]
+    + [f"a{i}" for i in range(1, 10)]
+)
+#: the jerk columns of a jerk-limited profile (mm/s^3), after PROFILE_COLUMNS
+JERK_COLUMNS = [f"j{i}" for i in range(1, 10)]
+
+
+def csv_text(columns: list[str], rows: np.ndarray) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(columns)
+    for row in np.asarray(rows, dtype=float):
+        w.writerow([repr(float(x)) for x in row])
+    return buf.getvalue()
+
+
+def path_table(problem: Problem, path: PlannedPath) -> np.ndarray:
+    """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21)."""
+    ev = problem.robot.evaluate(path.poses, path.deltas)
+    return np.column_stack(
+        [
+            path.u,
+            path.poses,
+            path.deltas,
+            ev["legs"],
+            ev["det_hex_ratio"],
+            ev["det_tri_ratio"],
+        ]
+    )
+
+
+def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path:
+    """Write ``<method>_path.csv`` (MODEL.md's columns, one row per planning sample)."""
+    target = Path(directory) / f"{path.method}_path.csv"
+    write_atomic(target, csv_text(PATH_COLUMNS, path_table(problem, path)))
+    return target
+
+
+def write_profile_csv(directory: Path, method: str, prof: Profile) -> Path:
+    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2, and j1..j9 mm/s^3
+    when the profile is jerk-limited)."""
+    target = Path(directory) / f"{method}_profile.csv"
+    jerks = getattr(prof, "jerks", None) is not None
+    columns = PROFILE_COLUMNS + JERK_COLUMNS if jerks else PROFILE_COLUMNS
+    write_atomic(target, csv_text(columns, prof.table()))
+    return target
+
+
+def read_path_csv(file: Path) -> dict[str, np.ndarray]:
+    """Read a ``*_path.csv`` back: a dict of columns (for tests and replays)."""
+    data = np.genfromtxt(file, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}
+
+
+def write_summary(directory: Path, problem_name: str, results: dict[str, dict]) -> Path:
+    """Write ``summary.json``: ``{"problem": name, "results": {method: {...}}}``."""
+    target = Path(directory) / "summary.json"
+    body = {"problem": problem_name, "results": results}
+    write_atomic(target, json.dumps(jsonable(body), indent=2) + "\n")
+    return target

@@ -1,0 +1,224 @@
+"""The robot's drawn geometry along a timed path: joint positions per frame (numpy only).
+
+Everything here is in the base frame, mm (MODEL.md): hexapod leg i joins base joint ``b_i``
+to ``p_A + R_A a_i``; tripod leg j joins ``p_A + R_A c_j`` to ``p_A + R_A T_AE e_j``, with
+``T_AE = Trans(0, 0, h_tri + z_T) Rx(alpha_T) Ry(beta_T)``. The split of a pose between
+hexapod and tripod is the model's own (:meth:`hybrid_opt.kinematics.Robot.split`), so the drawn
+legs have the lengths the planner certified.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybrid_opt.kinematics import NUMPY_OPS, mat_array, matmul, rot_x, rot_y
+from hybrid_opt.paths import nominal_of
+
+if TYPE_CHECKING:
+    from hybrid_opt.kinematics import Robot
+    from hybrid_opt.paths import PlannedPath
+    from hybrid_opt.problem import Problem
+    from hybrid_opt.results import RunResult
+
+__all__ = [
+    "DEFAULT_FPS",
+    "MAX_FRAMES",
+    "MethodFrames",
+    "RobotPoints",
+    "animated_methods",
+    "frame_indices",
+    "nominal_tool_path",
+    "robot_points",
+    "timed_path",
+]
+
+#: frames per second of the animation and the video (the profile is decimated to it); 25 fps
+#: keeps the paper's example near 0.3 MB of frame data beside plotly.js's 4.8 MB
+DEFAULT_FPS = 25.0
+#: at most this many frames per method (a long profile is decimated further)
+MAX_FRAMES = 3000
+
+
+@dataclass(frozen=True)
+class RobotPoints:
+    """The robot's joints at N poses, base frame, mm.
+
+    Attributes
+    ----------
+    base : np.ndarray, shape (6, 3)
+        Hexapod base joints ``b_i`` (fixed).
+    top : np.ndarray, shape (N, 6, 3)
+        Hexapod platform joints on A.
+    lower, upper : np.ndarray, shape (N, 3, 3)
+        Tripod joints on A and on E.
+    centre_a, centre_e, tool : np.ndarray, shape (N, 3)
+        Centres of platforms A and E, and the end-effector point.
+    legs : np.ndarray, shape (N, 9)
+        Leg lengths of the drawn segments, mm (1-6 hexapod, 7-9 tripod).
+    """
+
+    base: np.ndarray
+    top: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    centre_a: np.ndarray
+    centre_e: np.ndarray
+    tool: np.ndarray
+    legs: np.ndarray
+
+
+def robot_points(robot: Robot, poses: np.ndarray, deltas: np.ndarray) -> RobotPoints:
+    """Joint positions of the robot at end-effector poses (mm, rad) and split factors.
+
+    Parameters
+    ----------
+    robot : Robot
+    poses : np.ndarray, shape (N, 6)
+        End-effector poses relative to home, mm and rad.
+    deltas : np.ndarray, shape (N, 3) or scalar
+        Split factor (z, alpha, beta).
+
+    Returns
+    -------
+    RobotPoints
+    """
+    geo = robot.geometry
+    sp = robot.split(poses, deltas)
+    p_a, r_a, q = sp["p_a"], sp["r_a"], sp["q_tri"]
+    n = p_a.shape[0]
+    r_ae = mat_array(matmul(rot_x(NUMPY_OPS, q[:, 1]), rot_y(NUMPY_OPS, q[:, 2])), n)
+    p_ae = np.zeros((n, 3))
+    p_ae[:, 2] = geo.h_tri + q[:, 0]
+
+    def in_base(local: np.ndarray) -> np.ndarray:  # (N, k, 3) in A -> base
+        return p_a[:, None, :] + np.einsum("nij,nkj->nki", r_a, local)
+
+    base = np.asarray(geo.base_joints, dtype=float)
+    top = in_base(np.broadcast_to(np.asarray(geo.platform_joints, float), (n, 6, 3)))
+    lower = in_base(np.broadcast_to(np.asarray(geo.lower_joints, float), (n, 3, 3)))
+    e_in_a = p_ae[:, None, :] + np.einsum("nij,kj->nki", r_ae, np.asarray(geo.upper_joints, float))
+    upper = in_base(e_in_a)
+    tool_in_a = p_ae + np.einsum("nij,j->ni", r_ae, np.asarray(geo.tool_offset, float))
+    centre_e = in_base(p_ae[:, None, :])[:, 0]
+    tool = in_base(tool_in_a[:, None, :])[:, 0]
+    legs = np.concatenate(
+        [np.linalg.norm(top - base[None], axis=2), np.linalg.norm(upper - lower, axis=2)], axis=1
+    )
+    return RobotPoints(base, top, lower, upper, p_a, centre_e, tool, legs)
+
+
+def timed_path(problem: Problem, path: PlannedPath) -> PlannedPath:
+    """The curve a profile was timed along: the path itself, or for the greedy path (linear
+    between samples) its C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
+    (without certifying it again: a profile exists only when it was)."""
+    if path.derivatives is not None:
+        return path
+    from hybrid_opt.planners import smoothed_greedy_path
+
+    return smoothed_greedy_path(problem, path)
+
+
+def frame_indices(t: np.ndarray, fps: float = DEFAULT_FPS, max_frames: int = MAX_FRAMES):
+    """Rows of a profile (times ``t``, s, increasing) to draw at about ``fps`` frames per
+    second: the first row, then the first row at or after each 1 / fps, and the last row.
+
+    Returns
+    -------
+    np.ndarray of int
+    """
+    t = np.asarray(t, dtype=float)
+    if t.size <= 1:
+        return np.arange(t.size)
+    duration = float(t[-1] - t[0])
+    fps = min(float(fps), max(max_frames - 1, 1) / duration) if duration > 0 else fps
+    marks = t[0] + np.arange(0.0, duration, 1.0 / fps)
+    idx = np.searchsorted(t, marks - 1e-12)
+    idx = np.unique(np.concatenate([idx[idx < t.size], [t.size - 1]]))
+    return idx
+
+
+@dataclass(frozen=True)
+class MethodFrames:
+    """One timed method, drawn: frame times and the robot at each frame.
+
+    Attributes
+    ----------
+    method : str
+    t, u : np.ndarray, shape (F,)
+        Frame times (s) and path parameter.
+    points : RobotPoints
+        The robot at each frame.
+    margins : np.ndarray, shape (F, 9)
+        Stroke margin of each leg, mm (distance to the nearer limit; < 0 outside).
+    trace : np.ndarray, shape (M, 3)
+        The end-effector point along the whole timed path (dense in u), mm.
+    duration_s : float
+    """
+
+    method: str
+    t: np.ndarray
+    u: np.ndarray
+    points: RobotPoints
+    margins: np.ndarray
+    trace: np.ndarray
+    duration_s: float
+
+
+def animated_methods(
+    outcome: RunResult, fps: float = DEFAULT_FPS, methods=None
+) -> tuple[dict[str, MethodFrames], dict[str, str]]:
+    """Frames of every timed method of a run (or of ``methods``), and why others have none.
+
+    Returns
+    -------
+    frames : dict
+        method -> :class:`MethodFrames`, in the run's order.
+    skipped : dict
+        method -> one line saying why it is not animated (not certified, not timed).
+    """
+    problem = outcome.problem
+    robot = problem.robot
+    frames: dict[str, MethodFrames] = {}
+    skipped: dict[str, str] = {}
+    for method, run in outcome.runs.items():
+        if methods is not None and method not in methods:
+            continue
+        prof = run.timing.profile
+        if prof is None:
+            if not run.result.certified:
+                skipped[method] = f"not certified ({run.result.status})"
+            else:
+                skipped[method] = run.timing.note or "not timed"
+            continue
+        path = timed_path(problem, run.result.path)
+        idx = frame_indices(prof.t, fps)
+        u = np.clip(np.asarray(prof.u, dtype=float)[idx], 0.0, 1.0)
+        pts = robot_points(robot, *path.curve(u))
+        dense = np.linspace(0.0, 1.0, 301)
+        trace = robot_points(robot, *path.curve(dense)).tool
+        frames[method] = MethodFrames(
+            method=method,
+            t=np.asarray(prof.t, dtype=float)[idx],
+            u=u,
+            points=pts,
+            margins=robot.stroke_margins(pts.legs),
+            trace=trace,
+            duration_s=float(prof.duration_s),
+        )
+    return frames, skipped
+
+
+def nominal_tool_path(problem: Problem, n: int = 201) -> np.ndarray:
+    """The end-effector point along the nominal septic path, shape (n, 3), base frame, mm."""
+    u = np.linspace(0.0, 1.0, n)
+    try:  # a task of several waypoints has its own nominal path
+        poses = np.asarray(nominal_of(problem).poses(u), dtype=float)
+    except Exception:  # a plain start-to-goal problem: the septic
+        from hybrid_opt.paths import nominal_poses
+
+        poses = nominal_poses(problem.start, problem.goal, u)
+    deltas = np.broadcast_to(np.asarray(problem.delta, dtype=float), (n, 3))
+    return robot_points(problem.robot, poses, deltas).tool

@@ -1,0 +1,302 @@
+"""Writing an output folder so that a kill at any instant leaves the old run or the new one.
+
+:func:`write_staged` fills a staging folder on the output folder's own file system, then
+switches it in:
+
+- **Sibling mode** (the usual case: ``--out`` is an ordinary folder): the staging folder is
+  a hidden sibling ``.NAME.staging-*``; files of the earlier run that this one does not
+  write are hard-linked into it; then one ``renameat2(RENAME_EXCHANGE)`` swaps it with
+  ``--out`` (atomic: every instant sees one whole run). Where the file system cannot
+  exchange, two renames do it (``--out`` aside as ``.NAME.old-*``, the staging folder in);
+  a kill between them is repaired by the next run (below).
+- **Inside mode** (``--out`` is a mount point, e.g. a Docker volume or a tmpfs, whose parent
+  is another file system; or the working folder or one holding it, which a swap would pull
+  from under the shell; or a folder holding more than regular files, a user's subfolder
+  say): the staging folder is ``--out/.staging-*``, and the files are moved in one by one
+  after a journal (``.switch.json``) lists them. This switch is not atomic at every
+  instant: a kill part-way leaves the folder mixed, with the journal, and the next run into
+  the folder completes the switch before anything else (or ``hybrid-opt`` on it does).
+
+``--out`` given as a symbolic link writes into the folder it names (the link stays); the
+root folder is refused.
+
+A lock (``flock`` on ``.NAME.lock`` beside the folder, or ``.hybrid-opt.lock`` inside it in
+inside mode) keeps two runs on one folder from interleaving: the second waits for the first
+to finish writing (up to ``wait_s``) or refuses with a clear message. While it holds the lock
+a run also removes what a killed run left behind (incomplete staging folders, a half-done
+switch).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import fcntl
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+from hybrid_opt._runtime.atomic import TEMP_SUFFIX, fsync_folder, temp_prefix, write_atomic
+from hybrid_opt._runtime.interrupts import blocked
+from hybrid_opt.errors import InputError
+
+__all__ = ["MARKER", "write_staged"]
+
+#: written into a staging folder once it is complete (a switch may then roll forward)
+MARKER = ".complete"
+JOURNAL = ".switch.json"
+LOCK_INSIDE = ".hybrid-opt.lock"
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float = 60.0) -> Path:
+    """Write a folder of outputs atomically: ``fill(staging)`` writes the files, then they
+    replace ``out``'s as one switch.
+
+    Parameters
+    ----------
+    out : path
+        The output folder (created if missing).
+    fill : callable
+        Writes the run's files into the staging folder it is given.
+    wait_s : float
+        How long to wait for another run writing the same folder, s.
+
+    Raises
+    ------
+    InputError
+        ``out`` is not a folder, cannot be written, or another run holds it for longer
+        than ``wait_s``.
+    """
+    given = out
+    # a symbolic link is followed: the files go into the folder it names, the link stays
+    out = Path(os.path.realpath(out))
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {given}: exists and is not a directory")
+    if out == out.parent:
+        raise InputError(f"--out {given}: refusing to write outputs into the root folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        inside = out.is_dir() and not _swappable(out)
+        lock_path = out / LOCK_INSIDE if inside else out.parent / f".{out.name}.lock"
+        with _locked(lock_path, out, wait_s):
+            if inside:
+                _write_inside(out, fill)
+            else:
+                _write_sibling(out, fill)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    return out
+
+
+def _is_mount_point(folder: Path) -> bool:
+    """True if ``folder`` is on another file system than its parent (renames cannot cross)."""
+    return os.stat(folder).st_dev != os.stat(folder.parent).st_dev
+
+
+def _swappable(folder: Path) -> bool:
+    """Whether an existing output folder may be swapped whole for its staging sibling: not a
+    mount point, not the working folder nor one holding it (a swap would leave the shell in
+    a deleted folder), and holding regular files only (anything else, a user's subfolder
+    say, is not copied into the new run: the files are moved in, journaled, instead)."""
+    if _is_mount_point(folder):
+        return False
+    cwd = Path(os.path.realpath(os.getcwd()))
+    if cwd == folder or folder in cwd.parents:
+        return False
+    with os.scandir(folder) as entries:
+        return all(e.is_file(follow_symlinks=False) for e in entries)
+
+
+@contextlib.contextmanager
+def _locked(lock_path: Path, out: Path, wait_s: float) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``lock_path``; the file is removed on release.
+
+    Removing a lock file is safe with the usual check: after locking, the path must still
+    name the locked file (else another run removed it meanwhile, and we lock afresh).
+    """
+    deadline = time.monotonic() + wait_s
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            if time.monotonic() >= deadline:
+                raise InputError(
+                    f"--out {out}: another hybrid-opt run is writing this folder (lock "
+                    f"{lock_path.name} held for over {wait_s:g} s); try again when it is done"
+                ) from None
+            time.sleep(0.05)
+            continue
+        try:
+            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(lock_path)
+        os.close(fd)  # releases the lock
+
+
+def _new_staging(directory: Path, prefix: str) -> Path:
+    staging = Path(tempfile.mkdtemp(dir=directory, prefix=prefix))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it private; an output folder is not
+    return staging
+
+
+def _carry_over(old: Path, new: Path) -> None:
+    """Hard-link the earlier run's files that the new one did not write into it (a swapped
+    folder holds regular files only, see :func:`_swappable`)."""
+    for entry in old.iterdir():
+        target = new / entry.name
+        if entry.name in (MARKER, LOCK_INSIDE) or target.exists() or target.is_symlink():
+            continue
+        if entry.is_file() and not entry.is_symlink():
+            _link_or_copy(entry, target)
+
+
+def _link_or_copy(src, dst) -> None:
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:
+        shutil.copy2(src, dst, follow_symlinks=False)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2); False where the system cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p]
+    renameat2.argtypes += [ctypes.c_uint]
+    rc = renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EXDEV):
+        return False
+    raise OSError(err, os.strerror(err))
+
+
+def _recover_sibling(out: Path) -> None:
+    """Repair what a killed run left beside ``out`` (the lock is held)."""
+    parent, name = out.parent, out.name
+    staged = sorted(parent.glob(f".{name}.staging-*"))
+    olds = sorted(parent.glob(f".{name}.old-*"))
+    if not out.exists():
+        complete = [s for s in staged if (s / MARKER).exists()]
+        earlier = [o / "run" for o in olds if (o / "run").is_dir()]
+        if complete:  # killed between the two renames of a switch: roll forward
+            os.rename(complete[-1], out)
+        elif earlier:  # nothing new was complete: the earlier run comes back
+            os.rename(earlier[-1], out)
+    with contextlib.suppress(FileNotFoundError):
+        (out / MARKER).unlink()
+    for leftover in [*staged, *olds]:
+        _remove(leftover)
+
+
+def _write_sibling(out: Path, fill: Callable[[Path], None]) -> None:
+    _recover_sibling(out)
+    staging = _new_staging(out.parent, f".{out.name}.staging-")
+    try:
+        fill(staging)
+        if out.is_dir():
+            _carry_over(out, staging)
+        (staging / MARKER).touch()
+        fsync_folder(staging)
+        with blocked():
+            if not out.exists():
+                os.rename(staging, out)
+            elif _exchange(staging, out):
+                pass  # staging now holds the earlier run
+            else:
+                old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+                os.rename(out, old / "run")
+                os.rename(staging, out)
+                os.rename(old / "run", staging)
+                os.rmdir(old)
+            with contextlib.suppress(FileNotFoundError):
+                (out / MARKER).unlink()
+            fsync_folder(out.parent)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _remove(path: Path) -> None:
+    """Remove a leftover folder (a symbolic link itself, never what it points to)."""
+    if path.is_symlink() or path.is_file():
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+    else:
+        shutil.rmtree(path, ignore_errors=True)
+
+
+def _plain_name(name) -> bool:
+    return isinstance(name, str) and name not in ("", ".", "..") and "/" not in name
+
+
+def _recover_inside(out: Path) -> None:
+    """Complete a switch a killed run left half done inside ``out``; drop stale staging.
+
+    The journal is trusted only as far as it names the staging folder and plain file names
+    inside ``out`` (no ``/``, no ``..``)."""
+    journal = out / JOURNAL
+    for tmp in out.glob(f"{temp_prefix(JOURNAL)}*{TEMP_SUFFIX}"):  # a journal never written
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+    if journal.exists():
+        try:
+            plan = json.loads(journal.read_text())
+            name = plan["staging"]
+            files = [f for f in plan["files"] if _plain_name(f)]
+            if not (_plain_name(name) and name.startswith(".staging-")):
+                raise ValueError("not a staging folder")
+            staging = out / name
+        except (OSError, ValueError, KeyError, TypeError):
+            plan, files = None, []
+        if plan is not None:
+            for f in files:
+                src = staging / f
+                if src.exists() or src.is_symlink():
+                    os.replace(src, out / f)
+        journal.unlink()
+    for leftover in out.glob(".staging-*"):
+        _remove(leftover)
+
+
+def _write_inside(out: Path, fill: Callable[[Path], None]) -> None:
+    _recover_inside(out)
+    staging = _new_staging(out, ".staging-")
+    try:
+        fill(staging)
+        files = sorted(p.name for p in staging.iterdir())
+        for name in files:  # a folder of ours would be a file of an earlier run: not moved over
+            if (out / name).is_dir() and not (out / name).is_symlink():
+                raise InputError(f"--out {out}: {name} is a folder; this run writes a file there")
+        plan = json.dumps({"staging": staging.name, "files": files})
+        fsync_folder(staging)
+        with blocked():
+            write_atomic(out / JOURNAL, plan)  # from here on the switch is completed, if killed
+            for f in files:
+                os.replace(staging / f, out / f)
+            (out / JOURNAL).unlink()
+            fsync_folder(out)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)

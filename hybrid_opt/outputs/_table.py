@@ -1,0 +1,58 @@
+"""The side-by-side table of the methods that ``hybrid-opt solve`` prints and report.html shows.
+
+One row per figure of ``summary.json`` (units in the labels: mm, s); one column per method.
+A cell is one word (no spaces), so the text table and the HTML table hold the same cells.
+"""
+
+from __future__ import annotations
+
+__all__ = ["comparison_rows", "comparison_table"]
+
+
+def _rows():
+    return [
+        ("certified", lambda m: "yes" if m["certified"] else "NO"),
+        ("status", lambda m: m["status"]),
+        ("min stroke margin (mm)", lambda m: f"{m['min_stroke_margin']:.3f}"),
+        ("min det_hex_ratio", lambda m: f"{m['min_det_hex_ratio']:.4f}"),
+        ("min det_tri_ratio", lambda m: f"{m['min_det_tri_ratio']:.4f}"),
+        ("max offset (mm)", lambda m: f"{m['max_offset']:.3f}"),
+        ("max delta step", lambda m: f"{m['max_delta_step']:.4f}"),
+        ("max leg step (mm)", lambda m: f"{max(m['max_leg_step']):.3f}"),
+        ("solve time (s)", lambda m: f"{m['solve_time_s']:.3f}"),
+        (
+            "duration (s)",
+            lambda m: "-" if m.get("duration_s") is None else f"{m['duration_s']:.3f}",
+        ),
+        (
+            "naive duration (s)",
+            lambda m: "-" if m.get("duration_naive_s") is None else f"{m['duration_naive_s']:.3f}",
+        ),
+        (
+            "lower bound (s)",
+            lambda m: (
+                "-"
+                if m.get("duration_lower_bound_s") is None
+                else f"{m['duration_lower_bound_s']:.3f}"
+            ),
+        ),
+    ]
+
+
+def comparison_rows(summaries: dict[str, dict]) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """The table's methods and rows: ``(methods, [(label, [cell per method]), ...])``.
+
+    ``summaries`` maps each method to its ``summary.json`` entry.
+    """
+    methods = list(summaries)
+    return methods, [(label, [cell(summaries[m]) for m in methods]) for label, cell in _rows()]
+
+
+def comparison_table(summaries: dict[str, dict]) -> str:
+    """The table as the text ``hybrid-opt solve`` prints (labels left, cells right-aligned)."""
+    methods, rows = comparison_rows(summaries)
+    w0 = max(len(label) for label, _ in rows)
+    lines = [" " * w0 + "".join(f"  {m:>12}" for m in methods)]
+    for label, cells in rows:
+        lines.append(f"{label:<{w0}}" + "".join(f"  {c:>12}" for c in cells))
+    return "\n".join(lines)

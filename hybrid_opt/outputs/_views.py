@@ -1,0 +1,138 @@
+"""Views of a finished run: ``animation.html``, ``report.html``, the video and ``view``.
+
+:func:`write_views` is what :func:`hybrid_opt.runs._pipeline.write` calls after the figures (not
+with ``plots=False``): it writes the animation (:mod:`~hybrid_opt.outputs._animation`) and the
+report (:mod:`~hybrid_opt.outputs._report`) into the run's staging folder. A view that cannot
+be drawn never loses the run: it is named in the report and on stderr, one line each.
+:func:`~hybrid_opt.outputs.write_video` (``solve --video``) and :func:`open_report`
+(``hybrid-opt view OUTDIR``) are the other two entry points. plotly, imageio and
+imageio-ffmpeg are imported only when a view is drawn.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.errors import InputError
+from hybrid_opt.outputs._animation import ANIMATION_FILE, AnimationError, write_animation
+from hybrid_opt.outputs._report import REPORT_FILE, write_report
+from hybrid_opt.outputs._scene import DEFAULT_FPS
+
+if TYPE_CHECKING:
+    from hybrid_opt.results import RunResult
+
+__all__ = [
+    "ANIMATION_FILE",
+    "REPORT_FILE",
+    "open_report",
+    "write_views",
+]
+
+
+def _say(line: str) -> None:
+    try:
+        print(line, file=sys.stderr)
+    except (BrokenPipeError, OSError):
+        pass
+
+
+_PLACEHOLDER = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>no animation</title></head>
+<body><p>No animation in this run: {why}</p><p><a href="report.html">report</a></p></body></html>
+"""
+
+
+def write_views(
+    directory: str | Path, outcome: RunResult, *, fps: float = DEFAULT_FPS
+) -> list[str]:
+    """Write ``animation.html`` and ``report.html`` of a run into ``directory``.
+
+    Parameters
+    ----------
+    directory : path
+        The run's (staging) folder, holding its figures already.
+    outcome : RunResult
+    fps : float
+        Animation frames per second of profile time (s^-1).
+
+    Returns
+    -------
+    list of str
+        The views that could not be drawn, one line each (also printed on stderr and listed
+        in the report); empty when all were. Never raises for a view that fails.
+    """
+    import html
+
+    directory = Path(directory)
+    problems: list[str] = []
+    animation = None
+    try:
+        path, _ = write_animation(directory, outcome, fps)
+        animation = path.name
+    except Exception as exc:
+        kind = "" if isinstance(exc, AnimationError) else f"{type(exc).__name__}: "
+        problems.append(f"{ANIMATION_FILE}: {kind}{' '.join(str(exc).split())[:300]}")
+        try:  # never leave an earlier run's animation beside this run's report
+            write_atomic(
+                directory / ANIMATION_FILE, _PLACEHOLDER.format(why=html.escape(problems[-1]))
+            )
+        except OSError:
+            pass
+    try:
+        write_report(
+            directory, outcome.problem, outcome.summaries(), animation=animation, problems=problems
+        )
+    except Exception as exc:
+        problems.append(f"{REPORT_FILE}: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
+    for line in problems:
+        _say(f"hybrid-opt: view not drawn: {line}")
+    return problems
+
+
+def open_report(outdir: str | Path, *, browser: bool = True) -> tuple[Path, bool]:
+    """Open a finished run's ``report.html`` in the default browser.
+
+    Parameters
+    ----------
+    outdir : path
+        The run's output folder (``solve --out``).
+    browser : bool
+        False only returns the path.
+
+    Returns
+    -------
+    path : Path
+        The report, absolute.
+    opened : bool
+        Whether a browser took it (False where there is none, e.g. a headless machine).
+
+    Raises
+    ------
+    InputError
+        ``outdir`` holds no ``report.html``.
+    """
+    out = Path(outdir)
+    report = out / REPORT_FILE
+    try:
+        found = report.is_file()
+    except OSError:
+        found = False
+    if not found:
+        what = "is not a folder" if not out.is_dir() else f"holds no {REPORT_FILE}"
+        raise InputError(
+            f"view: {str(out)[:200]}: {what} (write one with hybrid-opt solve PROBLEM "
+            f"--out {str(out)[:200]}, without --no-plots)"
+        )
+    report = report.resolve()
+    if not browser:
+        return report, False
+    import webbrowser
+
+    try:
+        opened = bool(webbrowser.open(report.as_uri()))
+    except (webbrowser.Error, OSError):
+        opened = False
+    return report, opened

@@ -1,0 +1,218 @@
+"""Tasks: a sequence of waypoints planned, certified and timed as one motion.
+
+A task file is a problem file with ``waypoints:`` in place of ``start``/``goal``: a list of
+at least two entries, each a pose ``[x, y, z, alpha, beta, gamma]`` (mm, rad) or a mapping
+``{pose: [...], stop: true|false, dwell: s}`` (``stop`` defaults to true, ``dwell`` to 0 s;
+the first and last always stop), or ``{csv: file.csv}`` with columns
+``x,y,z,alpha,beta,gamma[,stop,dwell]``. Every other field applies to every segment.
+
+Each stop-to-stop stretch is a *segment*: a :class:`~hybrid_opt.problem.Problem` from one
+stop to the next through the pass-through waypoints between them (``Problem.via``), whose
+nominal path (:mod:`hybrid_opt.paths._waypoints`) passes through them with continuous velocity and
+acceleration. ``samples`` is per segment, raised where needed so that every waypoint is a
+sample (``(samples - 1)`` a multiple of the segment's pieces).
+"""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import BeforeValidator
+
+from hybrid_opt.errors import ProblemFileError
+from hybrid_opt.problem._validated import (
+    NonNegative,
+    Pose,
+    Problem,
+    _Strict,
+    _validate,
+    problem_from_dict,
+)
+from hybrid_opt.problem._yaml import load_yaml_file
+
+__all__ = ["Task", "Waypoint", "load_task", "task_from_dict"]
+
+
+def _entry(v: Any):
+    if isinstance(v, list | tuple):
+        return {"pose": v}
+    return v
+
+
+class Waypoint(_Strict):
+    """One waypoint: a pose (mm, rad), whether the robot stops there, and how long, s."""
+
+    pose: Pose
+    stop: bool = True
+    dwell: NonNegative = 0.0
+
+
+WaypointEntry = Annotated[Waypoint, BeforeValidator(_entry)]
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """A task: its segments (stop to stop) and the dwell at each stop.
+
+    Attributes
+    ----------
+    name : str
+    segments : tuple of Problem
+        Segment k runs from stop k to stop k + 1 through its pass-through waypoints.
+    dwells : tuple of float
+        Dwell at each stop, s (one more than there are segments).
+    waypoints : tuple of Waypoint
+    source : str
+    """
+
+    name: str
+    segments: tuple[Problem, ...]
+    dwells: tuple[float, ...]
+    waypoints: tuple[Waypoint, ...]
+    source: str = "<inline>"
+
+    @property
+    def robot(self):
+        return self.segments[0].robot
+
+    @property
+    def is_single(self) -> bool:
+        """One segment, no dwell: the same as a problem from start to goal."""
+        return len(self.segments) == 1 and not any(self.dwells)
+
+    def segment_label(self, k: int) -> str:
+        """``segment 1 (waypoints 2 -> 4)``: a segment and the waypoints (0-based) it joins."""
+        stops = [i for i, w in enumerate(self.waypoints) if w.stop]
+        return f"segment {k} (waypoints {stops[k]} -> {stops[k + 1]})"
+
+
+def _read_csv(source: str, file: str, base_dir: Path | None) -> list[dict]:
+    path = Path(file)
+    if not path.is_absolute():
+        path = (base_dir or Path.cwd()) / path
+    field = "waypoints.csv"
+    try:
+        if path.stat().st_size > 10 * 2**20:
+            raise ProblemFileError(source, field, f"{file}: over 10 MB")
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemFileError(source, field, f"{file}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ProblemFileError(source, field, f"{file}: not UTF-8 text") from None
+    rows = list(csv.reader(text.splitlines()))
+    if not rows:
+        raise ProblemFileError(source, field, f"{file}: empty")
+    head = [h.strip() for h in rows[0]]
+    pose_cols = ["x", "y", "z", "alpha", "beta", "gamma"]
+    if head[:6] != pose_cols or any(h not in ("stop", "dwell") for h in head[6:]):
+        raise ProblemFileError(
+            source, field, f"{file}: header must be x,y,z,alpha,beta,gamma[,stop,dwell]"
+        )
+    out = []
+    for i, row in enumerate(rows[1:]):
+        if len(row) != len(head):
+            raise ProblemFileError(source, f"waypoints[{i}]", f"{file}: needs {len(head)} values")
+        try:
+            pose = [float(x) for x in row[:6]]
+        except ValueError:
+            raise ProblemFileError(source, f"waypoints[{i}].pose", f"{file}: not numbers") from None
+        entry: dict = {"pose": pose}
+        for name, value in zip(head[6:], row[6:], strict=True):
+            value = value.strip()
+            if name == "stop":
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ProblemFileError(source, f"waypoints[{i}].stop", "must be true or false")
+                entry["stop"] = value.lower() in ("true", "1")
+            else:
+                try:
+                    entry["dwell"] = float(value)
+                except ValueError:
+                    raise ProblemFileError(
+                        source, f"waypoints[{i}].dwell", "must be a number"
+                    ) from None
+        out.append(entry)
+    return out
+
+
+def _waypoints(data: Any, source: str, base_dir: Path | None) -> list[Waypoint]:
+    if isinstance(data, dict) and set(data) == {"csv"} and isinstance(data["csv"], str):
+        data = _read_csv(source, data["csv"], base_dir)
+    if not isinstance(data, list):
+        raise ProblemFileError(
+            source, "waypoints", "must be a list of poses or {pose, stop, dwell}, or {csv: file}"
+        )
+    if len(data) < 2:
+        raise ProblemFileError(source, "waypoints", f"needs at least 2 waypoints, got {len(data)}")
+    if len(data) > 1000:
+        raise ProblemFileError(source, "waypoints", f"at most 1000 waypoints, got {len(data)}")
+    out = []
+    for i, entry in enumerate(data):
+        out.append(_validate(Waypoint, _entry(entry), source, f"waypoints[{i}]."))
+    for i in (0, len(out) - 1):
+        if not out[i].stop:
+            raise ProblemFileError(source, f"waypoints[{i}].stop", "the first and last stop")
+    for i, w in enumerate(out):
+        if not w.stop and w.dwell > 0:
+            raise ProblemFileError(source, f"waypoints[{i}].dwell", "a dwell needs stop: true")
+        if i and w.pose == out[i - 1].pose:
+            raise ProblemFileError(
+                source, f"waypoints[{i}].pose", "equals the waypoint before it (a zero move)"
+            )
+    return out
+
+
+def task_from_dict(data: dict, source: str = "<inline>", base_dir: Path | None = None) -> Task:
+    """Validate a problem or task mapping and build the :class:`Task` (a problem with start
+    and goal is a task of one segment)."""
+    if "waypoints" not in data:
+        problem = problem_from_dict(data, source, base_dir)
+        wps = (Waypoint(pose=tuple(problem.start)), Waypoint(pose=tuple(problem.goal)))
+        return Task(problem.name, (problem,), (0.0, 0.0), wps, source)
+    for key in ("start", "goal"):
+        if key in data:
+            raise ProblemFileError(
+                source, key, "a task file gives waypoints instead of start and goal, not both"
+            )
+    wps = _waypoints(data["waypoints"], source, base_dir)
+    rest = {k: v for k, v in data.items() if k != "waypoints"}
+    rest["start"], rest["goal"] = list(wps[0].pose), list(wps[-1].pose)
+    base = problem_from_dict(rest, source, base_dir)
+    stops = [i for i, w in enumerate(wps) if w.stop]
+    segments = []
+    for k, (a, b) in enumerate(itertools.pairwise(stops)):
+        pieces = b - a
+        samples = base.samples
+        if (samples - 1) % pieces:
+            samples = math.ceil((samples - 1) / pieces) * pieces + 1
+        try:
+            seg = base.replace(
+                name=f"{base.name}.segment{k}",
+                start=list(wps[a].pose),
+                goal=list(wps[b].pose),
+                via=tuple(wps[j].pose for j in range(a + 1, b)),
+                samples=samples,
+            )
+        except ProblemFileError as exc:
+            raise ProblemFileError(source, f"waypoints[{a}:{b + 1}]", exc.message) from None
+        segments.append(seg)
+    dwells = tuple(float(wps[i].dwell) for i in stops)
+    return Task(base.name, tuple(segments), dwells, tuple(wps), source)
+
+
+def load_task(path: str | Path) -> Task:
+    """Load and validate a task (or problem) YAML file.
+
+    Raises
+    ------
+    ProblemFileError
+        Bad input; the one-line message names the file and the field
+        (``waypoints[3].pose``).
+    """
+    path = Path(path)
+    data = load_yaml_file(path)
+    return task_from_dict(data, str(path), base_dir=path.resolve().parent)

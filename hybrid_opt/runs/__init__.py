@@ -1,0 +1,15 @@
+"""Runs: the pipeline from a problem to its files (plan, certify, time, write), task runs,
+batches of problems (in this process or on Dask) and workspace maps.
+"""
+
+import lazy_loader as _lazy
+
+__getattr__, __dir__, __all__ = _lazy.attach(
+    __name__,
+    submod_attrs={
+        "_batch": ["run_batch"],
+        "_pipeline": ["run", "timing_path"],
+        "_task_run": ["run_task", "task_profile"],
+        "_workspace": ["run_workspace"],
+    },
+)

@@ -1,0 +1,263 @@
+"""One pipeline from a problem to its outputs: plan, certify, time, write.
+
+:func:`run` plans a problem with the requested methods (the :data:`PLANNERS` registry),
+times every certified path with TOPP-RA and returns a :class:`RunResult`; :func:`write`
+stages its files (summary.json, the CSVs, the figures) and moves them in when all are
+there. The command line, the examples and batch runs all go through here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Callable, Iterable
+from functools import partial
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from hybrid_opt._runtime import forked
+from hybrid_opt.certify import certify_path
+from hybrid_opt.errors import TimingError
+from hybrid_opt.outputs import write_path_csv, write_profile_csv, write_staged, write_summary
+from hybrid_opt.paths import PlannedPath
+from hybrid_opt.planners import PLANNERS, methods_for, smoothed_greedy_path
+from hybrid_opt.results import MethodRun, PlanResult, RunResult, TimingOutcome
+
+if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
+
+__all__ = [
+    "PLAN_TIMEOUT_S",
+    "plan_all",
+    "plan_and_time",
+    "run",
+    "time_result",
+    "timing_path",
+    "write",
+]
+
+
+def timing_path(problem: Problem, result: PlanResult) -> tuple[PlannedPath | None, str]:
+    """The path to time for a planner's result, or None and why not.
+
+    Only certified results are timed. A greedy path (linear between samples) is timed as its
+    C2 spline interpolation (:func:`~hybrid_opt.planners.smoothed_greedy_path`),
+    which is certified again first.
+    """
+    if not result.certified:
+        return None, f"not timed: the {result.method} path is not certified"
+    path = result.path
+    if path.derivatives is None:
+        path = smoothed_greedy_path(problem, path)
+        cert, _ = certify_path(problem, path)
+        if not cert.certified:
+            return None, (
+                "not timed: the spline interpolation of the greedy samples is not "
+                f"singularity-free: {cert.reason()}"
+            )
+    return path, ""
+
+
+def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
+    """Time a result with TOPP-RA (verified), or say why it is not timed."""
+    from hybrid_opt.timing import time_optimal_profile  # not needed by check
+
+    path, why = timing_path(problem, result)
+    if path is None:
+        return TimingOutcome(True, None, why)
+    try:
+        profile = time_optimal_profile(problem, path)
+    except TimingError as exc:
+        return TimingOutcome(True, None, f"not timed: {exc}")
+    return TimingOutcome(True, profile, "ok")
+
+
+#: planned (and timed) by a forked child of its own (:func:`plan_and_time`): the longest
+#: IPOPT solve
+SOLO = ("optimal_fast",)
+#: a planning child still running after this long (s) is given up (a deadlock: it would
+#: otherwise be as slow as this process) and its work done here
+PLAN_TIMEOUT_S = 3600.0
+#: what the figures import (0.35-0.65 s of CPU by the machine's speed), imported by
+#: :func:`run` while forked children plan and time the paths
+PLOT_IMPORTS = (
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+    "hybrid_opt.outputs._figures",
+)
+
+
+def _import_all(modules: Iterable[str]) -> None:
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # the stage that needs it imports it again and says why
+            pass
+
+
+def _fresh() -> bool:
+    """No optimal NLP built in this process yet: forked children lose nothing. (Once one
+    is, planning stays here, where :func:`~hybrid_opt.planners._optimal_nlp.get_nlp` has it
+    cached: children would build theirs again.)"""
+    nlp = sys.modules.get("hybrid_opt.planners._optimal_nlp")
+    return nlp is None or not nlp.cached()
+
+
+def _plan_group(problem: Problem, names: list[str], timing: bool) -> dict[str, MethodRun]:
+    out = {}
+    for name in names:
+        result = PLANNERS[name](problem)
+        timed = time_result(problem, result) if timing else TimingOutcome(False)
+        out[name] = MethodRun(result, result.metrics(problem), timed)
+    return out
+
+
+def plan_and_time(
+    problem: Problem,
+    names: list[str],
+    *,
+    timing: bool = True,
+    fork: bool = True,
+    meanwhile: Callable[[], object] | None = None,
+) -> dict[str, MethodRun]:
+    """Each method's result, metrics and (``timing``) timing, in the order of ``names``
+    (planned, and each timed as soon as it is planned, in that order here).
+
+    With ``fork`` and two processors (:func:`hybrid_opt._runtime.forked.enabled`), the methods in
+    :data:`SOLO` are planned and timed by a forked child each and the others by one more
+    while this process runs ``meanwhile()`` (:func:`run`: the figures' imports), as
+    :func:`hybrid_opt._runtime.forked.share` decides (not one child alone with nothing to overlap);
+    the results come back pickled (a path as the call that built it,
+    :func:`hybrid_opt.paths.rebuildable`). A child that fails leaves its methods to this
+    process, so an error a planner raises is raised here as without children. Without
+    ``fork`` (:func:`run` once an NLP is built in this process, a task's segments) every
+    method is planned here, where the NLPs built before are cached: children would build
+    theirs again. In a child, ``solve_time_s`` includes what the first planner of a process
+    pays (imports, the NLP's build) and the other children beside it.
+    """
+    if not fork:
+        return _plan_group(problem, names, timing)
+    rest = [n for n in names if n not in SOLO]
+    groups = [rest] if rest else []
+    groups += [[n] for n in names if n in SOLO]
+    groups.sort(key=lambda g: names.index(g[0]))  # redone here in the order of names
+    if forked.enabled():
+        _endpoints_once(problem)
+    values = forked.share(
+        [partial(_plan_group, problem, g, timing) for g in groups],
+        shared=_shared(problem),
+        meanwhile=meanwhile,
+        timeout_s=PLAN_TIMEOUT_S,
+    )
+    runs = {k: v for part in values for k, v in part.items()}
+    return {name: runs[name] for name in names}
+
+
+def _endpoints_once(problem: Problem) -> None:
+    """The endpoint check every planner starts with (cached per problem, 0.15 s of CPU on
+    the paper's example), done here before the children fork, so that both inherit it
+    instead of each computing it. An error is left to the planners, to raise in order."""
+    from hybrid_opt.planners import scalar_verdict
+
+    try:
+        scalar_verdict(problem)
+    except Exception:  # a warm-up: the planners raise it again, in their order
+        pass
+
+
+def plan_all(
+    problem: Problem,
+    names: list[str],
+    *,
+    fork: bool = True,
+    meanwhile: Callable[[], object] | None = None,
+) -> dict[str, PlanResult]:
+    """Each method's result, in the order of ``names``: :func:`plan_and_time` without the
+    timing."""
+    runs = plan_and_time(problem, names, timing=False, fork=fork, meanwhile=meanwhile)
+    return {name: r.result for name, r in runs.items()}
+
+
+def _shared(problem: Problem) -> dict[str, object]:
+    """What a child's values refer to that this process holds: pickled by name."""
+    return {"problem": problem, "robot": problem.robot}
+
+
+def run(
+    problem: Problem,
+    methods: str | Iterable[str] = "all",
+    *,
+    timing: bool = True,
+    out: str | Path | None = None,
+    plots: bool = True,
+    children: bool = True,
+) -> RunResult:
+    """Plan, certify and (``timing``) time a problem with each method; with ``out``, write
+    the outputs there too (:func:`write`, ``plots`` for the figures).
+
+    With ``children`` (and two processors, :func:`hybrid_opt._runtime.forked.enabled`) the work is
+    shared with forked children (:func:`plan_and_time`, and two of the figures, see
+    :func:`write`); with ``children=False`` it is all done in this process.
+
+    Raises
+    ------
+    UnknownMethodError
+        A method not in :data:`PLANNERS`.
+    """
+    if not children:
+        with forked.disabled():
+            return run(problem, methods, timing=timing, out=out, plots=plots)
+    names = methods_for(problem, methods)
+    drawing = plots and out is not None
+    later = [m for m in PLOT_IMPORTS if m not in sys.modules] if drawing else []
+    runs = plan_and_time(
+        problem,
+        names,
+        timing=timing,
+        fork=_fresh(),
+        meanwhile=partial(_import_all, later) if later else None,
+    )
+    outcome = RunResult(problem, runs)
+    if out is not None:
+        write(outcome, out, plots=plots)
+    return outcome
+
+
+def write(
+    outcome: RunResult,
+    out: str | Path,
+    *,
+    plots: bool = True,
+    wait_s: float = 60.0,
+) -> Path:
+    """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
+    ``<method>_profile.csv`` and (``plots``) the figures (two processors: delta.png and
+    profiles.png drawn by a forked child, :func:`hybrid_opt.outputs.plot_results`).
+
+    The files are staged on ``out``'s own file system and switched in at once
+    (:func:`hybrid_opt.outputs.write_staged`): a failure, an interrupt or a kill at any
+    instant leaves the earlier run or this one, whole; another run writing the same folder
+    is waited for (``wait_s``). Files of an earlier run that this one does not write stay.
+
+    Raises
+    ------
+    InputError
+        ``out`` exists and is not a directory, cannot be written, or is busy.
+    """
+    return write_staged(out, lambda staging: _write_into(staging, outcome, plots), wait_s=wait_s)
+
+
+def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
+    problem = outcome.problem
+    for res in outcome.results.values():
+        write_path_csv(directory, problem, res.path)
+    for method, prof in outcome.profiles.items():
+        write_profile_csv(directory, method, prof)
+    write_summary(directory, problem.name, outcome.summaries())
+    if plots:
+        from hybrid_opt.outputs import plot_results
+
+        plot_results(directory, problem, outcome.results, outcome.profiles)
+        from hybrid_opt.outputs import write_views  # animation.html, report.html (never raises)
+
+        write_views(directory, outcome)

@@ -1,0 +1,259 @@
+"""The pipeline of a task: every segment planned, certified and timed, one motion written.
+
+Each segment goes through :func:`hybrid_opt.runs.run` (segments are independent at
+their stops). A method's task result is certified only if every segment's is; its reason
+names the first segment that is not (and the u within it, from the segment's reason). The
+profile is the segments' profiles (each at rest at its stops, moving through pass-through
+waypoints) with the dwell at each stop held between them, on one continuous time axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.outputs import (
+    JERK_COLUMNS,
+    PATH_COLUMNS,
+    PROFILE_COLUMNS,
+    csv_text,
+    path_table,
+    write_staged,
+    write_summary,
+)
+from hybrid_opt.planners import methods_for
+from hybrid_opt.problem import Task
+from hybrid_opt.results import RunResult
+from hybrid_opt.runs._pipeline import run
+
+__all__ = ["TaskRun", "run_task", "task_profile", "write_task"]
+
+
+@dataclass(frozen=True)
+class TaskRun:
+    """The outcome of :func:`run_task`: each segment's :class:`RunResult`, in order."""
+
+    task: Task
+    segments: tuple[RunResult, ...]
+    methods: tuple[str, ...]
+
+    def summary(self, method: str) -> dict[str, Any]:
+        """``summary.json``'s ``results[method]``: the task totals and ``segments``."""
+        parts = [seg.runs[method].summary() for seg in self.segments]
+        bad = next((k for k, p in enumerate(parts) if not p["certified"]), None)
+        jump = self.stop_jump(method)
+        if bad is None and jump is None:
+            status, reason = "certified", ""
+        elif bad is None:
+            k, mm = jump
+            status = "not_certified"
+            reason = (
+                f"the legs jump {mm:.4g} mm at the stop between {self.task.segment_label(k)} "
+                "and the next (the two segments' Delta differ there)"
+            )
+        else:
+            status = parts[bad]["status"]
+            reason = f"{self.task.segment_label(bad)}: {parts[bad]['reason']}"
+        durations = [p.get("duration_s") for p in parts]
+        timed = all(d is not None for d in durations)
+        certs = [p["certificate"] for p in parts]
+        lbs = [c["min_lower_bound"] for c in certs]
+
+        def lowest(key):
+            vals = [lb.get(key) for lb in lbs]
+            return None if any(v is None for v in vals) else min(vals)
+
+        return {
+            "status": status,
+            "certified": status == "certified",
+            "reason": reason,
+            "min_stroke_margin": min(p["min_stroke_margin"] for p in parts),
+            "min_det_hex_ratio": min(p["min_det_hex_ratio"] for p in parts),
+            "min_det_tri_ratio": min(p["min_det_tri_ratio"] for p in parts),
+            "max_offset": max(p["max_offset"] for p in parts),
+            "max_delta_step": max(p["max_delta_step"] for p in parts),
+            "max_leg_step": np.max([p["max_leg_step"] for p in parts], axis=0).tolist(),
+            "solve_time_s": sum(p["solve_time_s"] for p in parts),
+            "duration_s": sum(durations) + sum(self.task.dwells) if timed else None,
+            "duration_jerk_free_s": (
+                sum(p["duration_jerk_free_s"] for p in parts) + sum(self.task.dwells)
+                if all(p.get("duration_jerk_free_s") is not None for p in parts)
+                else None
+            ),
+            "dwell_s": sum(self.task.dwells),
+            "delta_mode": (
+                "per_freedom" if any(p["delta_mode"] == "per_freedom" for p in parts) else "scalar"
+            ),
+            "certificate": {
+                "method": "interval_mean_value",
+                "proven": all(c["proven"] for c in certs),
+                "intervals": sum(c["intervals"] for c in certs),
+                "bisections": sum(c["bisections"] for c in certs),
+                "time_s": sum(c["time_s"] for c in certs),
+                "min_lower_bound": {
+                    k: lowest(k) for k in ("stroke", "det_hex_ratio", "det_tri_ratio", "offset")
+                },
+            },
+            "segments": parts,
+        }
+
+    def stop_jump(self, method: str, tol_mm: float = 1e-6) -> tuple[int, float] | None:
+        """The first stop where the legs of segment k's end and segment k + 1's start differ
+        by more than ``tol_mm`` (the segment and the jump, mm), or None: a certified task
+        must not need a step of the actuators at a stop."""
+        for k in range(len(self.segments) - 1):
+            a = self.segments[k].runs[method].result.path
+            b = self.segments[k + 1].runs[method].result.path
+            robot = self.task.robot
+            la = robot.leg_lengths(a.poses[-1:], a.deltas[-1:])[0]
+            lb = robot.leg_lengths(b.poses[:1], b.deltas[:1])[0]
+            jump = float(np.max(np.abs(la - lb)))
+            if jump > tol_mm:
+                return k, jump
+        return None
+
+    def certified(self, method: str) -> bool:
+        return self.summary(method)["certified"]
+
+    def summaries(self) -> dict[str, dict[str, Any]]:
+        return {m: self.summary(m) for m in self.methods}
+
+
+def run_task(
+    task: Task,
+    methods: str | Iterable[str] = "all",
+    *,
+    timing: bool = True,
+    out: str | Path | None = None,
+    plots: bool = True,
+) -> TaskRun:
+    """Plan, certify and time every segment of a task with each method; with ``out``, write
+    the task's outputs (:func:`write_task`)."""
+    names = tuple(methods_for(task.segments[0], methods))
+    # per method, segment after segment: each starts with the Delta its predecessor ended
+    # with at their shared stop, so the legs do not jump there
+    per_method: dict[str, list] = {}
+    for name in names:
+        prev = None
+        runs = per_method[name] = []
+        for seg in task.segments:
+            if prev is not None and prev.certified:
+                seg = seg.replace(delta_start=tuple(prev.path.deltas[-1]))
+            # one segment after another (each needs the one before), all in this process:
+            # children would import and build again what this process has
+            outcome_k = run(seg, [name], timing=timing, children=False)
+            runs.append(outcome_k)
+            prev = outcome_k.runs[name].result
+    segments = tuple(
+        RunResult(task.segments[k], {m: per_method[m][k].runs[m] for m in names})
+        for k in range(len(task.segments))
+    )
+    outcome = TaskRun(task, segments, names)
+    if out is not None:
+        write_task(outcome, out, plots=plots)
+    return outcome
+
+
+def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
+    """The task's profile table (rows: ``segment, t, u, l1..l9, v1..v9, a1..a9``): each
+    segment's, then the dwell at the stop after it held at the control rate; None when a
+    segment is not timed."""
+    task = outcome.task
+    rate = task.segments[0].timing.rate_hz
+    rows, t0 = [], 0.0
+    profiles = [seg.runs[method].timing.profile for seg in outcome.segments]
+    if any(p is None for p in profiles):
+        return None
+    # rates after the legs: v, a (18 columns), and j (9 more) when a jerk limit is set
+    n_rates = min(p.table().shape[1] for p in profiles) - 11
+
+    def hold(legs: np.ndarray, u: float, seg: int, dwell: float):
+        nonlocal t0
+        if dwell <= 0:
+            return
+        times = np.arange(1, int(np.floor(dwell * rate + 1e-9)) + 1) / rate
+        if len(times) == 0 or dwell - times[-1] > 1e-12:
+            times = np.append(times, dwell)
+        zeros = np.zeros((len(times), n_rates))
+        block = np.column_stack(
+            [
+                np.full(len(times), seg),
+                t0 + times,
+                np.full(len(times), u),
+                np.repeat(legs[None], len(times), axis=0),
+                zeros,
+            ]
+        )
+        rows.append(block)
+        t0 += dwell
+
+    for k, seg in enumerate(outcome.segments):
+        prof = profiles[k]
+        table = _with_waypoint_rows(prof.table(), task.segments[k], seg.runs[method].result)
+        table = table[:, : 11 + n_rates]
+        if k == 0:
+            first = np.column_stack([[0.0], [t0], [0.0], table[:1, 2:11], np.zeros((1, n_rates))])
+            rows.append(first)
+            hold(table[0, 2:11], 0.0, 0, task.dwells[0])
+        start = 1 if len(table) > 1 else 0  # its first row repeats the stop held before
+        block = np.column_stack([np.full(len(table) - start, k), t0 + table[start:, 0]])
+        rows.append(np.column_stack([block, table[start:, 1:]]))
+        t0 += float(table[-1, 0])
+        hold(table[-1, 2:11], 1.0, k, task.dwells[k + 1])
+    return np.vstack(rows)
+
+
+def _with_waypoint_rows(table: np.ndarray, segment, result) -> np.ndarray:
+    """A segment's profile table (t, u, legs, v, a) with a row at each pass-through
+    waypoint: its legs are the waypoint's (the planned path's at that u, exactly); its time,
+    speeds and accelerations are interpolated between the neighbouring control periods (a
+    convex combination, so within the limits)."""
+    if not segment.via_u:
+        return table
+    rows = []
+    for uj in segment.via_u:
+        k = int(np.searchsorted(table[:, 1], uj))
+        if 0 < k < len(table) and table[k, 1] != uj:
+            w = (uj - table[k - 1, 1]) / (table[k, 1] - table[k - 1, 1])
+            row = (1 - w) * table[k - 1] + w * table[k]
+            row[1] = uj
+            row[2:11] = segment.robot.leg_lengths(*result.path.curve(np.array([uj])))[0]
+            rows.append(row)
+    if not rows:
+        return table
+    out = np.vstack([table, np.array(rows)])
+    return out[np.argsort(out[:, 0], kind="stable")]
+
+
+def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path:
+    """Write a task's files (staged and switched in at once, as for a problem):
+    ``summary.json``, ``<method>_path.csv`` and ``<method>_profile.csv`` with a ``segment``
+    column first, and (``plots``) the figures of the whole task."""
+
+    def fill(directory: Path) -> None:
+        task = outcome.task
+        profiles = {m: task_profile(outcome, m) for m in outcome.methods}
+        for m in outcome.methods:
+            tables = []
+            for k, seg in enumerate(outcome.segments):
+                table = path_table(task.segments[k], seg.runs[m].result.path)
+                tables.append(np.column_stack([np.full(len(table), k), table]))
+            write_atomic(
+                directory / f"{m}_path.csv", csv_text(["segment", *PATH_COLUMNS], np.vstack(tables))
+            )
+            prof = profiles[m]
+            if prof is not None:
+                columns = PROFILE_COLUMNS + (JERK_COLUMNS if prof.shape[1] > 30 else [])
+                write_atomic(directory / f"{m}_profile.csv", csv_text(["segment", *columns], prof))
+        write_summary(directory, task.name, outcome.summaries())
+        if plots:
+            from hybrid_opt.outputs import plot_task
+
+            plot_task(directory, outcome, profiles)
+
+    return write_staged(out, fill)

@@ -1,0 +1,94 @@
+"""The figures drawn in two processes: the same files as drawn in one, and a child that fails
+or hangs never loses a figure."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+import hybrid_opt._runtime.forked as forked
+import hybrid_opt.outputs._figures as plotting
+
+FIGURES = ["delta.png", "measures.png", "platforms.png", "profiles.png"]
+
+
+@pytest.fixture(autouse=True)
+def alone(monkeypatch):
+    """Forks allowed although an earlier test left a thread behind (Dask's offload pool)."""
+    monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+
+
+@pytest.fixture(scope="module")
+def drawn(paper_run):
+    outcome, _, _ = paper_run
+    return outcome
+
+
+def _draw(outcome, folder):
+    return plotting.plot_results(folder, outcome.problem, outcome.results, outcome.profiles)
+
+
+def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        forks.append(1)
+        return real_fork()
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(os, "fork", counting_fork)
+    paths = _draw(drawn, tmp_path / "two")
+    monkeypatch.setattr(forked, "processors", lambda: 1)
+    serial = _draw(drawn, tmp_path / "one")
+    assert forks == [1]  # the profiles and delta figures were drawn by a child, once
+    in_order = ["platforms.png", "delta.png", "measures.png", "profiles.png"]
+    assert [p.name for p in paths] == [p.name for p in serial] == in_order
+    for name in FIGURES:  # the same pixels (PNG bytes) however they were drawn
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
+    assert not [p for p in (tmp_path / "two").iterdir() if p.name.startswith(".")]
+
+
+def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, tmp_path, monkeypatch):
+    parent = os.getpid()
+    real = plotting.plot_profiles
+
+    def fails_in_a_child(*args, **kwargs):
+        if os.getpid() != parent:
+            raise RuntimeError("a child that cannot draw")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(plotting, "plot_profiles", fails_in_a_child)
+    paths = _draw(drawn, tmp_path)
+    assert sorted(p.name for p in paths) == FIGURES
+    assert (tmp_path / "profiles.png").stat().st_size > 10_000
+
+
+def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, tmp_path, monkeypatch):
+    import time
+
+    parent = os.getpid()
+    real = plotting.plot_profiles
+
+    def hangs_in_a_child(*args, **kwargs):
+        if os.getpid() != parent:
+            time.sleep(60)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(plotting, "plot_profiles", hangs_in_a_child)
+    t0 = time.monotonic()
+    paths = _draw(drawn, tmp_path)
+    assert time.monotonic() - t0 < 30
+    assert sorted(p.name for p in paths) == FIGURES
+
+
+def test_nothing_to_draw_in_the_child_is_no_figure(drawn, tmp_path, monkeypatch):
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    outcome = drawn
+    paths = plotting.plot_results(tmp_path, outcome.problem, outcome.results, {})
+    assert "profiles.png" not in [p.name for p in paths]
+    assert not (tmp_path / "profiles.png").exists()

@@ -1,0 +1,150 @@
+"""hybrid-opt workspace: the grid, the limits, and every reported figure against the
+per-pose check (:func:`hybrid_opt.check_poses`) at the same poses and Deltas."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+import hybrid_opt as ho
+from conftest import PROBLEMS
+from hybrid_opt.cli import main
+from hybrid_opt.errors import InputError
+from hybrid_opt.runs._workspace import MAX_EVALUATIONS, parse_grid, run_workspace
+
+ROBOT = PROBLEMS / "robots" / "default.yaml"
+GRID = ["x=-150:150:7", "y=-120:120:5", "z=-20:140:5"]
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _agree(problem, rows, deltas, rng, n=40):
+    """Rows (a sample) agree with check_poses at every grid Delta."""
+    for i in rng.choice(len(rows), size=min(n, len(rows)), replace=False):
+        r = rows[i]
+        pose = np.array([float(r[c]) for c in ("x", "y", "z", "alpha", "beta", "gamma")])
+        chk = ho.check_poses(problem, np.repeat(pose[None], len(deltas), axis=0), deltas)
+        assert bool(int(r["feasible"])) == bool(chk.ok.any()), r
+        runs = []
+        for k, ok in enumerate(chk.ok):
+            if ok and (k == 0 or not chk.ok[k - 1]):
+                runs.append([deltas[k], deltas[k]])
+            if ok:
+                runs[-1][1] = deltas[k]
+        assert r["delta_intervals"] == ";".join(f"{a:.6g}:{b:.6g}" for a, b in runs), r
+        k = int(np.argmin(np.abs(deltas - float(r["delta_best"]))))
+        best = chk.take([k]).worst()["normalised_margin"]
+        assert float(r["margin_best"]) == pytest.approx(best, rel=1e-5, abs=1e-6)
+        if chk.ok.any():  # the best admissible Delta of the grid
+            assert chk.ok[k]
+            others = [chk.take([j]).worst()["normalised_margin"] for j in np.flatnonzero(chk.ok)]
+            assert best == pytest.approx(max(others), abs=1e-9)
+
+
+def test_points_agree_with_check_poses_problem_margins(tmp_path):
+    problem = ho.load_problem(PROBLEMS / "paper.yaml")  # its margins and delta_bounds
+    res = run_workspace(
+        PROBLEMS / "paper.yaml", GRID, tmp_path, orientation="0.05,0,0.1", workers=0
+    )
+    rows = _rows(tmp_path / "workspace.csv")
+    assert len(rows) == res.poses == 7 * 5 * 5
+    assert 0 < res.feasible < res.poses  # the grid crosses the boundary
+    lo, hi = problem.delta_bounds
+    _agree(problem, rows, np.linspace(lo, hi, 21), np.random.default_rng(0))
+    meta = json.loads((tmp_path / "workspace.json").read_text())
+    assert meta["margins"]["det_hex_ratio"] == problem.margins.det_hex_ratio
+    assert meta["feasible"] == sum(int(r["feasible"]) for r in rows)
+    assert (tmp_path / "workspace_slices.png").stat().st_size > 1000
+    assert (tmp_path / "workspace_volume.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_robot_defaults_and_two_workers_match_one(tmp_path):
+    # a robot file: a problem's default margins (ratios 0.1, stroke 0, Delta in [0, 1])
+    problem = ho.load_problem(PROBLEMS / "nominal_ok.yaml").replace(
+        margins={"det_hex_ratio": 0.1, "det_tri_ratio": 0.1, "stroke": 0}
+    )
+    a = run_workspace(ROBOT, GRID, tmp_path / "a", workers=0, plots=False, n_deltas=11)
+    b = run_workspace(ROBOT, GRID, tmp_path / "b", workers=2, plots=False, n_deltas=11, chunk=40)
+    assert b.workers == 2
+    assert (tmp_path / "a" / "workspace.csv").read_text() == (
+        tmp_path / "b" / "workspace.csv"
+    ).read_text()
+    rows = _rows(tmp_path / "a" / "workspace.csv")
+    _agree(problem, rows, np.linspace(0, 1, 11), np.random.default_rng(1))
+    assert a.feasible == sum(int(r["feasible"]) for r in rows)
+
+
+def test_per_freedom_contains_scalar(tmp_path):
+    s = run_workspace(ROBOT, GRID, tmp_path / "s", workers=0, plots=False, n_deltas=6)
+    p = run_workspace(
+        ROBOT, GRID, tmp_path / "p", workers=0, plots=False, delta_mode="per-freedom", n_deltas=6
+    )
+    assert p.deltas == 216
+    rs, rp = _rows(tmp_path / "s" / "workspace.csv"), _rows(tmp_path / "p" / "workspace.csv")
+    for a, b in zip(rs, rp, strict=True):
+        assert int(b["feasible"]) >= int(a["feasible"])  # the diagonal is among the boxes
+        assert a["delta_intervals"] == b["delta_intervals"]  # same scalar values
+        assert float(b["margin_best"]) >= float(a["margin_best"]) - 1e-6
+    assert p.feasible >= s.feasible
+
+
+def test_grid_parsing_and_the_cap(tmp_path, capsys):
+    g = parse_grid(["x=-1:1:3", "gamma=0.2"], orientation="0.1,0,0.5")
+    assert g.shape == (3, 1, 1, 1, 1, 1)
+    want = [[v, 0, 0, 0.1, 0, 0.2] for v in (-1, 0, 1)]
+    assert g.poses(0, 3).tolist() == want
+    for bad in (["w=1:2:3"], ["x=1:2"], ["x=2:1:3"], ["x=0:1:2.5"], ["x=1", "x=2"], ["z=0:1e9:2"]):
+        with pytest.raises(InputError, match="--grid"):
+            parse_grid(bad)
+    with pytest.raises(InputError, match="--orientation"):
+        parse_grid(["x=0"], orientation="1,2")
+    # refused before any work, with the estimate
+    big = ["x=-150:150:401", "y=-150:150:401", "z=0:150:401"]
+    with pytest.raises(InputError, match=r"over the limit .* about \d+ s"):
+        run_workspace(ROBOT, big, tmp_path / "big", workers=0)
+    assert not (tmp_path / "big").exists()
+    n = MAX_EVALUATIONS // 21 // 1000 + 1
+    cmd = ["workspace", str(ROBOT), "--grid", "x=0:1:1000", f"y=0:1:{n}", "--out", str(tmp_path)]
+    assert main(cmd) == 2
+    assert "evaluations" in capsys.readouterr().err
+
+
+def test_cli_workspace(tmp_path, capsys):
+    rc = main(
+        [
+            *("workspace", str(ROBOT), "--grid", "x=-50:50:3", "z=0:50:3"),
+            *("--out", str(tmp_path), "--workers", "0", "--no-plots"),
+        ]
+    )
+    assert rc == 0
+    assert "9 poses x 21 Deltas" in capsys.readouterr().out
+    header = (tmp_path / "workspace.csv").read_text().splitlines()[0]
+    assert header == ("x,y,z,alpha,beta,gamma,feasible,delta_best,margin_best,delta_intervals")
+
+
+def test_sampled_intervals_lie_in_the_proven_set(tmp_path):
+    """Every admissible grid Delta of a row is inside a box the proof declares admissible
+    (or undecided): sampled intervals never claim what the proof refutes."""
+    from hybrid_opt.certify._path_proof import delta_admissible_set
+
+    robot = ho.load_robot(ROBOT)
+    run_workspace(ROBOT, ["x=-150:150:5", "z=0:140:3"], tmp_path, workers=0, plots=False)
+    for r in _rows(tmp_path / "workspace.csv")[::3]:
+        pose = [float(r[c]) for c in ("x", "y", "z", "alpha", "beta", "gamma")]
+        ds = delta_admissible_set(
+            robot, pose, lo_legs=robot.leg_min, hi_legs=robot.leg_max, eps_hex=0.1, eps_tri=0.1
+        )
+        boxes = np.concatenate([ds.admissible, ds.undecided])[:, 0, :]
+        for run in filter(None, r["delta_intervals"].split(";")):
+            for d in map(float, run.split(":")):
+                assert any(lo - 1e-6 <= d <= hi + 1e-6 for lo, hi in boxes), (pose, d)
+        if not int(r["feasible"]):
+            continue
+        assert len(ds.admissible), pose

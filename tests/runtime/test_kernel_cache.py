@@ -1,0 +1,284 @@
+"""The compiled-function cache: same numbers as the SX virtual machine, compiled once and
+loaded afterwards (also by other processes), safe under concurrent compiles, and a fallback
+without a compiler."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import subprocess
+import sys
+import tempfile
+import textwrap
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from hybrid_opt._runtime import kernel_cache as cmod
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(folder))
+    monkeypatch.delenv("HYBRID_OPT_COMPILE", raising=False)
+    monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
+    monkeypatch.setattr(cmod, "_LOADED", {})
+    monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
+    monkeypatch.setattr(cmod, "_FAILED", set())
+    return folder
+
+
+def _function(scale: float = 2.0) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.vertcat(ca.sin(x[0]) * x[1] * scale, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
+    return ca.Function("kernel", [x], [y])
+
+
+def test_a_compiled_function_gives_the_sx_numbers_and_its_derivatives(cache):
+    f = _function()
+    x = ca.MX.sym("x", 3)
+    hess_sx = ca.Function("h", [x], [ca.hessian(ca.sumsqr(f(x)), x)[0]])
+    fd = f.reverse(1).forward(2)  # a forward-over-reverse derivative, as an NLP asks
+    g = cmod.compiled(f, cmod.derivative_tree(f))
+    assert g is not None and g.class_name() == "External"
+    assert fd.name() in json.loads(next(cache.glob("kernel-*.json")).read_text())["derivatives"]
+    hess_c = ca.Function("h", [x], [ca.hessian(ca.sumsqr(g(x)), x)[0]])
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        v = rng.normal(size=3)
+        np.testing.assert_allclose(np.asarray(g(v)), np.asarray(f(v)), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            np.asarray(hess_c(v)), np.asarray(hess_sx(v)), rtol=1e-13, atol=1e-13
+        )
+    assert cmod.stats.compiled == 1
+
+
+def test_compiled_once_then_loaded_by_another_process(cache):
+    f = _function()
+    assert cmod.compiled(f) is not None
+    assert cmod.stats.compiled == 1
+    libraries = sorted(cache.glob("*.so"))
+    assert len(libraries) == 1
+    stamp = libraries[0].stat().st_mtime_ns
+    code = textwrap.dedent(
+        """
+        import casadi as ca
+        from hybrid_opt._runtime import kernel_cache as c
+        x = ca.SX.sym("x", 3)
+        y = ca.vertcat(ca.sin(x[0]) * x[1] * 2.0, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
+        g = c.compiled(ca.Function("kernel", [x], [y]))
+        print(g.class_name(), c.stats.compiled, c.stats.loaded, float(g([1, 2, 3])[0]))
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=os.environ, check=True
+    )
+    kind, n_compiled, n_loaded, value = out.stdout.split()
+    assert (kind, n_compiled, n_loaded) == ("External", "0", "1")
+    assert float(value) == pytest.approx(np.sin(1.0) * 2 * 2.0, abs=1e-14)
+    assert libraries[0].stat().st_mtime_ns == stamp  # not rebuilt
+    # a different function (another geometry, say) gets its own library
+    assert cmod.compiled(_function(3.0)) is not None
+    assert len(list(cache.glob("*.so"))) == 2
+
+
+def test_concurrent_compiles_leave_one_whole_library(cache):
+    code = textwrap.dedent(
+        """
+        import casadi as ca
+        from hybrid_opt._runtime import kernel_cache as c
+        x = ca.SX.sym("x", 3)
+        y = ca.vertcat(ca.sin(x[0]) * x[1] * 5.0, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
+        f = ca.Function("kernel", [x], [y])
+        g = c.compiled(f, c.derivative_tree(f))
+        print(g.class_name(), float(g([1, 2, 3])[0]))
+        """
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=os.environ
+        )
+        for _ in range(4)
+    ]
+    outs = [p.communicate(timeout=300)[0].split() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert all(o[0] == "External" and float(o[1]) == pytest.approx(np.sin(1) * 10) for o in outs)
+    names = sorted(p.name for p in cache.iterdir())
+    assert len([n for n in names if n.endswith(".so")]) == 1
+    assert not [n for n in names if n.startswith(".")]  # no temporary file or folder left
+
+
+def test_a_corrupt_library_is_rebuilt(cache):
+    f = _function()
+    assert cmod.compiled(f) is not None
+    lib = next(cache.glob("*.so"))
+    # truncated, as by a full disk (written beside and renamed: this process has the
+    # library mapped, and a library changed in place under its user crashes it)
+    part = lib.with_suffix(".bad")
+    part.write_bytes(lib.read_bytes()[:1000])
+    os.replace(part, lib)
+    cmod._LOADED.clear()
+    g = cmod.compiled(f, None)
+    assert g is not None and float(g([1, 2, 3])[0]) == pytest.approx(np.sin(1.0) * 4)
+    assert cmod.stats.compiled == 2
+
+
+def test_without_a_compiler_the_sx_function_is_used_after_one_notice(cache, monkeypatch, caplog):
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("PATH", str(cache))  # neither gcc nor cc
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        assert cmod.compiled(_function()) is None
+        assert cmod.compiled(_function(3.0)) is None
+    notices = [r for r in caplog.records if "no C compiler" in r.getMessage()]
+    assert len(notices) == 1 and "\n" not in notices[0].getMessage()
+    assert not cache.exists() or not list(cache.glob("*.so"))
+
+
+@pytest.mark.parametrize("off", ["0", "false", "No", "off"])
+def test_compiling_can_be_turned_off(cache, monkeypatch, off):
+    monkeypatch.setenv("HYBRID_OPT_COMPILE", off)
+    assert cmod.compiled(_function()) is None
+    assert not cache.exists()
+
+
+def test_a_failed_compile_falls_back_and_is_not_tried_again(cache, monkeypatch, caplog):
+    fake = cache.parent / "bin"
+    fake.mkdir()
+    cc = fake / "gcc"
+    calls = cache.parent / "calls"
+    cc.write_text(f"#!/bin/sh\necho x >> {calls}\necho 'broken: no' >&2\nexit 1\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        assert cmod.compiled(_function()) is None
+        assert cmod.compiled(_function()) is None  # the same function: not compiled again
+    assert cmod.stats.fallbacks == 1
+    assert "compiling kernel failed (broken: no)" in caplog.text
+    assert len(calls.read_text().split()) == 2  # --version once (the key), the compile once
+    assert not [p for p in cache.iterdir() if p.suffix == ".so" or p.name.startswith(".")]
+
+
+def test_the_nlp_takes_the_same_iterates_compiled_and_in_the_virtual_machine(
+    cache, monkeypatch, paper
+):
+    from hybrid_opt.planners import _optimal_nlp as optimal_nlp
+    from hybrid_opt.planners._optimal import plan_optimal
+
+    runs = {}
+    for mode in ("0", "1"):
+        monkeypatch.setenv("HYBRID_OPT_COMPILE", mode)
+        optimal_nlp.clear_cache()
+        result = plan_optimal(paper)
+        nlp = next(iter(optimal_nlp._CACHE.values()))
+        runs[mode] = (result, nlp.kernels)
+    optimal_nlp.clear_cache()
+    (sx, sx_kind), (cc, cc_kind) = runs["0"], runs["1"]
+    assert (sx_kind, cc_kind) == ("sx", "compiled")
+    assert [r.iterations for r in sx.info.rounds] == [r.iterations for r in cc.info.rounds]
+    np.testing.assert_allclose(cc.info.c_delta, sx.info.c_delta, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(cc.info.c_off, sx.info.c_off, rtol=0, atol=1e-9)
+
+
+def test_a_library_missing_a_derivative_is_extended(cache, paper):
+    """A library compiled without the derivatives an NLP needs: the NLP is built with the SX
+    kernel, which tells what is needed, and a library with them replaces it."""
+    from hybrid_opt.paths import sample_u
+    from hybrid_opt.planners import _optimal_nlp as on
+
+    point = on.OptimalNLP._point_function(paper.robot, 1)
+    assert cmod.compiled(point, ()) is not None  # the function alone
+    manifest = next(cache.glob("point-*.json"))
+    assert json.loads(manifest.read_text())["derivatives"] == []
+    st = on.Structure(
+        on.robot_fingerprint(paper.robot),
+        tuple(sample_u(11)),
+        paper.optimal.delta_control_points,
+        paper.optimal.offset_control_points,
+        False,
+        "smooth",
+        50,
+    )
+    nlp = on.OptimalNLP(paper.robot, st)
+    assert nlp.kernels == "compiled"
+    needed = json.loads(manifest.read_text())["derivatives"]
+    assert any(n.startswith("adj1_") for n in needed) and any(n.startswith("fwd") for n in needed)
+    assert len(list(cache.glob("point-*.so"))) == 2  # the first one is left for its users
+
+
+def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_OPT_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cmod.cache_dir() == tmp_path / "xdg" / "hybrid_opt"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cmod.cache_dir() == tmp_path / "home" / ".cache" / "hybrid_opt"
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(tmp_path / "mine"))
+    assert cmod.cache_dir() == tmp_path / "mine"
+
+
+def test_a_library_that_cannot_be_loaded_is_rebuilt(cache, caplog):
+    """Its checksum matches the manifest but the loader refuses it (another machine's, on a
+    shared home folder): rebuilt, not the SX VM from then on."""
+    f = _function(7.0)
+    assert cmod.compiled(f) is not None
+    lib = next(cache.glob("*.so"))
+    manifest = next(cache.glob("kernel-*.json"))
+    junk = lib.with_suffix(".junk")
+    junk.write_bytes(b"not a library at all" * 100)
+    os.replace(junk, lib)
+    record = json.loads(manifest.read_text())
+    record["sha256"] = hashlib.sha256(lib.read_bytes()).hexdigest()
+    manifest.write_text(json.dumps(record))
+    cmod._LOADED.clear()
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        g = cmod.compiled(f, None)
+    assert g is not None and float(g([1, 2, 3])[0]) == pytest.approx(np.sin(1.0) * 14)
+    assert "loading" in caplog.text and "rebuilt" in caplog.text
+    assert cmod.stats.compiled == 2
+
+
+def test_the_key_names_the_machine_and_the_compiler(monkeypatch):
+    f = _function()
+    key = cmod._function_key(f)
+    monkeypatch.setattr(cmod.platform, "machine", lambda: "aarch64")
+    assert cmod._function_key(f) != key
+    monkeypatch.undo()
+    monkeypatch.setattr(cmod, "_compiler_id", lambda cc: "clang version 99")
+    assert cmod._function_key(f) != key
+
+
+def test_a_relative_xdg_folder_or_no_home_is_not_followed(monkeypatch, tmp_path):
+    monkeypatch.delenv("HYBRID_OPT_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", "relative/cache")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert cmod.cache_dir() == tmp_path / ".cache" / "hybrid_opt"
+    monkeypatch.setenv("HOME", "")
+    folder = cmod.cache_dir()
+    assert folder.is_absolute() and folder.parent == Path(tempfile.gettempdir())
+
+
+def test_the_leg_rates_are_compiled_optimised_and_keyed_by_their_flags(cache, monkeypatch):
+    """The ``fast`` objective's leg rates at -O1 (their Hessian is most of a ``fast``
+    solve's function time), everything else at -O0; the flags are in the key."""
+    commands = []
+    real = subprocess.run
+
+    def recording(cmd, *args, **kwargs):
+        if cmd and str(cmd[0]).endswith(("gcc", "cc", "clang")) and "-shared" in cmd:
+            commands.append(cmd)
+        return real(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(cmod.subprocess, "run", recording)
+    x = ca.SX.sym("x", 2)
+    rates = ca.Function("leg_rates", [x], [ca.sin(x) * x[0]])
+    other = ca.Function("kernel", [x], [ca.sin(x) * x[0]])
+    assert cmod.compiled(rates) is not None and cmod.compiled(other) is not None
+    assert [c[1] for c in commands] == ["-O1", "-O0"]
+    key = cmod._function_key(rates)
+    monkeypatch.setattr(cmod, "FLAGS_FOR", {})
+    assert cmod._function_key(rates) != key
