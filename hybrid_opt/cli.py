@@ -1,6 +1,6 @@
 """The ``hybrid-opt`` command line: ``check``, ``solve`` and ``bench``.
 
-Exit codes (MODEL.md): 0 a certified path (or, for ``check``, valid input); 3 no certified
+Exit codes (docs/model.md): 0 a certified path (or, for ``check``, valid input); 3 no certified
 path (infeasible or failed; files are still written); 2 bad input or usage; 1 internal error.
 An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
 """
@@ -404,7 +404,7 @@ def console() -> None:
     Every file is written and closed by then and the children reaped; the exit handlers
     run, then the streams are flushed (a reader that has gone by then, a closed pipe, is
     ignored). What is skipped is the interpreter's teardown of its modules (CasADi,
-    matplotlib: 0.2-0.3 s of a solve on the 2-core machine, issue 9) and the join of
+    matplotlib: 0.2-0.3 s of a solve on a 2-core machine) and the join of
     non-daemon threads (``batch`` closes its Dask client and cluster before ``main``
     returns).
     """

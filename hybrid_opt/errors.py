@@ -19,7 +19,7 @@ class InputError(HybridOptError, ValueError):
 
 
 class ProblemFileError(InputError):
-    """A problem or robot file that does not follow MODEL.md.
+    """A problem or robot file that does not follow docs/model.md.
 
     Parameters
     ----------

@@ -57,7 +57,7 @@ class PlannerInfo:
 
 @dataclass(frozen=True)
 class Metrics:
-    """Summary figures of a planned path (MODEL.md ``summary.json``); mm, rad, s.
+    """Summary figures of a planned path (docs/model.md ``summary.json``); mm, rad, s.
 
     The minima and ``max_offset`` are over the certificate's dense grid; the steps are
     between consecutive planning samples; ``certificate`` is the proof over every u
@@ -121,7 +121,7 @@ class PlanResult:
         return self.status is Status.CERTIFIED and self.certificate.certified
 
     def metrics(self, problem: Problem) -> Metrics:
-        """Summary metrics of the result (MODEL.md ``summary.json``); mm, rad, s."""
+        """Summary metrics of the result (docs/model.md ``summary.json``); mm, rad, s."""
         p = self.path
         legs = problem.robot.leg_lengths(p.poses, p.deltas)
         c = self.certificate

@@ -1,6 +1,6 @@
 """The one definition of the hybrid robot's kinematics, written once for two back-ends.
 
-Every quantity of MODEL.md (the split of a pose between hexapod and tripod, the nine leg
+Every quantity of docs/model.md (the split of a pose between hexapod and tripod, the nine leg
 lengths, the hexapod matrix H of paper eq. 11 and the tripod Jacobian J_T) is written here
 component by component, on scalars that are either numpy arrays of shape (N,) (a batch of
 poses, see :mod:`hybrid_opt.kinematics._numeric`) or CasADi ``SX`` scalars (see
@@ -169,7 +169,7 @@ def rot_y(ops: Ops, b: Scalar) -> Mat:
 
 
 def rot_xyz(ops: Ops, a: Scalar, b: Scalar, g: Scalar) -> Mat:
-    """``Rx(a) @ Ry(b) @ Rz(g)`` written out (MODEL.md's Euler convention)."""
+    """``Rx(a) @ Ry(b) @ Rz(g)`` written out (docs/model.md's Euler convention)."""
     ca, sa = ops.cos(a), ops.sin(a)
     cb, sb = ops.cos(b), ops.sin(b)
     cg, sg = ops.cos(g), ops.sin(g)
@@ -185,7 +185,7 @@ def rot_xyz(ops: Ops, a: Scalar, b: Scalar, g: Scalar) -> Mat:
 
 @dataclass(frozen=True)
 class Split:
-    """A pose split between the tripod and the hexapod (MODEL.md, "Redundancy")."""
+    """A pose split between the tripod and the hexapod (docs/model.md, "Redundancy")."""
 
     q_tri: Vec  # (z_T mm, alpha_T rad, beta_T rad)
     p_a: Vec  # platform A centre in the base frame, mm

@@ -1,4 +1,4 @@
-"""The hybrid robot: geometry, limits and its vectorised kinematics (MODEL.md)."""
+"""The hybrid robot: geometry, limits and its vectorised kinematics (docs/model.md)."""
 
 from __future__ import annotations
 

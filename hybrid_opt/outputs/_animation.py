@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.outputs._animation_page import PAGE_SCRIPT, PAGE_TEMPLATE
 from hybrid_opt.outputs._scene import DEFAULT_FPS, MethodFrames, animated_methods, nominal_tool_path
 
 if TYPE_CHECKING:
@@ -311,14 +312,14 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
         f"<li>{html.escape(m)}: not animated, {html.escape(why)}</li>" for m, why in skipped.items()
     )
     name = html.escape(problem.name)
-    return _PAGE.format(
+    return PAGE_TEMPLATE.format(
         title=f"{name}: robot animation",
         name=name,
         plotlyjs=plotly_js(),
         options=options,
         notes=f"<ul class='notes'>{notes}</ul>" if notes else "",
         data=blob,
-        script=_SCRIPT,
+        script=PAGE_SCRIPT,
         stroke=f"{problem.margins.stroke:g}",
     )
 
@@ -353,177 +354,3 @@ def write_animation(
     target = Path(directory) / ANIMATION_FILE
     write_atomic(target, page_html(outcome.problem, frames, skipped))
     return target, skipped
-
-
-_PAGE = """<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
- body {{ font-family: sans-serif; margin: 0.6em 1em; }}
- h1 {{ font-size: 1.2em; margin: 0.2em 0; }}
- #controls {{ display: flex; flex-wrap: wrap; gap: 0.8em; align-items: center; }}
- #time {{ width: 40em; max-width: 70vw; }}
- #status {{ margin: 0.3em 0; font-family: monospace; }}
- #status.warn {{ color: #c00000; font-weight: bold; }}
- #robot {{ width: 100%; height: 78vh; }}
- .notes {{ color: #555; margin: 0.2em 0; }}
- .legend {{ color: #444; font-size: 0.9em; }}
-</style>
-<script>window.PlotlyConfig = {{MathJaxConfig: 'local'}};</script>
-<script>{plotlyjs}</script>
-</head>
-<body>
-<h1>{name}: the robot along each certified, timed path</h1>
-<div id="controls">
- <button id="play" type="button">Play</button>
- <label>method <select id="method">{options}</select></label>
- <input id="time" type="range" min="0" max="1" step="any" value="0" aria-label="time (s)">
- <span id="tlabel">t = 0.00 s</span>
- <label>speed <select id="speed"><option value="0.25">0.25x</option>
- <option value="0.5">0.5x</option><option value="1" selected>1x</option>
- <option value="2">2x</option></select></label>
-</div>
-<div id="status"></div>
-<div class="legend">Legs are coloured by their stroke margin (distance to the nearer stroke
-limit, mm); red means at or within the required margin of {stroke} mm. Grey dashes: the
-nominal path; thin line: the method's timed path; thick line: the end-effector so far.
-Drag to turn the view, scroll to zoom.</div>
-{notes}
-<div id="robot"></div>
-<script type="application/json" id="hv-data">{data}</script>
-<script>{script}</script>
-</body>
-</html>
-"""
-
-_SCRIPT = r"""
-(function () {
-  "use strict";
-  var D = JSON.parse(document.getElementById("hv-data").textContent);
-  var gd = document.getElementById("robot");
-  var T = D.traces;
-  var slider = document.getElementById("time");
-  var label = document.getElementById("tlabel");
-  var status = document.getElementById("status");
-  var playBtn = document.getElementById("play");
-  var methodSel = document.getElementById("method");
-  var speedSel = document.getElementById("speed");
-  var first = D.order.indexOf("optimal") >= 0 ? "optimal" : D.order[0];
-  var state = {method: first, t: 0, playing: false, last: null, frame: 0, ready: false};
-
-  function frameAt(m, t) {
-    var ts = m.t, lo = 0, hi = ts.length - 1;
-    if (t >= ts[hi]) return hi;
-    while (hi - lo > 1) {
-      var mid = (lo + hi) >> 1;
-      if (ts[mid] <= t) lo = mid; else hi = mid;
-    }
-    return lo;
-  }
-  function pt(p, i) { return [p[3 * i], p[3 * i + 1], p[3 * i + 2]]; }
-  function seg(out, a, b) {
-    out.x.push(a[0], b[0], null); out.y.push(a[1], b[1], null); out.z.push(a[2], b[2], null);
-  }
-  function poly(idx, p) {
-    var o = {x: [], y: [], z: []};
-    for (var j = 0; j <= idx.length; j++) {
-      var q = pt(p, idx[j % idx.length]);
-      o.x.push(q[0]); o.y.push(q[1]); o.z.push(q[2]);
-    }
-    return o;
-  }
-  var BASE = D.figure.data[T.base];
-  function legText(i, lg, mg) {
-    return "leg " + (i + 1) + ": " + lg[i].toFixed(2) + " mm, margin " + mg[i].toFixed(2) + " mm";
-  }
-  function draw() {
-    var m = D.methods[state.method];
-    var k = frameAt(m, state.t);
-    state.frame = k;
-    var p = m.pts[k], mg = m.margins[k], lg = m.legs[k];
-    var hex = {x: [], y: [], z: []}, tri = {x: [], y: [], z: []};
-    var hc = [], tc = [], ht = [], tt = [];
-    for (var i = 0; i < 6; i++) {
-      seg(hex, [BASE.x[i], BASE.y[i], BASE.z[i]], pt(p, i));
-      var s = legText(i, lg, mg);
-      hc.push(mg[i], mg[i], mg[i]); ht.push(s, s, "");
-    }
-    for (var j = 0; j < 3; j++) {
-      seg(tri, pt(p, 6 + j), pt(p, 9 + j));
-      var s2 = legText(6 + j, lg, mg);
-      tc.push(mg[6 + j], mg[6 + j], mg[6 + j]); tt.push(s2, s2, "");
-    }
-    var a = poly([0, 1, 2, 3, 4, 5], p), e = poly([9, 10, 11], p);
-    var ca = pt(p, 12), ce = pt(p, 13), tool = pt(p, 14);
-    var done = {x: [], y: [], z: []};
-    for (var f = 0; f <= k; f++) {
-      var q = m.pts[f];
-      done.x.push(q[42]); done.y.push(q[43]); done.z.push(q[44]);
-    }
-    var ids = [T.hex, T.tri, T.a, T.e, T.column, T.tool, T.done];
-    var traces = [hex, tri, a, e, {x: [ca[0], ce[0]], y: [ca[1], ce[1]], z: [ca[2], ce[2]]},
-                  {x: [tool[0]], y: [tool[1]], z: [tool[2]]}, done];
-    Plotly.restyle(gd, {
-      x: traces.map(function (o) { return o.x; }),
-      y: traces.map(function (o) { return o.y; }),
-      z: traces.map(function (o) { return o.z; }),
-      "line.color": [hc, tc, "#3a5f8f", "#54278f", "#444444", "#000000", m.colour],
-      text: [ht, tt, "", "", "", "", ""]
-    }, ids);
-    var worst = 0;
-    for (var w = 1; w < 9; w++) if (mg[w] < mg[worst]) worst = w;
-    var warn = mg[worst] <= D.stroke_required;
-    status.className = warn ? "warn" : "";
-    status.textContent = state.method + ": t = " + m.t[k].toFixed(2) + " s, u = " +
-      m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
-      (worst + 1) + ")" +
-      (warn ? "  WITHIN THE STROKE MARGIN" : "");
-    label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s";
-  }
-  function setTime(t) {
-    var m = D.methods[state.method];
-    state.t = Math.max(0, Math.min(m.duration, t));
-    slider.value = state.t;
-    draw();
-  }
-  function setMethod(name) {
-    state.method = name;
-    var m = D.methods[name];
-    slider.max = m.duration;
-    Plotly.restyle(gd, {x: [m.trace.x], y: [m.trace.y], z: [m.trace.z], "line.color": m.colour},
-                   [T.plan]);
-    setTime(Math.min(state.t, m.duration));
-  }
-  function tick(ts) {
-    if (!state.playing) return;
-    if (state.last !== null) {
-      var dt = (ts - state.last) / 1000 * parseFloat(speedSel.value);
-      var m = D.methods[state.method];
-      var t = state.t + dt;
-      if (t >= m.duration) { t = m.duration; pause(); }
-      setTime(t);
-    }
-    state.last = ts;
-    if (state.playing) window.requestAnimationFrame(tick);
-  }
-  function play() {
-    var m = D.methods[state.method];
-    if (state.t >= m.duration) setTime(0);
-    state.playing = true; state.last = null; playBtn.textContent = "Pause";
-    window.requestAnimationFrame(tick);
-  }
-  function pause() { state.playing = false; playBtn.textContent = "Play"; }
-  playBtn.addEventListener("click", function () { if (state.playing) pause(); else play(); });
-  slider.addEventListener("input", function () { pause(); setTime(parseFloat(slider.value)); });
-  methodSel.addEventListener("change", function () { setMethod(methodSel.value); });
-  methodSel.value = state.method;
-  Plotly.newPlot(gd, D.figure.data, D.figure.layout, D.config).then(function () {
-    setMethod(state.method);
-    state.ready = true;
-  });
-  window.hybridView = {state: state, setTime: setTime, setMethod: setMethod, play: play,
-                       pause: pause, data: D};
-})();
-"""

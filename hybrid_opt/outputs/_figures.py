@@ -54,7 +54,7 @@ def _style(method: str) -> dict:
 
 def platform_centres(robot, poses, deltas) -> tuple[np.ndarray, np.ndarray]:
     """Centres of platforms A and E in the base frame, each (N, 3) mm: E sits on A's z axis
-    at ``h_tri + z_T`` (MODEL.md, T_AE)."""
+    at ``h_tri + z_T`` (docs/model.md, T_AE)."""
     sp = robot.split(poses, deltas)
     lift = robot.geometry.h_tri + sp["q_tri"][:, 0]
     return sp["p_a"], sp["p_a"] + sp["r_a"][:, :, 2] * lift[:, None]
@@ -136,7 +136,7 @@ def plot_measures(directory: Path, problem: Problem, results: dict) -> Path:
 
 def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | None:
     """Actuator lengths, speeds and accelerations against time, with their limits; a jerk
-    row when a profile is jerk-limited (issue 11)."""
+    row when a profile is jerk-limited."""
     if not profiles:
         return None
     methods = list(profiles)

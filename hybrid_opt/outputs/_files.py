@@ -1,4 +1,4 @@
-"""Writing results: ``summary.json`` and the CSV files of MODEL.md, each written atomically.
+"""Writing results: ``summary.json`` and the CSV files of docs/model.md, each written atomically.
 
 Column units: u dimensionless in [0, 1]; x, y, z and l1..l9 in mm; alpha, beta, gamma in
 rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2.
@@ -74,7 +74,7 @@ def path_table(problem: Problem, path: PlannedPath) -> np.ndarray:
 
 
 def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path:
-    """Write ``<method>_path.csv`` (MODEL.md's columns, one row per planning sample)."""
+    """Write ``<method>_path.csv`` (docs/model.md's columns, one row per planning sample)."""
     target = Path(directory) / f"{path.method}_path.csv"
     write_atomic(target, csv_text(PATH_COLUMNS, path_table(problem, path)))
     return target

@@ -1,6 +1,6 @@
 """The robot's drawn geometry along a timed path: joint positions per frame (numpy only).
 
-Everything here is in the base frame, mm (MODEL.md): hexapod leg i joins base joint ``b_i``
+Everything here is in the base frame, mm (docs/model.md): hexapod leg i joins base joint ``b_i``
 to ``p_A + R_A a_i``; tripod leg j joins ``p_A + R_A c_j`` to ``p_A + R_A T_AE e_j``, with
 ``T_AE = Trans(0, 0, h_tri + z_T) Rx(alpha_T) Ry(beta_T)``. The split of a pose between
 hexapod and tripod is the model's own (:meth:`hybrid_opt.kinematics.Robot.split`), so the drawn

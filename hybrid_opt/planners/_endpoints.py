@@ -7,7 +7,7 @@ Delta, the box ``delta_bounds^3`` for a per-freedom one). A problem is *proven i
 only by a proof, and its reason states the proof's scope:
 
 - an end at which the set is proven empty (every Delta of the scope breaks a named margin);
-- the sign argument (MODEL.md): a ratio proven negative at an end for every Delta of the
+- the sign argument (docs/model.md): a ratio proven negative at an end for every Delta of the
   scope; if it is proven positive at the other end, every path between them crosses
   ``det = 0``.
 

@@ -32,9 +32,8 @@ from __future__ import annotations
 
 import hashlib
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -42,6 +41,7 @@ import numpy as np
 from hybrid_opt._runtime.interrupts import raise_if_stopped
 from hybrid_opt._runtime.kernel_cache import compiled, derivative_tree
 from hybrid_opt.paths import bspline_basis, nominal_of, offset_basis
+from hybrid_opt.planners._nlp_declaration import Bound, Declaration, constant
 
 if TYPE_CHECKING:
     from hybrid_opt.kinematics import Robot
@@ -154,109 +154,12 @@ class IpoptRun:
         return Seed(self.values["c_delta"], self.values["c_off"])
 
 
-Bound = Callable[["Problem"], Any]
-
-
-@dataclass(frozen=True)
-class _Block:
-    """A variable or constraint block: its name, shape and bounds (functions of the problem,
-    broadcast to the shape) and, for a variable, its initial value (a function of the seed)."""
-
-    name: str
-    shape: tuple[int, int]
-    lower: Bound
-    upper: Bound
-    initial: Callable[[Seed], Any] | None = None
-    #: one column per constraint point (a warm start carries such a block's columns over
-    #: to the same points of a later round's NLP)
-    per_point: bool = False
-
-    @property
-    def size(self) -> int:
-        return self.shape[0] * self.shape[1]
-
-    def flat(self, value) -> np.ndarray:
-        """A value broadcast to the block's shape (a vector of its size: in column-major
-        order), flattened in CasADi's (column-major) order."""
-        v = np.asarray(value, dtype=float)
-        if v.ndim == 1 and v.size == self.size:
-            v = v.reshape(self.shape, order="F")
-        return np.broadcast_to(v, self.shape).ravel(order="F")
-
-
-class _Declaration:
-    """The NLP's variables and constraints, each appended once with its bounds (and initial
-    value): bounds, the initial point and the unpacking follow from the one list."""
-
-    def __init__(self):
-        self.variables: list[_Block] = []
-        self.constraints: list[_Block] = []
-        self.x: list[ca.MX] = []
-        self.g: list[ca.MX] = []
-
-    def variable(
-        self, name: str, sym: ca.MX, lower: Bound, upper: Bound, initial, per_point=False
-    ) -> ca.MX:
-        self.variables.append(_Block(name, sym.shape, lower, upper, initial, per_point))
-        self.x.append(ca.vec(sym))
-        return sym
-
-    def constraint(self, name: str, expr: ca.MX, lower: Bound, upper: Bound) -> None:
-        """A constraint block: one column per constraint point."""
-        self.constraints.append(_Block(name, expr.shape, lower, upper, per_point=True))
-        self.g.append(ca.vec(expr))
-
-    def bounds(self, problem: Problem) -> dict[str, np.ndarray]:
-        def stack(blocks, side):
-            return np.concatenate([b.flat(getattr(b, side)(problem)) for b in blocks])
-
-        return {
-            "lbx": stack(self.variables, "lower"),
-            "ubx": stack(self.variables, "upper"),
-            "lbg": stack(self.constraints, "lower"),
-            "ubg": stack(self.constraints, "upper"),
-        }
-
-    def initial(self, seed: Seed) -> np.ndarray:
-        return np.concatenate([b.flat(b.initial(seed)) for b in self.variables])
-
-    def unpack(self, x: np.ndarray, blocks: str = "variables") -> dict[str, np.ndarray]:
-        """A vector of the variables' (or the constraints') size, block by block."""
-        out, k = {}, 0
-        for b in getattr(self, blocks):
-            out[b.name] = x[k : k + b.size].reshape(b.shape, order="F")
-            k += b.size
-        return out
-
-    def carry(
-        self, blocks: str, old: dict[str, np.ndarray], columns: np.ndarray, fill
-    ) -> np.ndarray:
-        """A vector for this NLP from another's blocks ``old`` (same names) whose constraint
-        points are this one's ``columns``: per-point blocks are copied into those columns,
-        the others whole; ``fill(block)`` gives every value first (the seed's primal values,
-        or zero multipliers)."""
-        parts = []
-        for b in getattr(self, blocks):
-            value = np.array(np.broadcast_to(fill(b), b.shape), dtype=float)
-            prev = old.get(b.name)
-            if prev is not None and b.per_point:
-                value[:, columns] = prev
-            elif prev is not None and prev.shape == b.shape:
-                value = prev
-            parts.append(value.ravel(order="F"))
-        return np.concatenate(parts)
-
-
 def _trapezoid_weights(u: np.ndarray) -> np.ndarray:
     w = np.zeros_like(u)
     du = np.diff(u)
     w[:-1] += du / 2
     w[1:] += du / 2
     return w
-
-
-def _const(value) -> Bound:
-    return lambda problem: value
 
 
 class OptimalNLP:
@@ -322,7 +225,7 @@ class OptimalNLP:
         def offset_bound(problem: Problem) -> float:
             return problem.detour.max_offset
 
-        d = _Declaration()
+        d = Declaration()
 
         def delta_bound(side: int) -> Bound:
             """delta_bounds, and a segment's fixed start Delta on the first control point
@@ -372,41 +275,41 @@ class OptimalNLP:
         j_smooth = j_off + W_DELTA_D1 * ca.sumsqr(d1) + W_DELTA_D2 * ca.sumsqr(d2)
 
         # the blocks, in the order the solver sees them
-        d.constraint("link", zz - ca.vertcat(*lifted), _const(0.0), _const(0.0))
+        d.constraint("link", zz - ca.vertcat(*lifted), constant(0.0), constant(0.0))
         if st.objective == "margin":
-            t = d.variable("t", ca.MX.sym("t"), _const(0.0), _const(INF), lambda s: 0.0)
+            t = d.variable("t", ca.MX.sym("t"), constant(0.0), constant(INF), lambda s: 0.0)
             scaled = legs / ca.repmat(ca.DM(h_leg), 1, n)
             d.constraint(
-                "legs_low", scaled - t, lambda p: stroke(p, -1) / h_leg[:, None], _const(INF)
+                "legs_low", scaled - t, lambda p: stroke(p, -1) / h_leg[:, None], constant(INF)
             )
             d.constraint(
-                "legs_high", scaled + t, _const(-INF), lambda p: stroke(p, 1) / h_leg[:, None]
+                "legs_high", scaled + t, constant(-INF), lambda p: stroke(p, 1) / h_leg[:, None]
             )
-            d.constraint("det_hex_ratio", rh - t, ratio_floor("det_hex_ratio"), _const(INF))
-            d.constraint("det_tri_ratio", rt - t, ratio_floor("det_tri_ratio"), _const(INF))
+            d.constraint("det_hex_ratio", rh - t, ratio_floor("det_hex_ratio"), constant(INF))
+            d.constraint("det_tri_ratio", rt - t, ratio_floor("det_tri_ratio"), constant(INF))
             f = -t + W_REGULARISE * j_smooth
         else:
             d.constraint("legs", legs, lambda p: stroke(p, -1), lambda p: stroke(p, 1))
-            d.constraint("det_hex_ratio", rh, ratio_floor("det_hex_ratio"), _const(INF))
-            d.constraint("det_tri_ratio", rt, ratio_floor("det_tri_ratio"), _const(INF))
+            d.constraint("det_hex_ratio", rh, ratio_floor("det_hex_ratio"), constant(INF))
+            d.constraint("det_tri_ratio", rt, ratio_floor("det_tri_ratio"), constant(INF))
             f = j_smooth
         if fast:
             big_t = d.variable(
-                "T", ca.MX.sym("T", 1, n), _const(0.0), _const(INF), lambda s: 1.0, True
+                "T", ca.MX.sym("T", 1, n), constant(0.0), constant(INF), lambda s: 1.0, True
             )
             rates = kernels["rate"].map(n)(zz, nom, nom_d)  # (9, n)
             rate = rates / ca.repmat(v_max, 1, n)
             tt = ca.repmat(big_t, 9, 1)
-            d.constraint("rate_low", tt - rate, _const(0.0), _const(INF))
-            d.constraint("rate_high", tt + rate, _const(0.0), _const(INF))
+            d.constraint("rate_low", tt - rate, constant(0.0), constant(INF))
+            d.constraint("rate_high", tt + rate, constant(0.0), constant(INF))
             f = ca.dot(w, big_t.T) + W_REGULARISE * j_smooth
         d.constraint(
             "offset",
             off2,
-            _const(-INF),
+            constant(-INF),
             lambda p: max(offset_bound(p) - BACKOFF["offset"], 0.0) ** 2,
         )
-        d.variable("Z", zz, _const(-INF), _const(INF), lifted_seed, True)  # bounded by links
+        d.variable("Z", zz, constant(-INF), constant(INF), lifted_seed, True)  # bounded by links
 
         self.declaration = d
         x, g = ca.vertcat(*d.x), ca.vertcat(*d.g)
