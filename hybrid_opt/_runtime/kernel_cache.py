@@ -49,7 +49,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt._runtime.atomic import replace_atomic, write_atomic
 from hybrid_opt._runtime.switches import switched_off
 
 __all__ = [
@@ -271,7 +271,7 @@ def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> N
             capture_output=True,
             timeout=COMPILE_TIMEOUT_S,
         )
-        os.replace(lib, target)
+        replace_atomic(lib, target)
     stats.compiled += 1
     stats.compile_time_s += time.perf_counter() - t0
 
