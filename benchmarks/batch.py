@@ -33,7 +33,7 @@ def _steady(jobs, workers: int) -> tuple[float, list, float]:
     library, their outcomes, and the seconds the cluster took to start and warm up."""
     from distributed import Client
 
-    from hybrid_opt.runs._batch import _dask_stream, _quiet_dask, local_cluster
+    from hybrid_opt.runs._batch_engine import _dask_stream, _quiet_dask, local_cluster
 
     with _quiet_dask():
         t0 = time.perf_counter()
@@ -58,7 +58,8 @@ def _warm() -> None:
 def bench_batch(problems: Path, quick: bool = False) -> dict:
     """Throughput of ``hybrid-opt batch`` (greedy + optimal, timed, no figures) on 1 and 2
     workers, the cluster started and warmed first."""
-    from hybrid_opt.runs._batch import collect_inputs, prepare_jobs
+    from hybrid_opt.runs._batch_inputs import collect_inputs
+    from hybrid_opt.runs._batch_jobs import prepare_jobs
 
     n = 8 if quick else 40
     out: dict = {}

@@ -19,7 +19,7 @@ def plot_workspace(folder: Path, grid, feasible, margin_best, deltas, per_delta,
     Parameters
     ----------
     folder : Path
-    grid : hybrid_opt.runs._workspace.Grid
+    grid : hybrid_opt.runs._workspace_grid.Grid
     feasible : np.ndarray of bool, shape (N,)
     margin_best : np.ndarray, shape (N,)
         The best normalised margin of each pose.

@@ -18,8 +18,10 @@ import yaml
 from conftest import PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.errors import InputError
-from hybrid_opt.runs import _batch as batch
-from hybrid_opt.runs._batch import RESULT_COLUMNS, collect_inputs, read_results, run_batch
+from hybrid_opt.runs import _batch_jobs as batch_jobs
+from hybrid_opt.runs._batch import run_batch
+from hybrid_opt.runs._batch_csv import RESULT_COLUMNS, read_results
+from hybrid_opt.runs._batch_inputs import collect_inputs
 from hybrid_opt.runs._progress import Progress
 
 ROBOT = str((PROBLEMS / "robots" / "default.yaml").resolve())
@@ -81,7 +83,7 @@ def test_names_unique_and_safe(tmp_path):
     b.write_text(a.read_text())  # the same problem name "a"
     c = tmp_path / "c.yaml"
     c.write_text(yaml.safe_dump({**yaml.safe_load(a.read_text()), "name": "../../results.csv"}))
-    jobs = batch.prepare_jobs([a, b, c], tmp_path / "out", ["nominal"])
+    jobs = batch_jobs.prepare_jobs([a, b, c], tmp_path / "out", ["nominal"])
     names = [j.name for j in jobs]
     assert names == ["a", "a-2", "results.csv-2"]
     assert all(Path(j.out).parent == (tmp_path / "out").resolve() for j in jobs)

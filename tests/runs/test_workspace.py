@@ -13,7 +13,8 @@ import hybrid_opt as ho
 from conftest import PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.errors import InputError
-from hybrid_opt.runs._workspace import MAX_EVALUATIONS, parse_grid, run_workspace
+from hybrid_opt.runs._workspace import MAX_EVALUATIONS, run_workspace
+from hybrid_opt.runs._workspace_grid import parse_grid
 
 ROBOT = PROBLEMS / "robots" / "default.yaml"
 GRID = ["x=-150:150:7", "y=-120:120:5", "z=-20:140:5"]

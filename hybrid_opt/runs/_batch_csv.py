@@ -1,0 +1,131 @@
+"""A batch's ``results.csv``: its columns (lengths mm, times s), the text of its rows,
+an append that keeps whole problems (one ``write`` under ``flock``, then ``fsync``), and
+reading it back, typed, with rows grouped by problem and a problem's verdict."""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import io
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from hybrid_opt.errors import InputError
+
+__all__ = ["ERROR_STATUSES", "RESULTS", "RESULT_COLUMNS", "SUMMARY", "read_results"]
+
+#: the columns of ``results.csv``, one row per problem and method (mm, s)
+RESULT_COLUMNS = (
+    "name",
+    "source",
+    "method",
+    "status",
+    "certified",
+    "reason",
+    "min_stroke_margin",
+    "min_det_hex_ratio",
+    "min_det_tri_ratio",
+    "max_offset",
+    "solve_time_s",
+    "duration_s",
+    "delta_mode",
+    "wall_s",
+)
+#: statuses of a problem that did not run; ``--resume`` runs such problems again
+ERROR_STATUSES = frozenset({"input_error", "error"})
+RESULTS, SUMMARY = "results.csv", "summary.json"
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def _csv_text(rows: Iterable[dict], header: bool = False) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    if header:
+        w.writerow(RESULT_COLUMNS)
+    for r in rows:
+        w.writerow([_cell(r.get(c)) for c in RESULT_COLUMNS])
+    return buf.getvalue()
+
+
+def _append(path: Path, rows: Sequence[dict]) -> None:
+    """Append one problem's rows: one ``write`` under an exclusive ``flock``, then fsync."""
+    data = _csv_text(rows).encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _parse_cell(column: str, text: str) -> Any:
+    if text == "":
+        return None
+    if column == "certified":
+        return text == "true"
+    if column in {"name", "source", "method", "status", "reason", "delta_mode"}:
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_results(path: str | Path) -> list[dict]:
+    """The rows of a batch's ``results.csv`` (typed: floats, bools, None for empty).
+
+    A last line without its newline (a write cut short by a power loss) is dropped.
+
+    Raises
+    ------
+    InputError
+        The file is not a ``results.csv`` of ``hybrid-opt batch`` (another header).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read: {exc}") from None
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    reader = csv.reader(io.StringIO(text))
+    header = next(reader, None)
+    if header is None:
+        return []
+    if tuple(header) != RESULT_COLUMNS:
+        raise InputError(
+            f"{path}: not the results.csv of a batch (columns {', '.join(header)[:120]})"
+        )
+    return [
+        {c: _parse_cell(c, v) for c, v in zip(RESULT_COLUMNS, line, strict=True)}
+        for line in reader
+        if len(line) == len(RESULT_COLUMNS)
+    ]
+
+
+def _by_problem(rows: Iterable[dict]) -> dict[str, list[dict]]:
+    out: dict[str, list[dict]] = {}
+    for r in rows:
+        out.setdefault(r["source"], []).append(r)
+    return out
+
+
+def _verdict(rows: Sequence[dict]) -> str:
+    for status in ("error", "input_error"):
+        if any(r["status"] == status for r in rows):
+            return status
+    return "certified" if any(r["certified"] for r in rows) else "not_certified"
