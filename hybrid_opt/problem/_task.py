@@ -25,14 +25,11 @@ from typing import Annotated, Any
 from pydantic import BeforeValidator
 
 from hybrid_opt.errors import ProblemFileError
-from hybrid_opt.problem._validated import (
-    NonNegative,
-    Pose,
-    Problem,
-    _Strict,
-    _validate,
-    problem_from_dict,
-)
+from hybrid_opt.problem._fields import NonNegative, Pose
+from hybrid_opt.problem._loading import problem_from_dict
+from hybrid_opt.problem._messages import _validate
+from hybrid_opt.problem._specs import _Strict
+from hybrid_opt.problem._validated import Problem
 from hybrid_opt.problem._yaml import load_yaml_file
 
 __all__ = ["Task", "Waypoint", "load_task", "task_from_dict"]

@@ -25,22 +25,10 @@ that:
   every key must be a string;
 - plain scalars are resolved with the YAML 1.2 core schema, not PyYAML's YAML 1.1 one.
 
-Scalars (YAML 1.2 core schema)
-------------------------------
-================================  ==============================================
-plain scalar                      value
-================================  ==============================================
-``null``, ``Null``, ``NULL``,     ``None``
-``~``, empty
-``true``/``True``/``TRUE``,       ``True``/``False``; ``yes``, ``no``, ``on``,
-``false``/``False``/``FALSE``     ``off``, ``y``, ``n`` stay strings
-``[-+]?[0-9]+``                   ``int`` in base 10 (``0777`` is 777)
-``0o[0-7]+``, ``0x[0-9a-fA-F]+``  ``int`` in base 8 / 16 (``-0x1F`` is a string)
-``1e-1``, ``1E5``, ``.5``,        ``float``; PyYAML's YAML 1.1 resolver reads
-``+1.5e-3``, ``1.``               ``1e-1`` as a string
-``.inf``, ``-.inf``, ``.nan``     ``float`` (the validator refuses non-finite)
-anything else                     ``str`` (also ``1_000``, ``0b1``, ``2024-01-01``)
-================================  ==============================================
+Scalars
+-------
+Plain scalars are resolved by the YAML 1.2 core schema, as the table of
+:mod:`hybrid_opt.problem._yaml_scalars` shows (``1e-1`` is a float, ``yes`` a string).
 
 Quoted scalars are strings. An integer beyond the range of a float (about 1.8e308) is refused:
 no field can use it and converting it to a float would raise ``OverflowError`` later. The
@@ -58,16 +46,23 @@ Limits (defaults): 10 MiB, 64 levels, 100,000 nodes. With libyaml the slowest re
 
 from __future__ import annotations
 
-import errno
 import os
-import re
-import stat
-import sys
 from typing import Any
 
 import yaml
 
 from hybrid_opt.errors import ProblemFileError
+from hybrid_opt.problem._yaml_bytes import _check_characters, _decode, _read_bytes
+from hybrid_opt.problem._yaml_refusal import (
+    _describe,
+    _display_path,
+    _field,
+    _key_part,
+    _one_line,
+    _Refused,
+    _show,
+)
+from hybrid_opt.problem._yaml_scalars import _MAP, _SEQ, _scalar, _tag_name
 
 __all__ = [
     "DEFAULT_MAX_BYTES",
@@ -89,324 +84,6 @@ DEFAULT_MAX_NODES = 100_000
 
 HAVE_LIBYAML = bool(getattr(yaml, "__with_libyaml__", False)) and hasattr(yaml, "CSafeLoader")
 """Whether PyYAML's libyaml parser (the fast back-end) is available."""
-
-_MSG_LIMIT = 80  # longest value shown in a message (characters, after escaping)
-_FIELD_LIMIT = 160  # longest dotted field shown
-_PATH_LIMIT = 240  # longest file name shown
-_INT_DIGITS_LIMIT = 400  # 1.8e308 has 309 digits; longer literals are refused unconverted
-
-_TAG_PREFIX = "tag:yaml.org,2002:"
-_STR, _INT, _FLOAT, _BOOL, _NULL, _SEQ, _MAP = (
-    _TAG_PREFIX + t for t in ("str", "int", "float", "bool", "null", "seq", "map")
-)
-
-# YAML 1.2.2, section 10.3.2 (core schema): one pattern, the matching group names the kind
-_CORE_RE = re.compile(
-    r"""(?:
-      (?P<null>~|null|Null|NULL|)
-    | (?P<true>true|True|TRUE)
-    | (?P<false>false|False|FALSE)
-    | (?P<int10>[-+]?[0-9]+)
-    | (?P<int8>0o[0-7]+)
-    | (?P<int16>0x[0-9a-fA-F]+)
-    | (?P<float>[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?)
-    | (?P<inf>[-+]?\.(?:inf|Inf|INF))
-    | (?P<nan>\.(?:nan|NaN|NAN))
-    )\Z""",
-    re.VERBOSE,
-)
-_INTS = frozenset(("int10", "int8", "int16"))
-_FLOATS = frozenset(("float", "inf", "nan"))
-
-# characters YAML 1.2 does not allow in a stream (section 5.1), besides NUL
-_FORBIDDEN_RE = re.compile("[^\t\n\r\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
-_PLAIN_KEY_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_-]*\Z")
-_SURROGATE_RE = re.compile("[\ud800-\udfff]")  # only a "\\ud800" escape can make one
-
-_BOMS = (
-    (b"\xff\xfe\x00\x00", "UTF-32"),
-    (b"\x00\x00\xfe\xff", "UTF-32"),
-    (b"\xff\xfe", "UTF-16"),
-    (b"\xfe\xff", "UTF-16"),
-)
-
-
-class _Refused(Exception):
-    """Internal: a refusal with its dotted field (``None``: where the parser is)."""
-
-    def __init__(self, field: str | None, message: str):
-        super().__init__(message)
-        self.field = field
-        self.message = message
-
-
-# --- message helpers --------------------------------------------------------------------------
-
-
-def _clip(text: str, limit: int, *, keep_tail: bool = False) -> str:
-    if len(text) <= limit:
-        return text
-    return "..." + text[-(limit - 3) :] if keep_tail else text[: limit - 3] + "..."
-
-
-def _show(value: Any, limit: int = _MSG_LIMIT) -> str:
-    """Render ``value`` for a message: repr-escaped (one line) and at most ``limit`` chars."""
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return _clip(repr(value), limit)
-
-
-def _one_line(text: str, limit: int) -> str:
-    """Escape whatever would break a line (control characters) and clip to ``limit``."""
-    if not text.isprintable():
-        text = repr(text)[1:-1]
-    return _clip(text, limit)
-
-
-def _display_path(path: str) -> str:
-    """The file name as shown in messages: unchanged when printable and not too long."""
-    if not path.isprintable():
-        path = repr(path)[1:-1]
-    return _clip(path, _PATH_LIMIT, keep_tail=True)
-
-
-def _key_part(key: str) -> str:
-    return _clip(key, 40) if _PLAIN_KEY_RE.match(key) else _show(key, 40)
-
-
-def _field(parts: list[str]) -> str:
-    # list items are numbered like pydantic's locations: ``start.2``; a long path keeps its
-    # last whole parts
-    text = ".".join(parts)
-    if len(text) <= _FIELD_LIMIT:
-        return text
-    tail = text[-(_FIELD_LIMIT - 3) :]
-    cut = tail.find(".")
-    return "..." + (tail[cut + 1 :] if 0 <= cut < len(tail) - 1 else tail)
-
-
-def _tag_name(tag: str) -> str:
-    if tag.startswith(_TAG_PREFIX):
-        tag = "!!" + tag[len(_TAG_PREFIX) :]
-    return _one_line(tag, 60)
-
-
-def _describe(value: Any) -> str:
-    if value is None:
-        return "nothing (an empty document)"
-    if isinstance(value, list):
-        return "a list"
-    if isinstance(value, bool):
-        return f"the boolean {str(value).lower()}"
-    if isinstance(value, int | float):
-        return f"the number {_show(value)}"
-    return f"the string {_show(value)}"
-
-
-# --- reading the bytes ------------------------------------------------------------------------
-
-
-def _kind(mode: int) -> str:
-    for test, name in (
-        (stat.S_ISFIFO, "a FIFO"),
-        (stat.S_ISCHR, "a character device"),
-        (stat.S_ISBLK, "a block device"),
-        (stat.S_ISSOCK, "a socket"),
-    ):
-        if test(mode):
-            return name
-    return "a special file"
-
-
-def _open_error(path: str, exc: OSError) -> str:
-    code = exc.errno
-    if code == errno.ENOENT:
-        if os.path.islink(path):
-            return "cannot read file: not found (a dangling symlink)"
-        return "cannot read file: not found"
-    if code == errno.ELOOP:
-        return "cannot read file: symlink loop (too many levels of symbolic links)"
-    if code == errno.EISDIR:
-        return "cannot read file: is a directory"
-    if code == errno.ENOTDIR:
-        return "cannot read file: not found (a parent in the path is not a directory)"
-    if code in (errno.EACCES, errno.EPERM):
-        return "cannot read file: Permission denied"
-    reason = exc.strerror or type(exc).__name__
-    return f"cannot read file: {_one_line(reason, _MSG_LIMIT)}"
-
-
-def _read_capped(fd: int, max_bytes: int) -> bytes:
-    """Read at most ``max_bytes + 1`` bytes; refuse (``_Refused``) when there are more."""
-    limit = max_bytes + 1
-    chunks: list[bytes] = []
-    total = 0
-    while total < limit:
-        chunk = os.read(fd, min(limit - total, 1 << 20))
-        if not chunk:
-            break
-        chunks.append(chunk)
-        total += len(chunk)
-    if total > max_bytes:
-        raise _Refused("", f"file too large (more than {max_bytes} bytes, the limit)")
-    return b"".join(chunks)
-
-
-def _check_kind(st: os.stat_result) -> None:
-    if stat.S_ISDIR(st.st_mode):
-        raise _Refused("", "cannot read file: is a directory")
-    if not stat.S_ISREG(st.st_mode):
-        raise _Refused("", f"cannot read file: is not a regular file ({_kind(st.st_mode)})")
-
-
-def _read_bytes(path: str, max_bytes: int) -> bytes:
-    # a device, FIFO or directory is refused from stat() alone: opening some devices acts
-    try:
-        _check_kind(os.stat(path))
-    except OSError as exc:
-        raise _Refused("", _open_error(path, exc)) from None
-    except ValueError:  # an embedded NUL
-        raise _Refused("", "cannot read file: the file name contains a NUL character") from None
-    # O_NONBLOCK: should the file have been swapped for a FIFO since, open() does not block
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-    flags |= getattr(os, "O_BINARY", 0) | getattr(os, "O_NOCTTY", 0)
-    try:
-        fd = os.open(path, flags)
-    except OSError as exc:
-        raise _Refused("", _open_error(path, exc)) from None
-    try:
-        try:
-            st = os.fstat(fd)
-        except OSError as exc:
-            raise _Refused("", _open_error(path, exc)) from None
-        _check_kind(st)  # what was opened, not what was looked at
-        if st.st_size > max_bytes:
-            raise _Refused(
-                "", f"file too large ({st.st_size} bytes; the limit is {max_bytes} bytes)"
-            )
-        try:
-            return _read_capped(fd, max_bytes)
-        except OSError as exc:
-            raise _Refused("", _open_error(path, exc)) from None
-    finally:
-        os.close(fd)
-
-
-def _decode(data: bytes) -> str:
-    """UTF-8 bytes to text (a UTF-8 byte-order mark dropped), refusing anything else."""
-    for bom, name in _BOMS:
-        if data.startswith(bom):
-            raise _Refused(
-                "",
-                f"not UTF-8 text (starts with a {name} byte-order mark, byte "
-                f"0x{data[0]:02x} at offset 0): save it as UTF-8",
-            )
-    nul = data.find(b"\x00")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        at = exc.start
-        if nul == -1 or at < nul:
-            line = data.count(b"\n", 0, at) + 1
-            byte = f"0x{data[at]:02x}"
-            raise _Refused(
-                "", f"not UTF-8 text (byte {byte} at offset {at}, line {line})"
-            ) from None
-        text = ""
-    if nul != -1:
-        raise _Refused("", f"not UTF-8 text (NUL byte 0x00 at offset {nul}; a binary file?)")
-    return text.removeprefix("\ufeff")
-
-
-def _check_characters(text: str) -> None:
-    if "\x00" in text:
-        at = text.index("\x00")
-        raise _Refused("", f"not UTF-8 text (NUL character at offset {at}; a binary file?)")
-    bad = _FORBIDDEN_RE.search(text)
-    if bad is not None:
-        at = bad.start()
-        line = text.count("\n", 0, at) + 1
-        column = at - (text.rfind("\n", 0, at) + 1) + 1
-        raise _Refused(
-            "",
-            f"contains the control character U+{ord(bad.group()):04X} at line {line}, "
-            f"column {column}, which YAML does not allow",
-        )
-
-
-# --- scalars ----------------------------------------------------------------------------------
-
-
-def _kind_of(text: str) -> str | None:
-    """The core-schema kind of a scalar's text (``"int10"``, ``"float"``...), or ``None``."""
-    m = _CORE_RE.match(text)
-    return m.lastgroup if m is not None else None
-
-
-def _to_int(text: str, kind: str) -> int:
-    if kind == "int10" and len(text) < 19:  # the common case: no range to check
-        return int(text)
-    digits = text.lstrip("+-")
-    if len(digits) > _INT_DIGITS_LIMIT:
-        raise _Refused(None, f"integer too large ({len(digits)} digits)")
-    value = int(text[2:], 8 if kind == "int8" else 16) if kind != "int10" else int(text)
-    if abs(value) > sys.float_info.max:
-        raise _Refused(None, f"integer too large ({_show(text)}; the limit is about 1.8e308)")
-    return value
-
-
-def _to_float(text: str, kind: str) -> float:
-    if kind == "inf":
-        return float("-inf") if text.startswith("-") else float("inf")
-    if kind == "nan":
-        return float("nan")
-    return float(text)
-
-
-def _resolve_plain(text: str) -> Any:
-    """A plain, untagged scalar by the YAML 1.2 core schema."""
-    kind = _kind_of(text)
-    if kind is None:
-        return text
-    if kind in _INTS:
-        return _to_int(text, kind)
-    if kind in _FLOATS:
-        return _to_float(text, kind)
-    return None if kind == "null" else kind == "true"
-
-
-def _scalar(event: yaml.ScalarEvent) -> Any:
-    tag, text = event.tag, event.value
-    if not text.isascii() and (bad := _SURROGATE_RE.search(text)) is not None:
-        code = f"U+{ord(bad.group()):04X}"
-        raise _Refused(None, f"not valid Unicode (an escape makes the lone surrogate {code})")
-    if tag is None:
-        return _resolve_plain(text) if event.implicit[0] else text
-    if tag in ("!", _STR):
-        return text
-    kind = _kind_of(text)
-    if tag == _INT:
-        if kind in _INTS:
-            return _to_int(text, kind)
-        raise _Refused(None, f"{_show(text)} is not an integer (tagged !!int)")
-    if tag == _FLOAT:
-        if kind in _INTS:
-            return float(_to_int(text, kind))
-        if kind in _FLOATS:
-            return _to_float(text, kind)
-        raise _Refused(None, f"{_show(text)} is not a number (tagged !!float)")
-    if tag == _BOOL:
-        if kind in ("true", "false"):
-            return kind == "true"
-        raise _Refused(None, f"{_show(text)} is not true or false (tagged !!bool)")
-    if tag == _NULL:
-        if kind == "null":
-            return None
-        raise _Refused(None, f"{_show(text)} is not null (tagged !!null)")
-    raise _Refused(None, f"unsupported YAML tag {_tag_name(tag)}")
-
 
 # --- events to values -------------------------------------------------------------------------
 

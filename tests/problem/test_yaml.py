@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from hybrid_opt.errors import ProblemFileError
 from hybrid_opt.outputs._names import default_out_dir, slug
 from hybrid_opt.problem import _yaml as safe_yaml
+from hybrid_opt.problem import _yaml_bytes
 from hybrid_opt.problem._yaml import load_yaml_file, parse_yaml_text
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -125,7 +126,7 @@ def test_dev_zero_is_refused_fast(monkeypatch):
     def never(*args, **kwargs):
         raise AssertionError("a device must be refused from stat(), unopened")
 
-    monkeypatch.setattr(safe_yaml.os, "open", never)
+    monkeypatch.setattr(_yaml_bytes.os, "open", never)
     refused(load_yaml_file, "/dev/zero", match=r"is not a regular file \(a character device\)")
 
 
@@ -145,7 +146,7 @@ def test_permission_denied_message(tmp_path, monkeypatch):
     def denied(*args, **kwargs):
         raise PermissionError(errno.EACCES, "Permission denied", str(f))
 
-    monkeypatch.setattr(safe_yaml.os, "open", denied)
+    monkeypatch.setattr(_yaml_bytes.os, "open", denied)
     refused(load_yaml_file, f, match=r"cannot read file: Permission denied$")
 
 
@@ -155,7 +156,7 @@ def test_other_os_error_is_named(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise OSError(errno.EIO, "Input/output error")
 
-    monkeypatch.setattr(safe_yaml, "_read_capped", broken)
+    monkeypatch.setattr(_yaml_bytes, "_read_capped", broken)
     refused(load_yaml_file, f, match=r"cannot read file: Input/output error$")
 
 
@@ -192,8 +193,8 @@ def test_reading_stops_after_max_bytes_plus_one():
         os.write(w, b"#" * 5000)
         os.close(w)
         w = -1
-        with pytest.raises(safe_yaml._Refused, match=r"more than 1000 bytes"):
-            safe_yaml._read_capped(r, 1000)
+        with pytest.raises(_yaml_bytes._Refused, match=r"more than 1000 bytes"):
+            _yaml_bytes._read_capped(r, 1000)
         assert len(os.read(r, 10_000)) == 5000 - 1001  # exactly max_bytes + 1 were taken
     finally:
         os.close(r)
