@@ -476,12 +476,12 @@ def test_version_and_command_usage(capsys, bounded):
 
 
 def test_internal_error_is_one_line_unless_debug(tmp_path, monkeypatch, capsys, bounded):
-    from hybrid_opt.runs import _pipeline as pipeline
+    import hybrid_opt.runs
 
     def bug(*args, **kwargs):
         raise ZeroDivisionError("float division by zero")
 
-    monkeypatch.setattr(pipeline, "run", bug)
+    monkeypatch.setattr(hybrid_opt.runs, "run", bug)  # the command calls the stage's door
     f = str(PROBLEMS / "nominal_ok.yaml")
     err = _one_line_error(capsys, main(["solve", f, "--out", str(tmp_path / "o")]), 1)
     assert "internal error: ZeroDivisionError" in err and "--debug" in err
