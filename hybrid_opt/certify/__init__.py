@@ -13,6 +13,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         "_certificate": ["Certificate", "DENSE_FACTOR", "certify_path", "dense_u"],
         "_condition": ["PoseCheck", "Violation", "check_poses"],
-        "_path_proof": ["DeltaSet", "SignProof", "delta_admissible_set", "prove_ratio_negative"],
+        "_delta_set": ["DeltaSet", "delta_admissible_set"],
+        "_sign_proof": ["SignProof", "prove_ratio_negative"],
     },
 )

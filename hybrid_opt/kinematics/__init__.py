@@ -12,22 +12,13 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],
-        "_intervals": [
-            "DUAL_OPS",
-            "Dual",
-            "INTERVAL_OPS",
-            "Interval",
-            "check_float_environment",
-            "down",
-            "hull",
-            "intersect_lower",
-            "intersect_upper",
-            "up",
-        ],
+        "_intervals": ["Dual", "Interval", "hull", "intersect_lower", "intersect_upper"],
         "_model": ["Geometry", "NUMPY_OPS", "inverse_kinematics", "matmul", "rot_x", "rot_y"],
         "_numeric": ["DELTA_SLACK", "as_deltas", "mat_array"],
         "_robot": ["Robot"],
+        "_rounding": ["check_float_environment", "down", "up"],
         "_symbolic": ["leg_derivatives3_function"],
     },
 )

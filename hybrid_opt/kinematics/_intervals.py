@@ -2,31 +2,8 @@
 
 An :class:`Interval` holds two float64 arrays ``lo <= hi`` of one shape and broadcasts like
 numpy. Every operation returns an interval that contains the exact (real-arithmetic) result
-for every choice of real operands inside the operand intervals: that is what makes the bounds
-of :mod:`hybrid_opt.certify._path_proof` rigorous.
-
-Rounding
---------
-Each lower result is stepped down and each upper result stepped up by at least one unit in
-the last place (ulp) after the floating-point operation, which rounds to nearest (error at
-most half an ulp). The step is ``x -/+ (|x| * 2**-52 + 2**-1074)``: ``|x| * 2**-52`` is at
-least ``ulp(x)`` for every finite ``x`` (an exact power-of-two scaling, or a rounding that
-cannot fall below the representable ``ulp(x)``), and ``2**-1074`` (the smallest subnormal)
-covers zero and the subnormals, so the result is at or beyond ``np.nextafter(x, -+inf)``
-(1 or 2 ulps). It does the same job as ``np.nextafter`` at a fifth of its cost (measured:
-13.6 against 103 microseconds for 6,000 values); ``tests/test_intervals.py`` checks it is
-never inside ``np.nextafter``'s step. This assumes IEEE 754's default environment (round to
-nearest, gradual underflow: no flush-to-zero), which :func:`check_float_environment`
-verifies at import and each proof verifies again.
-
-Elementary functions: IEEE 754 requires ``sqrt`` to be correctly rounded (numpy uses the
-hardware square root, scalar or SIMD), so one step would do; it gets two. ``sin`` and ``cos``
-are not correctly rounded: glibc's are within 1 ulp, and numpy's AVX-512 (SVML) kernels
-within 4 ulps. Their results lie in [-1, 1], where an ulp is at most ``2**-52``; they are
-widened by the absolute amount ``2**-48`` (16 ulps anywhere in [-1, 1], a factor of 4 above
-the worst documented error) and clipped to [-1, 1]. An interval of sin/cos that contains a
-maximum or minimum of the function (tested with a tolerance, so that an extremum within
-rounding distance of an end counts as inside) gets the exact extreme value 1 or -1.
+for every choice of real operands inside the operand intervals (bounds rounded outward by
+:mod:`hybrid_opt.kinematics._rounding`): what makes the proofs' bounds rigorous (mm, ratios).
 
 Division by an interval that contains 0 does **not** raise: it returns the entire real line
 ``[-inf, inf]`` in those elements (a useless but correct bound; a prover simply fails to
@@ -44,110 +21,19 @@ parameters (a trailing axis of length ``p`` on the derivative arrays): forward-m
 differentiation in interval arithmetic. If every input ``x_k(u)`` satisfies
 ``x_k(u) in value_k`` and ``x_k'(u) in deriv_k`` for every u of a box, every result does too
 (each rule is the inclusion function of the real chain rule), so an evaluation of a smooth
-function on duals encloses both its values and its derivatives over the box.
-
-:data:`INTERVAL_OPS` and :data:`DUAL_OPS` make :func:`hybrid_opt.kinematics._model.
-inverse_kinematics` run unchanged on interval boxes and on duals: the legs of a mechanism
-are constants of shape (m, 1) (legs along the first axis) that broadcast against batches of
-shape (N,), as in ``NUMPY_OPS``. Both use the same functions, which dispatch on the type of
-their argument (float, :class:`Interval` or :class:`Dual`).
+function on duals encloses both its values and its derivatives over the box. The two types
+live together: an Interval's operators leave a Dual operand to the Dual's reflected ones.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hybrid_opt.kinematics._model import Ops
+from hybrid_opt.kinematics._rounding import _down_in, _up_in, down, up
 
-__all__ = [
-    "DUAL_OPS",
-    "INTERVAL_OPS",
-    "Dual",
-    "Interval",
-    "check_float_environment",
-    "cos",
-    "down",
-    "hull",
-    "intersect",
-    "intersect_lower",
-    "intersect_upper",
-    "sin",
-    "sqrt",
-    "up",
-]
+__all__ = ["Dual", "Interval", "hull", "intersect", "intersect_lower", "intersect_upper"]
 
-_ULP = 2.0**-52  # |x| * _ULP >= ulp(x) for every finite x
-_TINY = 2.0**-1074  # the smallest subnormal
 _MAX = float(np.finfo(float).max)
-_TRIG_PAD = 2.0**-48  # 16 ulps anywhere in [-1, 1]
-_TWO_PI = 2.0 * np.pi
-_TRIG_MAX_ARG = 2.0**40  # beyond this, sin/cos of an interval are just [-1, 1]
-
-
-def check_float_environment() -> None:
-    """Raise ``RuntimeError`` unless numpy float64 arithmetic rounds to nearest and keeps
-    subnormals (IEEE 754's default; a library built with ``-ffast-math`` can switch on
-    flush-to-zero for the whole process), which the outward rounding relies on."""
-    one = np.ones(1)
-    tiny = np.full(1, _TINY)
-    ok = (
-        (one + 2.0**-53)[0] == 1.0  # a tie rounds to even: nearest, not upward
-        and (one + 2.0**-52)[0] > 1.0
-        and (one - 2.0**-54)[0] == 1.0  # not toward zero or downward
-        and (tiny * one)[0] > 0.0  # subnormal operands are not treated as 0
-        and (np.full(1, 2.0**-1022) / 4.0)[0] > 0.0  # subnormal results are not flushed
-    )
-    if not ok:
-        raise RuntimeError(
-            "hybrid_opt's interval arithmetic needs IEEE 754 default float arithmetic "
-            "(round to nearest, no flush-to-zero); a loaded library changed the floating-point "
-            "environment"
-        )
-
-
-def down(x: np.ndarray) -> np.ndarray:
-    """A value at least one ulp below ``x`` (``<= np.nextafter(x, -inf)``), elementwise.
-
-    Parameters
-    ----------
-    x : np.ndarray
-        A floating-point result rounded to nearest.
-
-    Returns
-    -------
-    np.ndarray
-        A lower bound of the exact result ``x`` approximates (``-inf`` stays ``-inf``).
-    """
-    step = np.abs(x)
-    step *= _ULP
-    step += _TINY
-    return x - step
-
-
-def up(x: np.ndarray) -> np.ndarray:
-    """A value at least one ulp above ``x`` (``>= np.nextafter(x, inf)``), elementwise."""
-    step = np.abs(x)
-    step *= _ULP
-    step += _TINY
-    return x + step
-
-
-def _down_in(x: np.ndarray) -> np.ndarray:
-    """:func:`down` in place on a temporary array ``x`` (one allocation fewer)."""
-    step = np.abs(x)
-    step *= _ULP
-    step += _TINY
-    x -= step
-    return x
-
-
-def _up_in(x: np.ndarray) -> np.ndarray:
-    """:func:`up` in place on a temporary array ``x``."""
-    step = np.abs(x)
-    step *= _ULP
-    step += _TINY
-    x += step
-    return x
 
 
 def _new(lo: np.ndarray, hi: np.ndarray) -> Interval:
@@ -406,83 +292,6 @@ def intersect_upper(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.fmin(a, b)
 
 
-# --- elementary functions -----------------------------------------------------------------
-
-
-def _contains_phase(lo: np.ndarray, hi: np.ndarray, phase: float) -> np.ndarray:
-    """Whether ``[lo, hi]`` may contain ``phase + 2 pi k`` for an integer k.
-
-    Errs on the side of True: the float computation of ``(x - phase) / (2 pi)`` is off by a
-    few ulps of ``|x| + 2`` (and 2 pi by 2.4e-16); the tolerance is far larger than that for
-    every argument below ``2**40``.
-    """
-    tl = (lo - phase) / _TWO_PI
-    th = (hi - phase) / _TWO_PI
-    tol = 1e-12 * (1.0 + np.abs(tl))
-    return np.ceil(tl - tol) <= np.floor(th + tol)
-
-
-def _trig(x: Interval, f, max_phase: float, min_phase: float) -> Interval:
-    lo, hi = x.lo, x.hi
-    with np.errstate(invalid="ignore"):  # sin/cos of an infinite bound: handled below
-        flo, fhi = f(lo), f(hi)
-    vlo = np.minimum(flo, fhi) - _TRIG_PAD
-    vhi = np.maximum(flo, fhi) + _TRIG_PAD
-    vlo = np.where(_contains_phase(lo, hi, min_phase), -1.0, np.maximum(vlo, -1.0))
-    vhi = np.where(_contains_phase(lo, hi, max_phase), 1.0, np.minimum(vhi, 1.0))
-    wide = ~((hi - lo < 4.0) & (np.abs(lo) < _TRIG_MAX_ARG) & (np.abs(hi) < _TRIG_MAX_ARG))
-    if np.any(wide):  # also catches non-finite bounds
-        vlo = np.where(wide, -1.0, vlo)
-        vhi = np.where(wide, 1.0, vhi)
-    return _new(vlo, vhi)
-
-
-def _interval_sin(x: Interval) -> Interval:
-    return _trig(x, np.sin, 0.5 * np.pi, -0.5 * np.pi)
-
-
-def _interval_cos(x: Interval) -> Interval:
-    return _trig(x, np.cos, 0.0, np.pi)
-
-
-def _interval_sqrt(x: Interval) -> Interval:
-    """``sqrt`` on the non-negative part of ``x`` (the model only takes roots of sums of
-    squares, whose true values are >= 0; a lower bound below 0 is rounding or width)."""
-    with np.errstate(invalid="ignore"):
-        lo = np.sqrt(np.maximum(x.lo, 0.0))
-        hi = np.sqrt(x.hi)
-    return _new(np.maximum(_down_in(_down_in(lo)), 0.0), _up_in(_up_in(hi)))
-
-
-def _as_interval(x) -> Interval:
-    if isinstance(x, Interval):
-        return x
-    return Interval.point(x)
-
-
-def sin(x):
-    """Interval (or dual) sine; a float or array argument is a point interval."""
-    if isinstance(x, Dual):
-        return Dual(sin(x.val), cos(x.val).expand() * x.der)
-    return _interval_sin(_as_interval(x))
-
-
-def cos(x):
-    """Interval (or dual) cosine; a float or array argument is a point interval."""
-    if isinstance(x, Dual):
-        return Dual(cos(x.val), -(sin(x.val).expand() * x.der))
-    return _interval_cos(_as_interval(x))
-
-
-def sqrt(x):
-    """Interval (or dual) square root; the dual derivative is ``x' / (2 sqrt(x))``, unbounded
-    where the value interval reaches 0."""
-    if isinstance(x, Dual):
-        s = _interval_sqrt(x.val)
-        return Dual(s, x.der * (0.5 * s.reciprocal()).expand())
-    return _interval_sqrt(_as_interval(x))
-
-
 # --- interval duals -----------------------------------------------------------------------
 
 
@@ -589,20 +398,3 @@ class Dual:
         if isinstance(other, float | int) and other == 1:
             return r
         return r * other
-
-
-def _column(c: np.ndarray) -> Interval:
-    """A constant over m legs: the point interval of shape (m, 1) (legs along axis 0)."""
-    c = np.asarray(c, dtype=float)[:, None]
-    return _new(c, c)
-
-
-check_float_environment()
-
-#: the model on interval boxes: pose and delta components are :class:`Interval` s of shape
-#: (N,); leg quantities come out with shape (m, N)
-INTERVAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column, stacked=True)
-
-#: the model on interval duals: components are :class:`Dual` s (or Intervals for constant
-#: inputs); the same functions as :data:`INTERVAL_OPS`, which dispatch on the argument type
-DUAL_OPS = Ops(sin=sin, cos=cos, sqrt=sqrt, column=_column, stacked=True)

@@ -11,11 +11,11 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
-        "_enclosure": [
+        "_enclosure": ["PathEnclosure"],
+        "_pieces": [
             "BumpPiece",
             "ConstantPiece",
             "PPolyPiece",
-            "PathEnclosure",
             "ProductPiece",
             "polynomial_piece",
         ],

@@ -18,14 +18,14 @@ from functools import cache
 
 import numpy as np
 
-from hybrid_opt.paths._enclosure import clamped_uniform_knots
+from hybrid_opt.paths._exact_bspline import clamped_uniform_knots
 
 DEGREE = 3
 
 
 def knots(n_ctrl: int, degree: int = DEGREE) -> np.ndarray:
     """Clamped uniform knots on [0, 1] for ``n_ctrl`` control points (the enclosures' own,
-    :func:`hybrid_opt.paths._enclosure.clamped_uniform_knots`: one definition for both)."""
+    :func:`hybrid_opt.paths._exact_bspline.clamped_uniform_knots`: one definition for both)."""
     return clamped_uniform_knots(n_ctrl, degree)
 
 

@@ -175,6 +175,6 @@ def nominal_piece_of(problem: Problem):
     :class:`~hybrid_opt.paths.PathEnclosure` encloses itself)."""
     if not problem.via:
         return None
-    from hybrid_opt.paths._enclosure import PPolyPiece
+    from hybrid_opt.paths._pieces import PPolyPiece
 
     return PPolyPiece.from_ppoly(nominal_of(problem).ppoly)

@@ -16,15 +16,12 @@ from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import minimize_scalar
 
 import hybrid_opt as ho
-from hybrid_opt.certify._path_proof import delta_admissible_set, prove_path, prove_ratio_negative
-from hybrid_opt.paths._enclosure import (
-    BumpPiece,
-    ConstantPiece,
-    PathEnclosure,
-    PPolyPiece,
-    clamped_uniform_knots,
-    septic_enclosure,
-)
+from hybrid_opt.certify._delta_set import delta_admissible_set
+from hybrid_opt.certify._path_proof import prove_path
+from hybrid_opt.certify._sign_proof import prove_ratio_negative
+from hybrid_opt.paths._enclosure import PathEnclosure
+from hybrid_opt.paths._exact_bspline import clamped_uniform_knots
+from hybrid_opt.paths._pieces import BumpPiece, ConstantPiece, PPolyPiece, septic_enclosure
 
 ROOT = Path(__file__).resolve().parents[2]
 ROBOT = ho.load_robot(str(ROOT / "problems/robots/default.yaml"))

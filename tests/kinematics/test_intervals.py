@@ -14,18 +14,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hybrid_opt as ho
-from hybrid_opt.kinematics._intervals import (
-    DUAL_OPS,
-    INTERVAL_OPS,
-    Dual,
-    Interval,
-    cos,
-    down,
-    sin,
-    sqrt,
-    up,
-)
+from hybrid_opt.kinematics._elementary import DUAL_OPS, INTERVAL_OPS, cos, sin, sqrt
+from hybrid_opt.kinematics._intervals import Dual, Interval
 from hybrid_opt.kinematics._model import NUMPY_OPS, inverse_kinematics
+from hybrid_opt.kinematics._rounding import down, up
 
 ROBOT = ho.load_robot("problems/robots/default.yaml")
 

@@ -133,7 +133,7 @@ def test_cli_workspace(tmp_path, capsys):
 def test_sampled_intervals_lie_in_the_proven_set(tmp_path):
     """Every admissible grid Delta of a row is inside a box the proof declares admissible
     (or undecided): sampled intervals never claim what the proof refutes."""
-    from hybrid_opt.certify._path_proof import delta_admissible_set
+    from hybrid_opt.certify._delta_set import delta_admissible_set
 
     robot = ho.load_robot(ROBOT)
     run_workspace(ROBOT, ["x=-150:150:5", "z=0:140:3"], tmp_path, workers=0, plots=False)

@@ -1,0 +1,156 @@
+"""The margins of the singularity-free condition and the model's enclosure on intervals: what
+the proof over u (:mod:`hybrid_opt.certify._path_proof`) and the proofs over Delta
+(:mod:`hybrid_opt.certify._delta_set`, :mod:`hybrid_opt.certify._sign_proof`) both bound.
+
+The model is the one definition (:func:`hybrid_opt.kinematics.inverse_kinematics`) evaluated
+on intervals and interval duals, with outward rounding everywhere; ``det H`` is the model's
+division-free Laplace expansion (an LU-based interval determinant breaks down as soon as a
+pivot interval contains 0).
+
+The singularity-free condition (MODEL.md, paper eq. 14 with margins) is that every *margin*
+is >= 0:
+
+- ``stroke``: ``l_k - lo_k`` and ``hi_k - l_k`` for the nine legs (mm; ``lo``/``hi`` are the
+  leg limits with the stroke margin already applied);
+- ``det_hex_ratio``: ``det_hex_ratio - eps_hex``; ``det_tri_ratio``: ``det_tri_ratio -
+  eps_tri`` (and both ratios > 0, home's sign: implied by ``ratio >= eps`` when ``eps > 0``,
+  proven separately when ``eps <= 0``);
+- ``offset``: ``max_offset - |offset|`` (mm), for paths.
+
+A margin array has one row per margin (:func:`_row_name` names a row); the centred
+(mean-value) form :func:`_centred` is how every proof bounds a quantity over a box.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics import (
+    INTERVAL_OPS,
+    Dual,
+    Interval,
+    down,
+    intersect_lower,
+    intersect_upper,
+    inverse_kinematics,
+    up,
+)
+
+__all__ = ["MEASURES", "model_enclosure"]
+
+#: the measures of the singularity-free condition, in the order of the margin arrays
+MEASURES = ("stroke_min", "stroke_max", "det_hex_ratio", "det_tri_ratio", "offset")
+
+# rows of a margin array: 0-8 legs 1-9 above their lower limit, 9-17 below their upper limit,
+# 18 det_hex_ratio - eps_hex, 19 det_tri_ratio - eps_tri (and 20 max_offset - |offset|)
+_HEX, _TRI, _OFF = 18, 19, 20
+
+
+def _row_name(row: int) -> tuple[str, int | None]:
+    if row < 9:
+        return "stroke_min", row + 1
+    if row < 18:
+        return "stroke_max", row - 8
+    return MEASURES[row - 16], None
+
+
+# --- the model on intervals ------------------------------------------------------------------
+
+
+def _stack(parts: list):
+    """Concatenate Intervals or Duals along the first axis (the legs)."""
+    if isinstance(parts[0], Dual):
+        return Dual(_stack([p.val for p in parts]), _stack([p.der for p in parts]))
+    return Interval(
+        np.concatenate([np.broadcast_to(p.lo, p.shape) for p in parts]),
+        np.concatenate([np.broadcast_to(p.hi, p.shape) for p in parts]),
+    )
+
+
+def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS):
+    """The nine legs and both ratios of the model on intervals (or duals).
+
+    Parameters
+    ----------
+    robot : Robot-like
+        Has ``geometry``, ``det_hex_home`` and ``det_tri_home``.
+    pose : tuple of 6 Interval or Dual, each shape (M,)
+        x, y, z (mm), alpha, beta, gamma (rad). Never pass one object for two quantities
+        that may differ (``x * x`` of one object is evaluated as a square).
+    delta : tuple of 3 Interval or Dual, shape (M,)
+        Delta for z, alpha, beta (one object three times for a scalar Delta).
+    ops : Ops
+        :data:`~hybrid_opt.kinematics.INTERVAL_OPS` or :data:`~hybrid_opt.kinematics.DUAL_OPS`.
+
+    Returns
+    -------
+    legs : Interval or Dual, shape (9, M)
+        mm.
+    det_hex_ratio, det_tri_ratio : Interval or Dual, shape (M,)
+        ``det / det(home)``.
+    """
+    kin = inverse_kinematics(ops, robot.geometry, pose, delta)
+    legs = _stack([kin.hex_legs, kin.tri_legs])
+    rh = kin.det_hex() / float(robot.det_hex_home)
+    rt = kin.det_tri() / float(robot.det_tri_home)
+    return legs, rh, rt
+
+
+def _spread(der: Interval, radius: np.ndarray) -> np.ndarray:
+    """``sum_j max|der_j| r_j`` rounded up; der has a trailing axis p, radius shape (..., p)."""
+    mag = der.mag()
+    out = up(mag[..., 0] * radius[..., 0])
+    for j in range(1, mag.shape[-1]):
+        out = up(out + up(mag[..., j] * radius[..., j]))
+    return out
+
+
+def _centred(point: Interval, box: Dual, radius: np.ndarray) -> Interval:
+    """``g(m) + g'(X) [-r, r]`` intersected with the plain enclosure ``g(X)``.
+
+    A ``nan`` bound (0 * inf) is no information: the other bound is kept.
+    """
+    s = _spread(box.der, radius)
+    lo = intersect_lower(down(point.lo - s), box.val.lo)
+    hi = intersect_upper(up(point.hi + s), box.val.hi)
+    return _raw(lo, hi)
+
+
+def _raw(lo: np.ndarray, hi: np.ndarray) -> Interval:
+    out = object.__new__(Interval)
+    out.lo = lo
+    out.hi = hi
+    return out
+
+
+def _margins(legs: Interval, rh: Interval, rt: Interval, limits: _Limits) -> Interval:
+    """The 20 margins (rows, see ``_HEX``) of legs (9, M) and ratios (M,)."""
+    below = legs - limits.lo[:, None]
+    above = limits.hi[:, None] - legs
+    mh = rh - limits.eps_hex
+    mt = rt - limits.eps_tri
+    return _raw(
+        np.concatenate([below.lo, above.lo, mh.lo[None], mt.lo[None]]),
+        np.concatenate([below.hi, above.hi, mh.hi[None], mt.hi[None]]),
+    )
+
+
+@dataclass(frozen=True)
+class _Limits:
+    lo: np.ndarray
+    hi: np.ndarray
+    eps_hex: float
+    eps_tri: float
+    max_offset: float
+
+    @staticmethod
+    def make(lo_legs, hi_legs, eps_hex, eps_tri, max_offset=np.inf) -> _Limits:
+        lo = np.broadcast_to(np.asarray(lo_legs, dtype=float), (9,)).copy()
+        hi = np.broadcast_to(np.asarray(hi_legs, dtype=float), (9,)).copy()
+        vals = [float(eps_hex), float(eps_tri), float(max_offset)]
+        if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or any(np.isnan(v) for v in vals):
+            raise InputError("limits must not be nan")
+        return _Limits(lo, hi, vals[0], vals[1], vals[2])
