@@ -52,7 +52,7 @@ def _steady(jobs, workers: int) -> tuple[float, list, float]:
 
 def _warm() -> None:
     import hybrid_opt.runs._pipeline
-    import hybrid_opt.timing._profile  # noqa: F401  (the timing stage)
+    import hybrid_opt.timing._time_optimal  # noqa: F401  (the timing stage)
 
 
 def bench_batch(problems: Path, quick: bool = False) -> dict:

@@ -15,7 +15,7 @@ def bench_certify(problems: Path, quick: bool = False) -> dict:
     from hybrid_opt.certify._certificate import dense_u, prove
     from hybrid_opt.certify._condition import check_poses
     from hybrid_opt.planners._optimal import plan_optimal
-    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.problem._loading import load_problem
 
     problem = load_problem(problems / "paper.yaml")
     path = plan_optimal(problem).path

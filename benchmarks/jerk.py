@@ -25,9 +25,9 @@ def bench_jerk(problems: Path, quick: bool = False) -> dict:
         ``stage_cpu_s`` and ``ipopt_cpu_s`` (this process's CPU time; wall clock otherwise).
     """
     from hybrid_opt.planners._optimal import plan_optimal
-    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.problem._loading import load_problem
     from hybrid_opt.runs._pipeline import timing_path
-    from hybrid_opt.timing._profile import time_optimal_profile
+    from hybrid_opt.timing._time_optimal import time_optimal_profile
 
     problem = load_problem(problems / "paper.yaml")
     path, why = timing_path(problem, plan_optimal(problem))

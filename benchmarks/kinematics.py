@@ -28,7 +28,7 @@ def _random_poses(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 def bench_kinematics(problems: Path, quick: bool = False) -> dict:
     """Legs + both ratios for 200,000 poses, vectorised vs a plain per-pose loop."""
-    from hybrid_opt.problem._validated import load_robot
+    from hybrid_opt.problem._loading import load_robot
 
     robot = load_robot(problems / "robots" / "default.yaml")
     n = 20_000 if quick else 200_000

@@ -17,7 +17,7 @@ def bench_optimal(problems: Path, quick: bool = False) -> list[dict]:
     """
     from hybrid_opt.planners._optimal import plan_optimal
     from hybrid_opt.planners._optimal_nlp import clear_cache
-    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.problem._loading import load_problem
 
     base = load_problem(problems / "paper.yaml")
     rows = []

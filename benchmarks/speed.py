@@ -89,7 +89,7 @@ def _verdict(name: str, value: float) -> str:
 def bench_speed(problems: Path, quick: bool = False) -> dict:
     """Print and return the figures (see the module docstring)."""
     from hybrid_opt.planners._optimal_nlp import clear_cache
-    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.problem._loading import load_problem
 
     repeat = 2 if quick else 5
     paper = load_problem(problems / "paper.yaml")
@@ -163,22 +163,23 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     # new, finer dense check, which finds larger overshoots than the old one), and the leg
     # derivatives compiled against the SX virtual machine (a fresh robot for each)
     from hybrid_opt.planners._optimal import plan_optimal
-    from hybrid_opt.timing import _profile as timing
+    from hybrid_opt.timing import _law
+    from hybrid_opt.timing import _time_optimal as timing
 
     rows = {}
     for label, compile_mode, local in (
         ("SX VM, uniform stretch", "0", 0),
-        ("compiled, local correction", "1", timing.LOCAL_ROUNDS),
+        ("compiled, local correction", "1", _law.LOCAL_ROUNDS),
     ):
         with _env(HYBRID_OPT_COMPILE=compile_mode):
             pb = load_problem(problems / "paper.yaml")
             path = plan_optimal(pb).path
-            old_rounds = timing.LOCAL_ROUNDS
-            timing.LOCAL_ROUNDS = local
+            old_rounds = _law.LOCAL_ROUNDS
+            _law.LOCAL_ROUNDS = local
             try:
                 rows[label] = _best(lambda p=pb, q=path: timing.time_optimal_profile(p, q), repeat)
             finally:
-                timing.LOCAL_ROUNDS = old_rounds
+                _law.LOCAL_ROUNDS = old_rounds
     (t0, p0), (t1, p1) = rows.values()
     out["timing"] = {"before_s": t0, "after_s": t1, "before_duration_s": p0.duration_s}
     out["timing"].update(after_duration_s=p1.duration_s)
@@ -261,13 +262,14 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
     """TOPP-RA: :mod:`hybrid_opt.timing._topp` against toppra on the same grid, limits and ds/dt cap
     (toppra is a dev dependency: skipped without it), and what importing each costs a
     fresh process (CPU s, best of ``repeat``)."""
+    from hybrid_opt.timing._law import _time_law
     from hybrid_opt.timing._topp import topp_ra
 
     grid = np.linspace(0.0, 1.0, timing.default_grid_points(len(path.u)))
     _, dl, ddl = problem.robot.leg_derivatives(*path.derivatives(grid))
     cap = 20.0
     t_ours, res = _best(lambda: topp_ra(grid, dl, ddl, problem.v_max, problem.a_max, cap), repeat)
-    d_ours = float(timing._time_law(grid, res.sd)[0][-1])
+    d_ours = float(_time_law(grid, res.sd)[0][-1])
     out = {"ours_s": t_ours, "ours_duration_s": d_ours}
     try:
         import toppra  # noqa: F401  (a dev dependency: is it here?)
@@ -283,7 +285,7 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
         return toppra_reference(problem, path, grid, cap)[0]
 
     t_theirs, sd = _best(theirs, repeat)
-    d_theirs = float(timing._time_law(grid, np.asarray(sd))[0][-1])
+    d_theirs = float(_time_law(grid, np.asarray(sd))[0][-1])
     out.update(toppra_s=t_theirs, toppra_duration_s=d_theirs)
     line = (
         f"  TOPP-RA, paper's optimal path, {len(grid)} grid points: toppra {t_theirs * 1e3:.1f} ms "
@@ -294,7 +296,7 @@ def _bench_topp(problem, path, timing, repeat: int, quick: bool) -> dict:
         costs = {}
         for name, code in (
             ("toppra", "import toppra.algorithm, toppra.constraint"),
-            ("topp", "import hybrid_opt.timing._profile, hybrid_opt.timing._topp"),
+            ("topp", "import hybrid_opt.timing._time_optimal, hybrid_opt.timing._topp"),
         ):
             costs[name] = min(_timed_process("-c", code, check=True)[1] for _ in range(repeat))
         out.update(import_toppra_cpu_s=costs["toppra"], import_topp_cpu_s=costs["topp"])

@@ -17,9 +17,9 @@ def bench_timing(problems: Path, quick: bool = False) -> dict:
     """TOPP-RA time for one nine-actuator path at 200 grid points, and ``solve --method all``
     on the paper's example end to end (whole processes)."""
     from hybrid_opt.planners._optimal import plan_optimal
-    from hybrid_opt.problem._validated import load_problem
+    from hybrid_opt.problem._loading import load_problem
     from hybrid_opt.runs._pipeline import timing_path
-    from hybrid_opt.timing._profile import time_optimal_profile
+    from hybrid_opt.timing._time_optimal import time_optimal_profile
 
     problem = load_problem(problems / "paper.yaml")
     res = plan_optimal(problem)
@@ -49,7 +49,7 @@ def bench_timing(problems: Path, quick: bool = False) -> dict:
         )
     imports = run(
         "-c",
-        "import hybrid_opt.cli, hybrid_opt.timing._profile, hybrid_opt.outputs._figures, "
+        "import hybrid_opt.cli, hybrid_opt.timing._time_optimal, hybrid_opt.outputs._figures, "
         "hybrid_opt.planners._optimal",
     )
     print(

@@ -9,6 +9,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
-        "_profile": ["Profile", "time_optimal_profile"],
+        "_profile": ["Profile"],
+        "_time_optimal": ["time_optimal_profile"],
     },
 )

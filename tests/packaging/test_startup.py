@@ -83,7 +83,8 @@ def test_public_api_resolves_lazily():
 
     assert run.__module__ == "hybrid_opt.runs._pipeline"
     assert plan_optimal.__module__ == "hybrid_opt.planners._optimal"
-    assert Profile.__module__ == time_optimal_profile.__module__ == "hybrid_opt.timing._profile"
+    assert Profile.__module__ == "hybrid_opt.timing._profile"
+    assert time_optimal_profile.__module__ == "hybrid_opt.timing._time_optimal"
     assert ho.problem.LIMITS["samples"] > 0  # a stage package as an attribute
     with pytest.raises(AttributeError, match="no_such_name"):
         ho.no_such_name  # noqa: B018

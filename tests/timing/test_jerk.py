@@ -21,8 +21,8 @@ from hybrid_opt.outputs._files import (
 )
 from hybrid_opt.planners._optimal import plan_optimal
 from hybrid_opt.runs._pipeline import time_result, timing_path
-from hybrid_opt.timing._jerk import leg_derivatives3
-from hybrid_opt.timing._profile import time_optimal_profile
+from hybrid_opt.timing._legs import leg_derivatives3
+from hybrid_opt.timing._time_optimal import time_optimal_profile
 
 RTOL = 1e-6  # the tolerance on the limits, relative
 

@@ -17,9 +17,10 @@ from hybrid_opt.planners._nominal import nominal_path
 from hybrid_opt.planners._optimal import plan_optimal
 from hybrid_opt.runs._pipeline import timing_path
 from hybrid_opt.testing import spline_between
-from hybrid_opt.timing._profile import path_bounds, time_optimal_profile
+from hybrid_opt.timing._legs import path_bounds
+from hybrid_opt.timing._time_optimal import time_optimal_profile
 
-TOL = 1e-9  # relative tolerance of the limit checks (hybrid_opt.timing._profile.LIMIT_RTOL)
+TOL = 1e-9  # relative tolerance of the limit checks (hybrid_opt.timing._verify.LIMIT_RTOL)
 
 
 def _profile(out, method):
@@ -265,7 +266,7 @@ def test_platform_centres_of_the_figures():
 def test_the_ds_dt_caps_are_tried_in_turn(monkeypatch):
     """A TOPP-RA failure at one ds/dt cap (rounding near a stop) is tried again at the next
     cap of S_RATE_CAPS; the first that works is kept."""
-    import hybrid_opt.timing._profile as timing
+    import hybrid_opt.timing._time_optimal as timing
     import hybrid_opt.timing._topp as topp
 
     problem = ho.load_problem(PROBLEMS / "nominal_ok.yaml")

@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 
 import hybrid_opt as ho
-import hybrid_opt.timing._profile as timing
+import hybrid_opt.timing._law as law_module
+import hybrid_opt.timing._time_optimal as timing
 from conftest import PROBLEMS
 from hybrid_opt.planners._greedy import plan_greedy
 from hybrid_opt.planners._optimal import plan_optimal
 from hybrid_opt.runs._pipeline import timing_path
-from hybrid_opt.timing._profile import LIMIT_RTOL, time_optimal_profile
+from hybrid_opt.timing._legs import _LegCache
+from hybrid_opt.timing._time_optimal import time_optimal_profile
+from hybrid_opt.timing._verify import LIMIT_RTOL
 
 #: the duration must be within this of the time-optimal one (relative)
 OPTIMALITY = 3e-3
@@ -66,7 +69,7 @@ def _old_style_dense_check(problem, path, grid, sd):
     """The dense check as it was before issue 9, on a law: 20x the control rate uniformly in
     time, every knot and the instant just before it; evaluated here, independently of the
     library's cache. Returns the largest speed and acceleration ratios."""
-    ts, acc = timing._time_law(grid, sd)
+    ts, acc = law_module._time_law(grid, sd)
     duration = float(ts[-1])
     n_dense = int(np.ceil(duration * problem.timing.rate_hz * 20)) + 2
     taus = np.unique(
@@ -76,7 +79,7 @@ def _old_style_dense_check(problem, path, grid, sd):
             duration,
         )
     )
-    s, sdot, sddot = timing._eval_law(grid, sd, ts, acc, taus)
+    s, sdot, sddot = law_module._eval_law(grid, sd, ts, acc, taus)
     _, dl, ddl = problem.robot.leg_derivatives(*path.derivatives(s))
     v = dl * sdot[:, None]
     a = ddl * (sdot**2)[:, None] + dl * sddot[:, None]
@@ -117,7 +120,7 @@ def test_optimal_path_duration_is_near_time_optimal(paper, optimal_path, monkeyp
     assert prof.duration_toppra_s == pytest.approx(prof.duration_s / prof.time_stretch)
     assert 1.0 <= prof.time_stretch < 1.0 + 1e-3
     law = calls[-1]["law"]
-    assert prof.correction_rounds == law.rounds <= timing.LOCAL_ROUNDS
+    assert prof.correction_rounds == law.rounds <= law_module.LOCAL_ROUNDS
     assert prof.corrected_intervals > 0
 
 
@@ -178,9 +181,9 @@ def test_samples_and_dense_check_within_limits(
     assert np.all(np.abs(prof.accels) <= paper.a_max * tol)
     assert prof.max_speed_ratio <= tol and prof.max_accel_ratio <= tol
     # the samples are the law's, at the control periods
-    ts, acc = timing._time_law(grid, law.sd)
+    ts, acc = law_module._time_law(grid, law.sd)
     assert prof.duration_s == pytest.approx(ts[-1], rel=1e-12)
-    s, _, _ = timing._eval_law(grid, law.sd, ts, acc, prof.t)
+    s, _, _ = law_module._eval_law(grid, law.sd, ts, acc, prof.t)
     np.testing.assert_array_equal(s, prof.u)
     # the dense check as it was (uniform in time), evaluated independently
     vr, ar = _old_style_dense_check(paper, path, grid, law.sd)
@@ -223,12 +226,12 @@ def test_a_single_violation_is_corrected_locally(paper, optimal_path, monkeypatc
     calls = _spy(monkeypatch)
     time_optimal_profile(paper, optimal_path)
     grid, law = calls[-1]["grid"], calls[-1]["law"]
-    robot_cache = timing._LegCache(paper.robot, optimal_path)
+    robot_cache = _LegCache(paper.robot, optimal_path)
     sd_ok = law.sd
     j = len(grid) // 2
     bumped = sd_ok.copy()
     bumped[j] *= 1.01
-    again = timing._verified_law(
+    again = law_module._verified_law(
         robot_cache, grid, bumped, paper.v_max, paper.a_max, 1 / paper.timing.rate_hz
     )
     assert again.correction == "local"
@@ -237,7 +240,7 @@ def test_a_single_violation_is_corrected_locally(paper, optimal_path, monkeypatc
     assert again.sd[j] < bumped[j]
     assert again.vr <= 1 + LIMIT_RTOL and again.ar <= 1 + LIMIT_RTOL
     # and the first law, already within the limits, is left as it is
-    same = timing._verified_law(
+    same = law_module._verified_law(
         robot_cache, grid, sd_ok, paper.v_max, paper.a_max, 1 / paper.timing.rate_hz
     )
     assert same.correction == "none" and same.rounds == 0
@@ -246,7 +249,7 @@ def test_a_single_violation_is_corrected_locally(paper, optimal_path, monkeypatc
 
 def test_uniform_fallback_when_the_local_loop_does_not_converge(paper, optimal_path, monkeypatch):
     local = time_optimal_profile(paper, optimal_path)
-    monkeypatch.setattr(timing, "LOCAL_ROUNDS", 0)
+    monkeypatch.setattr(law_module, "LOCAL_ROUNDS", 0)
     prof = time_optimal_profile(paper, optimal_path)
     assert prof.time_correction == "uniform"
     assert prof.max_speed_ratio <= 1 + LIMIT_RTOL and prof.max_accel_ratio <= 1 + LIMIT_RTOL
@@ -293,7 +296,7 @@ def test_leg_derivatives_evaluated_once_per_point(paper, optimal_path, monkeypat
 def test_importing_timing_does_not_import_toppra():
     code = (
         "import sys, numpy as np, hybrid_opt as ho, hybrid_opt.testing\n"
-        "import hybrid_opt.timing._profile\n"
+        "import hybrid_opt.timing._time_optimal\n"
         "assert 'toppra' not in sys.modules, 'toppra'\n"
         "assert 'matplotlib.pyplot' not in sys.modules, 'pyplot'\n"
         "from hybrid_opt.planners._nominal import nominal_path\n"
@@ -342,7 +345,7 @@ def test_the_local_correction_is_never_slower_than_the_uniform_stretch(monkeypat
     )
     path, _ = timing_path(problem, plan_optimal(problem))
     local = time_optimal_profile(problem, path)
-    monkeypatch.setattr(timing, "LOCAL_ROUNDS", 0)
+    monkeypatch.setattr(law_module, "LOCAL_ROUNDS", 0)
     uniform = time_optimal_profile(problem, path)
     assert local.time_correction == "local" and uniform.time_correction == "uniform"
     assert local.duration_s <= uniform.duration_s * (1 + 1e-9)

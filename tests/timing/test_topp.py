@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import hybrid_opt.timing._profile as timing
 from hybrid_opt.planners._greedy import plan_greedy
 from hybrid_opt.planners._optimal import plan_optimal
 from hybrid_opt.runs._pipeline import timing_path
 from hybrid_opt.testing import toppra_reference
+from hybrid_opt.timing._law import _time_law
 from hybrid_opt.timing._topp import ToppCode, topp_ra
 
 
@@ -39,7 +39,7 @@ def test_the_same_sets_and_duration_as_toppra(paper, timed_path, points):
     # sets carry its LP solver's tolerance: a few 1e-7 of the squared speeds
     scale = np.maximum(1.0, np.abs(k))
     assert np.max(np.abs(mine.controllable - k) / scale) < 1e-6
-    ours, theirs = (timing._time_law(grid, s)[0][-1] for s in (mine.sd, sd))
+    ours, theirs = (_time_law(grid, s)[0][-1] for s in (mine.sd, sd))
     # both forward passes are greedy; where the greedy spline nearly stops (ds/dt -> 0 at a
     # sharp bend) toppra's lowered steps happen to leave a little more room: 0.04 % on the
     # greedy spline at 201 points, 2e-7 elsewhere
@@ -93,7 +93,7 @@ def test_a_row_with_a_negligible_u_term_is_a_row_without_u():
     tiny[100, 1], zero[100, 1] = 1e-13, 0.0
     v, a = np.array([40.0, 40.0]), np.array([80.0, 80.0])
     d_tiny, d_zero = (
-        timing._time_law(grid, topp_ra(grid, x, ddl, v, a, 20.0).sd)[0][-1] for x in (tiny, zero)
+        _time_law(grid, topp_ra(grid, x, ddl, v, a, 20.0).sd)[0][-1] for x in (tiny, zero)
     )
     assert d_tiny == pytest.approx(d_zero, rel=1e-9)
 
@@ -117,7 +117,7 @@ def test_a_straight_line_has_the_bang_bang_profile():
     ddl = np.zeros((2001, 1))
     res = topp_ra(grid, dl, ddl, np.array([50.0]), np.array([100.0]))
     assert res.ok
-    duration = timing._time_law(grid, res.sd)[0][-1]
+    duration = _time_law(grid, res.sd)[0][-1]
     assert duration == pytest.approx(2.5, rel=1e-3)
     assert np.max(res.sd) * 100.0 == pytest.approx(50.0)
 
