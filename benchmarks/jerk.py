@@ -1,4 +1,4 @@
-"""The jerk stage (issue 11) on the paper's example: duration with and without a jerk limit
+"""The jerk stage on the paper's example: duration with and without a jerk limit
 and the stage's solve time, for j_max = 500, 1000 and 5000 mm/s^3."""
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ import numpy as np
 
 __all__ = ["bench_speed"]
 
-#: issue 9's targets on this 2-core machine, warm cache (seconds)
+#: the interactive-speed targets on a 2-core machine, warm cache (seconds)
 TARGETS = {
     "plan_optimal paper": 0.08,
     "detour problems": 0.4,
@@ -96,7 +96,7 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     out: dict = {}
 
     # 1. compiled kernels against the SX virtual machine (the cache as it is)
-    print(f"issue 9, before/after in one run (best of {repeat}; seconds):")
+    print(f"interactive speed, before/after in one run (best of {repeat}; seconds):")
     for objective in ("smooth", "fast"):
         times = {}
         for mode in ("0", "1"):

@@ -7,7 +7,7 @@ on intervals and interval duals, with outward rounding everywhere; ``det H`` is 
 division-free Laplace expansion (an LU-based interval determinant breaks down as soon as a
 pivot interval contains 0).
 
-The singularity-free condition (MODEL.md, paper eq. 14 with margins) is that every *margin*
+The singularity-free condition (docs/model.md, paper eq. 14 with margins) is that every *margin*
 is >= 0:
 
 - ``stroke``: ``l_k - lo_k`` and ``hi_k - l_k`` for the nine legs (mm; ``lo``/``hi`` are the

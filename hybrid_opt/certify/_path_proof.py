@@ -161,7 +161,7 @@ class PathProof:
         return "; ".join(parts)
 
     def to_dict(self, method: str = "interval_mean_value") -> dict:
-        """The ``certificate`` mapping of ``summary.json`` (MODEL.md)."""
+        """The ``certificate`` mapping of ``summary.json`` (docs/model.md)."""
         return {
             "method": method,
             "proven": self.proven,

@@ -129,7 +129,7 @@ def offset_path(
         return poses, delta(uu, 0)
 
     def derivatives(uu, order: int = 2):
-        # order 3 (the jerk stage, issue 11) adds d3q/du3: offset(u, 3), delta(u, 3)
+        # order 3 (the jerk stage) adds d3q/du3: offset(u, 3), delta(u, 3)
         uu = np.asarray(uu, dtype=float)
         poses, deltas = curve(uu)
         out = [np.hstack([poses, deltas])]

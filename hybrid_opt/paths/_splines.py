@@ -8,7 +8,7 @@
 
 The basis is evaluated here with numpy (Cox-de Boor on the span of each u, derivatives
 through the control points' differences, as scipy's ``BSpline.derivative``): importing
-``scipy.interpolate`` for it cost about half a second of every start-up (issue 9). At u = 1
+``scipy.interpolate`` for it cost about half a second of every start-up. At u = 1
 the last span's polynomial is used (scipy's ``extrapolate=True``).
 """
 
@@ -205,7 +205,7 @@ class OffsetFunction:
                 + 2 * bump(u, 1, z)[:, None] * self._b(u, 1)
                 + bump(u, 0, z)[:, None] * self._b(u, 2)
             )
-        if deriv == 3:  # the jerk stage (issue 11)
+        if deriv == 3:  # the jerk stage
             return (
                 bump(u, 3, z)[:, None] * self._b(u)
                 + 3 * bump(u, 2, z)[:, None] * self._b(u, 1)
@@ -218,7 +218,7 @@ class OffsetFunction:
 class ClampedCubic:
     """The C2 cubic spline through ``(x_i, y_i)`` with zero slope at both ends, in piecewise
     polynomial form: scipy's ``CubicSpline(x, y, bc_type="clamped")`` without importing
-    ``scipy.interpolate`` (0.3-0.9 s of CPU by the machine's speed, issue 9); the same
+    ``scipy.interpolate`` (0.3-0.9 s of CPU by the machine's speed); the same
     coefficients to rounding.
 
     Attributes

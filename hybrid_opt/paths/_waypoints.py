@@ -122,7 +122,7 @@ class NominalPath:
     @cached_property
     def ppoly(self):
         """The path as a scipy ``PPoly`` in u; built on first use, so that a plain problem
-        (the septic, :func:`nominal_poses`) never imports ``scipy.interpolate`` (issue 9)."""
+        (the septic, :func:`nominal_poses`) never imports ``scipy.interpolate``."""
         from scipy.interpolate import PPoly
 
         return PPoly(self._coef, self.knots)

@@ -229,7 +229,7 @@ def test_paper_example_at_delta_one_half_is_violated_not_just_unproven():
     assert first.violated and first.measure == "stroke_max"
     assert 0.68 < first.u_lo < 0.70 and first.upper_bound < 0.0
     assert proof.reason().startswith("violated at u = ")
-    assert proof.min_lower_bound["stroke"] < -15.0  # MODEL.md: -15.3 mm at u = 1
+    assert proof.min_lower_bound["stroke"] < -15.0  # docs/model.md: -15.3 mm at u = 1
 
 
 def test_a_micrometre_dip_between_grid_points_is_not_proven():

@@ -20,7 +20,7 @@ def test_reference_figures(robot, name):
     np.testing.assert_allclose(ev["legs"], legs, rtol=1e-6)
     np.testing.assert_allclose(ev["det_hex_ratio"], ref["det_hex_ratio"], rtol=1e-6)
     np.testing.assert_allclose(ev["det_tri_ratio"], ref["det_tri_ratio"], rtol=1e-6)
-    # the public names of MODEL.md give the same numbers
+    # the public names of docs/model.md give the same numbers
     np.testing.assert_allclose(robot.leg_lengths(poses, ref["delta"]), legs, rtol=1e-6)
     np.testing.assert_allclose(
         robot.det_hex_ratio(poses, ref["delta"]), ref["det_hex_ratio"], rtol=1e-6

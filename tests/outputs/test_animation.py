@@ -1,4 +1,4 @@
-"""The views of a run (issue 12): the drawn geometry, animation.html, report.html, the video
+"""The views of a run: the drawn geometry, animation.html, report.html, the video
 and ``hybrid-opt view``; failures of a view are data, never a lost run."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Work shared with forked children (issue 9): planned paths pickle as the call that built
+"""Work shared with forked children: planned paths pickle as the call that built
 them, a child's value comes back with the shared objects as themselves, a failing child's
 work is done here, and a solve in several processes writes what one process writes."""
 

@@ -18,7 +18,7 @@ def test_paper_needs_the_serial_method(paper, paper_run):
     assert res.info.first_repair_u == pytest.approx(0.69, abs=0.011)
     d = res.path.deltas[:, 0]
     assert np.all(d[:69] == 0.5)  # Delta kept until the stroke limit is met
-    assert 0.2 < d[-1] < 0.45  # MODEL.md: a constant 0.25 works, 0.5 does not
+    assert 0.2 < d[-1] < 0.45  # docs/model.md: a constant 0.25 works, 0.5 does not
     assert res.metrics(paper).to_dict()["max_offset"] == 0.0
 
 

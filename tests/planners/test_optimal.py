@@ -152,7 +152,7 @@ def test_auto_mode_rescues_a_scalar_failure_with_a_per_freedom_delta():
     assert res.metrics(problem).certificate["proven"] is True
 
 
-# --- issue 9: a subset of the samples first, warm-started rounds --------------------------
+# --- speed: a subset of the samples first, warm-started rounds --------------------------
 
 
 def test_smooth_starts_from_a_subset_and_adds_samples_where_it_breaks():

@@ -1,4 +1,4 @@
-"""Jerk-limited profiles (issue 11): the files' j_max, limits re-derived from the CSV, rest
+"""Jerk-limited profiles: the files' j_max, limits re-derived from the CSV, rest
 to rest, durations against TOPP-RA's and monotone in j_max, an unset limit changes nothing,
 failures are TimingErrors."""
 

@@ -143,7 +143,7 @@ def _assert_text_inside_and_apart(name, fig):
 
 
 def test_figures_keep_their_text_inside(paper_run, tmp_path, monkeypatch):
-    """Fixed margins computed from the text (issue 9) fit a long problem name, wide and
+    """Fixed margins computed from the text fit a long problem name, wide and
     offset tick labels, and a jerk row."""
     from types import SimpleNamespace
 

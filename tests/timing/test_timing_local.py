@@ -1,4 +1,4 @@
-"""The local correction of TOPP-RA's constant-acceleration law (issue 9): near the
+"""The local correction of TOPP-RA's constant-acceleration law: near the
 time-optimal duration, within the limits everywhere, local, one model evaluation per point,
 toppra imported lazily."""
 
@@ -66,7 +66,7 @@ def _reference_duration(problem, path, lower: float, n: int = REFERENCE_GRID) ->
 
 
 def _old_style_dense_check(problem, path, grid, sd):
-    """The dense check as it was before issue 9, on a law: 20x the control rate uniformly in
+    """The uniform dense check, on a law: 20x the control rate uniformly in
     time, every knot and the instant just before it; evaluated here, independently of the
     library's cache. Returns the largest speed and acceleration ratios."""
     ts, acc = law_module._time_law(grid, sd)
@@ -289,7 +289,7 @@ def test_leg_derivatives_evaluated_once_per_point(paper, optimal_path, monkeypat
     grid = timing.default_grid_points(len(path.u))
     dense = 20 * paper.timing.rate_hz * prof.duration_s
     assert len(s) <= 2001 + 5 * grid + 1.2 * dense + len(prof.t)
-    twice = 2001 + 3 * grid + 2 * (dense + 2 * grid) + len(prof.t)  # before issue 9
+    twice = 2001 + 3 * grid + 2 * (dense + 2 * grid) + len(prof.t)  # the uniform dense check
     assert len(s) < 0.65 * twice
 
 

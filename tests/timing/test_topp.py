@@ -1,4 +1,4 @@
-"""TOPP-RA in numpy (:mod:`hybrid_opt.timing._topp`, issue 9) against toppra itself, the reference:
+"""TOPP-RA in numpy (:mod:`hybrid_opt.timing._topp`) against toppra itself, the reference:
 the same controllable sets and durations on the paper's paths, the limits held at the
 grid points, and failures that say where."""
 
