@@ -285,10 +285,11 @@ _PAGE = """<!DOCTYPE html>
 <body>
 <h1>{name}: plan report</h1>
 <p id="verdict" class="{verdict_class}">{verdict}</p>
-<p class="scope">"Certified" is a proof over every u in [0, 1] of the model of MODEL.md along
-the planned curve: every leg within its stroke limits less the stroke margin, both
-singularity ratios above their margins. The controller's tracking is not proven; the time
-profile is checked against v_max and a_max at every control period and on a dense grid.</p>
+<p class="scope">"Certified" is a proof over every u in [0, 1] of the model of
+docs/model.md (in the hybrid_opt repository) along the planned curve: every leg within its
+stroke limits less the stroke margin, both singularity ratios above their margins. The
+controller's tracking is not proven; the time profile is checked against v_max and a_max at
+every control period and on a dense grid.</p>
 {animation}
 <h2>Problem</h2>
 {problem}
