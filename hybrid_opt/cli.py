@@ -41,6 +41,8 @@ def _fmt(v, nd=3) -> str:
 
 
 def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
+    import numpy as np
+
     chk = end.at_delta
     margin = chk.stroke_margin[0]
     k = int(margin.argmin())
@@ -52,6 +54,14 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
         f"  det_hex_ratio {chk.det_hex_ratio[0]:.4f} (margin {problem.margins.det_hex_ratio:g}), "
         f"det_tri_ratio {chk.det_tri_ratio[0]:.4f} (margin {problem.margins.det_tri_ratio:g})",
     ]
+    if chk.forces is not None:
+        size = chk.force_magnitudes()[0]
+        j = int(np.argmax(size / chk.force_limits))
+        lines.append(
+            f"  static leg forces (N, compression > 0): {_fmt(chk.forces[0], 1)}; largest "
+            f"|f| {size[j]:.1f} (leg {j + 1}), limit {chk.force_limits[j]:.1f} "
+            f"(f_max less margins.force {problem.margins.force:g})"
+        )
     if chk.all_ok:
         lines.append("  singularity-free at this delta: yes")
     else:

@@ -82,12 +82,17 @@ class Metrics:
     certificate: dict = field(default_factory=dict)
     delta_mode: str = "scalar"
     info: dict = field(default_factory=dict)
+    #: ``max_force_ratio`` and ``max_force`` (N) over the dense grid, where the robot has
+    #: force limits; empty otherwise
+    forces: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The mapping of ``summary.json``'s ``results[method]`` (the planner's facts last)."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "info"}
+        skip = ("info", "forces")
+        fields = [f.name for f in dataclasses.fields(self) if f.name not in skip]
+        out = {name: getattr(self, name) for name in fields}
         out["status"] = str(self.status)
-        return {**out, **self.info}
+        return {**out, **self.forces, **self.info}
 
 
 @dataclass(frozen=True)
@@ -143,6 +148,7 @@ class PlanResult:
             certificate=c.summary(),
             delta_mode=self.delta_mode,
             info={k: v for k, v in self.info.to_dict().items() if k != "delta_mode"},
+            forces=c.force_figures(),
         )
 
     @property

@@ -58,6 +58,11 @@ class Certificate:
         Runs of u where Delta is not proven within ``delta_bounds``.
     skipped : str
         Why there is no proof (empty when there is one).
+    max_force : list of float or None
+        Largest static ``|f_k|`` of each leg over the dense grid, N; None without force
+        limits.
+    max_force_ratio : float or None
+        Largest ``|f_k| / f_max_k`` over the dense grid and the nine legs.
     """
 
     certified: bool
@@ -71,6 +76,15 @@ class Certificate:
     proof: PathProof | None = None
     delta_unproven: list = field(default_factory=list)
     skipped: str = ""
+    max_force: list | None = None
+    max_force_ratio: float | None = None
+
+    def force_figures(self) -> dict:
+        """``max_force_ratio`` and ``max_force`` (N) for ``summary.json``; empty without force
+        limits (the summary then reads as it always did)."""
+        if self.max_force is None:
+            return {}
+        return {"max_force_ratio": self.max_force_ratio, "max_force": self.max_force}
 
     def reason(self, limit: int = 3) -> str:
         """Empty when certified; the dense check's violations (where, which measure) when it
@@ -120,6 +134,7 @@ class Certificate:
                 "time_s": 0.0,
                 "min_lower_bound": dict.fromkeys(
                     ("stroke", "det_hex_ratio", "det_tri_ratio", "offset")
+                    + (("force",) if self.max_force is not None else ())
                 ),
                 "skipped": self.skipped,
             }
@@ -168,6 +183,15 @@ def certify_path(
         proof = prove(problem, path, u)
         delta_unproven = _delta_unproven(problem, path, u)
     proven = proof is not None and proof.proven and not delta_unproven
+    forces = {}
+    if chk.forces is not None:
+        size = chk.force_magnitudes()
+        peak = np.max(size, axis=0)
+        f_max = problem.robot.f_max
+        forces = {
+            "max_force": [float(x) for x in peak],
+            "max_force_ratio": float(np.max(peak / f_max)),
+        }
     cert = Certificate(
         certified=dense_ok and proven,
         n_checked=len(u),
@@ -180,6 +204,7 @@ def certify_path(
         proof=proof,
         delta_unproven=delta_unproven,
         skipped=skipped,
+        **forces,
     )
     return cert, chk
 
@@ -202,6 +227,8 @@ def _prove(problem: Problem, path: PlannedPath, u_edges, robot, m) -> PathProof:
         eps_hex=m.det_hex_ratio,
         eps_tri=m.det_tri_ratio,
         max_offset=problem.detour.max_offset + OFFSET_SLACK,  # as the dense check's bound
+        force_caps=problem.force_limits,
+        load=problem.load if problem.force_limits is not None else None,
     )
 
 

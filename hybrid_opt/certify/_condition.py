@@ -2,9 +2,11 @@
 
 A pose split by Delta is *singularity-free* for a problem when every leg is within its stroke
 limits less the stroke margin, ``det_hex_ratio >= margins.det_hex_ratio``,
-``det_tri_ratio >= margins.det_tri_ratio``, and both ratios keep home's positive sign (which
-the margins imply unless a margin is 0). :func:`check_poses` evaluates the condition and
-says, for each broken pose, which leg or measure breaks it and by how much.
+``det_tri_ratio >= margins.det_tri_ratio``, both ratios keep home's positive sign (which the
+margins imply unless a margin is 0) and, where the robot has force limits, every leg's static
+force under the problem's load within ``(1 - margins.force) f_max`` (N). :func:`check_poses`
+evaluates the condition and says, for each broken pose, which leg or measure breaks it and by
+how much.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics import DELTA_SLACK, as_deltas
+from hybrid_opt.kinematics import DELTA_SLACK, as_deltas, leg_forces_batch
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -29,10 +31,11 @@ class Violation:
     ----------
     measure : str
         ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"``,
-        ``"delta_min"`` / ``"delta_max"`` (the split factor outside ``delta_bounds``) or
-        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``).
+        ``"delta_min"`` / ``"delta_max"`` (the split factor outside ``delta_bounds``),
+        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``) or
+        ``"force"`` (a leg's static force, N, magnitude above its limit).
     leg : int or None
-        Leg 1..9 for a stroke violation.
+        Leg 1..9 for a stroke or force violation.
     u_from, u_to : float
         The run of u where it is broken (the worst of the run at ``u_worst``).
     u_worst : float
@@ -60,6 +63,9 @@ class Violation:
             what = f"leg {self.leg} above its stroke limit ({self.value:.3f} > {self.limit:.3f} mm)"
         elif self.measure == "stroke_min":
             what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
+        elif self.measure == "force":
+            size = f"|f| {self.value:.1f} > {self.limit:.1f} N"
+            what = f"leg {self.leg} force above its limit ({size})"
         elif self.measure == "offset":
             what = (
                 f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
@@ -135,6 +141,11 @@ class PoseCheck:
     deltas : np.ndarray, shape (N, 3)
     delta_bounds : tuple of float
         The bounds the split factor must keep (with a rounding slack).
+    forces : np.ndarray, shape (N, 9), or None
+        Static leg forces under the problem's load, N (compression positive); None when the
+        robot has no force limits.
+    force_limits : np.ndarray, shape (9,), or None
+        ``(1 - margins.force) f_max``, N.
     """
 
     legs: np.ndarray
@@ -148,6 +159,8 @@ class PoseCheck:
     margin_tri: float
     deltas: np.ndarray
     delta_bounds: tuple[float, float]
+    forces: np.ndarray | None = None
+    force_limits: np.ndarray | None = None
 
     def take(self, index) -> PoseCheck:
         """The check of some of the poses (``index``: a slice or index array)."""
@@ -159,6 +172,7 @@ class PoseCheck:
             stroke_margin=self.stroke_margin[index],
             ok=self.ok[index],
             deltas=self.deltas[index],
+            forces=None if self.forces is None else self.forces[index],
         )
 
     @property
@@ -199,6 +213,11 @@ class PoseCheck:
             ("delta_max", None, self.deltas.max(axis=1), d_hi, True, False),
             ("delta_min", None, self.deltas.min(axis=1), d_lo, False, False),
         ]
+        if self.forces is not None:
+            size = self.force_magnitudes()
+            tests += [
+                ("force", k + 1, size[:, k], self.force_limits[k], True, False) for k in range(9)
+            ]
         out: list[Violation] = []
         for measure, leg, values, limit, above, inclusive in tests:
             out += violation_runs(measure, leg, values, limit, above, u, inclusive)
@@ -227,8 +246,17 @@ class PoseCheck:
                 int(np.argmin(self.det_tri_ratio)),
             ),
         ]
+        if self.forces is not None:
+            force_n = 1.0 - self.force_magnitudes() / self.force_limits
+            k = np.unravel_index(np.argmin(force_n), force_n.shape)
+            cand.append(("force", int(k[1]) + 1, float(force_n[k]), int(k[0])))
         measure, leg, value, i = min(cand, key=lambda c: c[2])
         return {"u": float(u[i]), "measure": measure, "leg": leg, "normalised_margin": value}
+
+    def force_magnitudes(self) -> np.ndarray:
+        """``|f|`` (N, 9), N; a force the model cannot give (nan at a singular pose) is inf."""
+        size = np.abs(self.forces)
+        return np.where(np.isnan(size), np.inf, size)
 
     def stroke_margin_to_limits(self) -> np.ndarray:
         """Distance of each leg to its limits *less the stroke margin*, mm (N, 9)."""
@@ -263,6 +291,11 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
         & (rt > 0)
         & np.all((deltas >= d_lo) & (deltas <= d_hi), axis=1)
     )
+    caps = problem.force_limits
+    forces = None
+    if caps is not None:
+        forces = leg_forces_batch(robot.geometry, poses, deltas, problem.load)
+        ok &= np.all(np.abs(forces) <= caps, axis=1)
     return PoseCheck(
         legs=legs,
         det_hex_ratio=rh,
@@ -275,4 +308,6 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
         margin_tri=problem.margins.det_tri_ratio,
         deltas=deltas,
         delta_bounds=(d_lo, d_hi),
+        forces=forces,
+        force_limits=caps,
     )

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_opt.certify._margins import _centred, _margins, _raw, model_enclosure
+from hybrid_opt.certify._margins import _centred, _force_margins, _margins, _raw, model_enclosure
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import DUAL_OPS, Dual, Interval, up
 
@@ -51,12 +51,12 @@ def _delta_bounds(delta_bounds, per_freedom: bool) -> np.ndarray:
 class _DeltaBatch:
     """Bounds over M Delta boxes (d = 1 or 3 freedoms)."""
 
-    margins: Interval  # (20, M) centred enclosures of the margins over the boxes
+    margins: Interval  # (20 or 39, M) centred enclosures of the margins over the boxes
     rh: Interval  # (M,) ratios over the boxes
     rt: Interval
     rh_mid: Interval  # (M,) ratios at the midpoints
     rt_mid: Interval
-    smear: np.ndarray  # (20, M, d) max |d margin / d Delta_j| * width_j
+    smear: np.ndarray  # (20 or 39, M, d) max |d margin / d Delta_j| * width_j
     mid: np.ndarray  # (M, d)
 
 
@@ -81,24 +81,34 @@ def _evaluate_deltas(robot, pose_pts: tuple, lo: np.ndarray, hi: np.ndarray, lim
             )
             for j in range(3)
         )
-    legs_p, rh_p, rt_p = model_enclosure(robot, pose_pts, delta_p)
-    legs_d, rh_d, rt_d = model_enclosure(robot, pose_pts, delta_d, DUAL_OPS)
+    load = limits.load
+    legs_p, rh_p, rt_p, f_p = model_enclosure(robot, pose_pts, delta_p, load=load)
+    legs_d, rh_d, rt_d, f_d = model_enclosure(robot, pose_pts, delta_d, DUAL_OPS, load=load)
     legs = _centred(legs_p, legs_d, radius)
     rh = _centred(rh_p, rh_d, radius)
     rt = _centred(rt_p, rt_d, radius)
     width = hi - lo
     leg_smear = legs_d.der.mag() * width[None]
+    margins = _margins(legs, rh, rt, limits)
     with np.errstate(invalid="ignore"):
-        smear = np.concatenate(
-            [
-                leg_smear,
-                leg_smear,
-                (rh_d.der.mag() * width)[None],
-                (rt_d.der.mag() * width)[None],
-            ]
-        )
+        parts = [
+            leg_smear,
+            leg_smear,
+            (rh_d.der.mag() * width)[None],
+            (rt_d.der.mag() * width)[None],
+        ]
+        if limits.forces:
+            # row 20 (the offset of a path) is always met at one pose; 21-38 the forces
+            f_lo, f_hi = _force_margins(_centred(f_p, f_d, radius), limits)
+            margins = _raw(
+                np.vstack([margins.lo, np.full((1, m), np.inf), f_lo]),
+                np.vstack([margins.hi, np.full((1, m), np.inf), f_hi]),
+            )
+            force_smear = f_d.der.mag() * width[None]
+            parts += [np.zeros((1, m, d)), force_smear, force_smear]
+        smear = np.concatenate(parts)
     return _DeltaBatch(
-        margins=_margins(legs, rh, rt, limits),
+        margins=margins,
         rh=rh,
         rt=rt,
         rh_mid=rh_p,

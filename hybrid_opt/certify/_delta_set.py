@@ -129,6 +129,8 @@ def _describe_measure(measure: str, leg) -> str:
         return f"leg {leg} below its stroke limit"
     if measure == "stroke_max":
         return f"leg {leg} above its stroke limit"
+    if measure == "force":
+        return f"leg {leg} force above its limit"
     return f"{measure} below its margin"
 
 
@@ -159,6 +161,8 @@ def delta_admissible_set(
     resolution: float | None = None,
     max_boxes: int | None = None,
     stop_when_feasible: bool = False,
+    force_caps=None,
+    load=None,
 ) -> DeltaSet:
     """The split factors that make ``pose`` singularity-free, by interval branch and bound.
 
@@ -185,6 +189,11 @@ def delta_admissible_set(
     stop_when_feasible : bool
         Stop at the first step that proves some box admissible (the rest is then left
         undecided): enough to know an end is feasible, and much cheaper in 3-D.
+    force_caps : array_like, shape (9,), optional
+        ``(1 - margins.force) f_max``, N: the static leg forces under ``load`` within
+        ``[-cap, cap]`` join the condition; None: no force condition.
+    load : Load, optional
+        The load of the force condition.
 
     Returns
     -------
@@ -195,7 +204,7 @@ def delta_admissible_set(
     """
     t0 = time.perf_counter()
     check_float_environment()
-    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri)
+    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri, force_caps=force_caps, load=load)
     bounds = _delta_bounds(delta_bounds, per_freedom)
     d = bounds.shape[0]
     resolution = _resolution(bounds, resolution)

@@ -15,7 +15,12 @@ is >= 0:
 - ``det_hex_ratio``: ``det_hex_ratio - eps_hex``; ``det_tri_ratio``: ``det_tri_ratio -
   eps_tri`` (and both ratios > 0, home's sign: implied by ``ratio >= eps`` when ``eps > 0``,
   proven separately when ``eps <= 0``);
-- ``offset``: ``max_offset - |offset|`` (mm), for paths.
+- ``offset``: ``max_offset - |offset|`` (mm), for paths;
+- ``force``, where the robot has force limits: ``cap_k - f_k`` and ``f_k + cap_k`` (N) for
+  the nine legs' static forces under the problem's load, ``cap = (1 - margins.force) f_max``.
+  The forces are the model's Cramer solve (:func:`~hybrid_opt.kinematics.static_leg_forces`)
+  on intervals: numerators in the division-free determinant, divided by ``det H`` (or
+  ``det J_T``) only where its enclosure excludes 0; elsewhere the bound is unbounded.
 
 A margin array has one row per margin (:func:`_row_name` names a row); the centred
 (mean-value) form :func:`_centred` is how every proof bounds a quantity over a box.
@@ -36,17 +41,20 @@ from hybrid_opt.kinematics import (
     intersect_lower,
     intersect_upper,
     inverse_kinematics,
+    static_leg_forces,
     up,
 )
 
 __all__ = ["MEASURES", "model_enclosure"]
 
 #: the measures of the singularity-free condition, in the order of the margin arrays
-MEASURES = ("stroke_min", "stroke_max", "det_hex_ratio", "det_tri_ratio", "offset")
+MEASURES = ("stroke_min", "stroke_max", "det_hex_ratio", "det_tri_ratio", "offset", "force")
 
 # rows of a margin array: 0-8 legs 1-9 above their lower limit, 9-17 below their upper limit,
-# 18 det_hex_ratio - eps_hex, 19 det_tri_ratio - eps_tri (and 20 max_offset - |offset|)
-_HEX, _TRI, _OFF = 18, 19, 20
+# 18 det_hex_ratio - eps_hex, 19 det_tri_ratio - eps_tri, 20 max_offset - |offset| (paths;
+# an always-met row at a single pose), and with force limits 21-29 cap - f of legs 1-9
+# (compression), 30-38 f + cap (tension)
+_HEX, _TRI, _OFF, _FORCE = 18, 19, 20, 21
 
 
 def _row_name(row: int) -> tuple[str, int | None]:
@@ -54,6 +62,8 @@ def _row_name(row: int) -> tuple[str, int | None]:
         return "stroke_min", row + 1
     if row < 18:
         return "stroke_max", row - 8
+    if row >= _FORCE:
+        return "force", (row - _FORCE) % 9 + 1
     return MEASURES[row - 16], None
 
 
@@ -70,8 +80,9 @@ def _stack(parts: list):
     )
 
 
-def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS):
-    """The nine legs and both ratios of the model on intervals (or duals).
+def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS, load=None):
+    """The nine legs, both ratios and (with a load) the static leg forces of the model on
+    intervals (or duals).
 
     Parameters
     ----------
@@ -84,6 +95,8 @@ def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS):
         Delta for z, alpha, beta (one object three times for a scalar Delta).
     ops : Ops
         :data:`~hybrid_opt.kinematics.INTERVAL_OPS` or :data:`~hybrid_opt.kinematics.DUAL_OPS`.
+    load : Load, optional
+        The load whose static leg forces to enclose; None: no forces.
 
     Returns
     -------
@@ -91,12 +104,28 @@ def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS):
         mm.
     det_hex_ratio, det_tri_ratio : Interval or Dual, shape (M,)
         ``det / det(home)``.
+    forces : Interval or Dual, shape (9, M), or None
+        N, compression positive; None without a load.
     """
     kin = inverse_kinematics(ops, robot.geometry, pose, delta)
     legs = _stack([kin.hex_legs, kin.tri_legs])
     rh = kin.det_hex() / float(robot.det_hex_home)
     rt = kin.det_tri() / float(robot.det_tri_home)
-    return legs, rh, rt
+    if load is None:
+        return legs, rh, rt, None
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        parts = static_leg_forces(ops, robot.geometry, kin, pose, load)
+    return legs, rh, rt, _rows(parts)
+
+
+def _rows(parts: list):
+    """Stack scalars of shape (M,) (Intervals or Duals) into rows (len(parts), M)."""
+    if isinstance(parts[0], Dual):
+        return Dual(_rows([p.val for p in parts]), _rows([p.der for p in parts]))
+    return _raw(
+        np.stack([np.broadcast_to(p.lo, p.shape) for p in parts]),
+        np.stack([np.broadcast_to(p.hi, p.shape) for p in parts]),
+    )
 
 
 def _spread(der: Interval, radius: np.ndarray) -> np.ndarray:
@@ -126,6 +155,16 @@ def _raw(lo: np.ndarray, hi: np.ndarray) -> Interval:
     return out
 
 
+def _force_margins(forces: Interval, limits: _Limits) -> tuple[np.ndarray, np.ndarray]:
+    """The 18 force margins (rows 21-38 less 21) of forces (9, M): lower and upper bounds,
+    N; a nan bound of the forces (no information) stays nan."""
+    caps = limits.force_caps[:, None]
+    return (
+        np.concatenate([down(caps - forces.hi), down(forces.lo + caps)]),
+        np.concatenate([up(caps - forces.lo), up(forces.hi + caps)]),
+    )
+
+
 def _margins(legs: Interval, rh: Interval, rt: Interval, limits: _Limits) -> Interval:
     """The 20 margins (rows, see ``_HEX``) of legs (9, M) and ratios (M,)."""
     below = legs - limits.lo[:, None]
@@ -145,12 +184,28 @@ class _Limits:
     eps_hex: float
     eps_tri: float
     max_offset: float
+    #: (9,) N: the force caps ``(1 - margins.force) f_max``, or None (no force condition)
+    force_caps: np.ndarray | None = None
+    #: the load of the force condition (a :class:`~hybrid_opt.kinematics.Load`), or None
+    load: object = None
 
     @staticmethod
-    def make(lo_legs, hi_legs, eps_hex, eps_tri, max_offset=np.inf) -> _Limits:
+    def make(
+        lo_legs, hi_legs, eps_hex, eps_tri, max_offset=np.inf, force_caps=None, load=None
+    ) -> _Limits:
         lo = np.broadcast_to(np.asarray(lo_legs, dtype=float), (9,)).copy()
         hi = np.broadcast_to(np.asarray(hi_legs, dtype=float), (9,)).copy()
         vals = [float(eps_hex), float(eps_tri), float(max_offset)]
         if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or any(np.isnan(v) for v in vals):
             raise InputError("limits must not be nan")
-        return _Limits(lo, hi, vals[0], vals[1], vals[2])
+        caps = None
+        if force_caps is not None:
+            caps = np.broadcast_to(np.asarray(force_caps, dtype=float), (9,)).copy()
+            if not np.all(caps > 0) or load is None:  # nan refused too
+                raise InputError("force caps must be > 0 N and come with a load")
+        return _Limits(lo, hi, vals[0], vals[1], vals[2], caps, load if caps is not None else None)
+
+    @property
+    def forces(self) -> bool:
+        """Whether the force condition is part of the margins."""
+        return self.force_caps is not None

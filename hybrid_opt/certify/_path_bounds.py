@@ -17,6 +17,7 @@ from hybrid_opt.certify._margins import (
     _HEX,
     _TRI,
     _centred,
+    _force_margins,
     _Limits,
     _margins,
     _raw,
@@ -84,8 +85,8 @@ def _offset_bounds(point: Interval, box: Interval, dbox: Interval, radius: np.nd
 class _Batch:
     """Bounds of one batch of intervals of u (arrays over the batch)."""
 
-    lower: np.ndarray  # (21, M) lower bounds of the margins over the intervals
-    upper_mid: np.ndarray  # (21, M) upper bounds of the margins at the midpoints
+    lower: np.ndarray  # (21, M) or (39, M) lower bounds of the margins over the intervals
+    upper_mid: np.ndarray  # (21 or 39, M) upper bounds of the margins at the midpoints
     rh_lo: np.ndarray  # (M,) lower bound of det_hex_ratio over the interval
     rt_lo: np.ndarray
     rh_hi_mid: np.ndarray  # (M,) upper bound of det_hex_ratio at the midpoint
@@ -100,9 +101,12 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
     pbox = path.enclose(mid, mid)
     ubox = path.enclose(a, b)
     comps = _path_inputs(pbox, path.scalar_delta)
-    legs_p, rh_p, rt_p = model_enclosure(robot, tuple(comps[:6]), tuple(comps[6:]))
+    load = limits.load
+    legs_p, rh_p, rt_p, f_p = model_enclosure(robot, tuple(comps[:6]), tuple(comps[6:]), load=load)
     duals = _path_duals(ubox, path.scalar_delta)
-    legs_d, rh_d, rt_d = model_enclosure(robot, tuple(duals[:6]), tuple(duals[6:]), DUAL_OPS)
+    legs_d, rh_d, rt_d, f_d = model_enclosure(
+        robot, tuple(duals[:6]), tuple(duals[6:]), DUAL_OPS, load=load
+    )
     r = radius[:, None]
     legs = _centred(legs_p, legs_d, r)
     rh = _centred(rh_p, rh_d, r)
@@ -115,9 +119,14 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
         off_upper_mid = up(limits.max_offset - off_dn_mid)
     else:  # no bound on the offset
         off_lower = off_upper_mid = np.full(len(a), np.inf)
+    lower = [m_box.lo, off_lower[None]]
+    upper_mid = [m_pt.hi, off_upper_mid[None]]
+    if limits.forces:
+        lower.append(_force_margins(_centred(f_p, f_d, r), limits)[0])
+        upper_mid.append(_force_margins(f_p, limits)[1])
     return _Batch(
-        lower=np.vstack([m_box.lo, off_lower[None]]),
-        upper_mid=np.vstack([m_pt.hi, off_upper_mid[None]]),
+        lower=np.vstack(lower),
+        upper_mid=np.vstack(upper_mid),
         rh_lo=rh.lo,
         rt_lo=rt.lo,
         rh_hi_mid=rh_p.hi,

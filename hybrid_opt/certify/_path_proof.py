@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_opt.certify._margins import _HEX, _OFF, _TRI, _Limits, _row_name
+from hybrid_opt.certify._margins import _FORCE, _HEX, _OFF, _TRI, _Limits, _row_name
 from hybrid_opt.certify._path_bounds import _broken_mid, _evaluate_path, _failing
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import check_float_environment
@@ -43,7 +43,7 @@ class UnprovenSpot:
     measure : str
         One of :data:`~hybrid_opt.certify._margins.MEASURES`.
     leg : int or None
-        Leg 1..9 for a stroke measure.
+        Leg 1..9 for a stroke or force measure.
     lower_bound : float
         The smallest proven lower bound of the margin on the run (mm or ratio; < 0, or a
         ratio not proven positive).
@@ -73,6 +73,8 @@ class UnprovenSpot:
             return f"leg {self.leg} stroke (lower limit)"
         if self.measure == "stroke_max":
             return f"leg {self.leg} stroke (upper limit)"
+        if self.measure == "force":
+            return f"leg {self.leg} force (N)"
         return self.measure
 
     def describe(self) -> str:
@@ -192,6 +194,8 @@ def prove_path(
     eps_hex: float,
     eps_tri: float,
     max_offset: float = np.inf,
+    force_caps=None,
+    load=None,
     max_depth: int = 12,
     probe_points: int = 9,
 ) -> PathProof:
@@ -215,6 +219,11 @@ def prove_path(
         Margins of ``det_hex_ratio`` and ``det_tri_ratio``.
     max_offset : float
         Bound of ``|offset|``, mm (``inf``: none).
+    force_caps : array_like, shape (9,), optional
+        ``(1 - margins.force) f_max``, N: the static leg forces under ``load`` are proven
+        within ``[-cap, cap]`` too (rows ``force``); None: no force condition.
+    load : Load, optional
+        The load of the force condition (with ``force_caps``).
     max_depth : int
         Bisection levels of a starting interval at most (its parts shrink to
         ``2**-max_depth`` of it); two levels are done per vectorised step.
@@ -228,7 +237,7 @@ def prove_path(
     """
     t0 = time.perf_counter()
     check_float_environment()
-    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri, max_offset)
+    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri, max_offset, force_caps, load)
     edges = _check_edges(u_edges)
     # cut at the pieces' breakpoints: every interval within one polynomial piece
     bp = path.breakpoints
@@ -298,6 +307,8 @@ def prove_path(
         "det_tri_ratio": float(np.min(lower[_TRI])),
         "offset": float(np.min(lower[_OFF])),
     }
+    if limits.forces:  # N: the least reserve of any leg's static force to its cap
+        mlb["force"] = float(np.min(lower[_FORCE:]))
     return PathProof(
         proven=not bool(unproven_leaf.any()),
         intervals=len(la),

@@ -163,3 +163,22 @@ def mat_array(m, n: int) -> np.ndarray:
         for j in range(3):
             out[:, i, j] = m[i][j]
     return out
+
+
+def leg_forces_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, load) -> np.ndarray:
+    """Static leg forces (N, 9), N, compression positive, for checked poses (N, 6) and
+    deltas (N, 3) under a :class:`~hybrid_opt.kinematics._loads.Load` (the model's
+    :func:`~hybrid_opt.kinematics._loads.static_leg_forces`, evaluated in chunks)."""
+    from hybrid_opt.kinematics._loads import static_leg_forces
+
+    n = poses.shape[0]
+    out = np.empty((n, 9))
+    for lo in range(0, n, CHUNK):
+        hi = min(n, lo + CHUNK)
+        cols = tuple(poses[lo:hi, k] for k in range(6))
+        dl = tuple(deltas[lo:hi, k] for k in range(3))
+        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+        forces = static_leg_forces(NUMPY_OPS, geo, kin, cols, load)
+        for k in range(9):
+            out[lo:hi, k] = forces[k]
+    return out

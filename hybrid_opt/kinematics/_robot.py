@@ -8,8 +8,21 @@ from functools import cached_property
 import numpy as np
 
 from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics._loads import Body, Load
 from hybrid_opt.kinematics._model import Geometry
-from hybrid_opt.kinematics._numeric import as_deltas, as_poses, evaluate_batch, split_batch
+from hybrid_opt.kinematics._numeric import (
+    as_deltas,
+    as_poses,
+    evaluate_batch,
+    leg_forces_batch,
+    split_batch,
+)
+
+__all__ = ["Robot", "check_inertia"]
+
+#: relative tolerance of the inertia checks (symmetry, and the eigenvalues' signs), of the
+#: matrix's largest entry
+_INERTIA_RTOL = 1e-9
 
 
 def _limits(name: str, value) -> np.ndarray:
@@ -18,6 +31,57 @@ def _limits(name: str, value) -> np.ndarray:
     if raw.dtype.kind not in "iuf" or raw.shape != (9,) or not np.all(np.isfinite(raw)):
         raise InputError(f"Robot.{name}: must be 9 finite numbers, got shape {raw.shape}")
     arr = raw.astype(float)
+    arr.setflags(write=False)
+    return arr
+
+
+def check_inertia(mass: float, inertia) -> np.ndarray:
+    """A body's inertia about its centre of mass, checked: a 3x3 matrix, read-only, kg mm^2.
+
+    Parameters
+    ----------
+    mass : float
+        kg, >= 0.
+    inertia : array_like, shape (3,) or (3, 3)
+        Three principal moments (a diagonal matrix) or the matrix, body axes, kg mm^2.
+
+    Returns
+    -------
+    np.ndarray, shape (3, 3)
+
+    Raises
+    ------
+    ValueError
+        Not 3 or 3x3 finite numbers; not symmetric; not positive definite although the body
+        has a mass (all zeros, a point mass, is allowed); not positive semi-definite (a
+        massless body). The message is one line, without the field's name.
+    """
+    arr = np.array(inertia, dtype=float)
+    if arr.shape == (3,):
+        arr = np.diag(arr)
+    if arr.shape != (3, 3):
+        raise ValueError(f"must be 3 values or a 3x3 matrix, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("must be finite numbers")
+    scale = float(np.abs(arr).max())
+    if scale > 0.0:
+        unit = arr / scale  # eigenvalues of the scaled matrix: no overflow near 1e308
+        asym = np.abs(unit - unit.T)
+        if asym.max() > _INERTIA_RTOL:
+            i, j = np.unravel_index(int(np.argmax(asym)), asym.shape)
+            raise ValueError(
+                f"must be symmetric, got [{i}][{j}] = {arr[i, j]:g} and [{j}][{i}] = "
+                f"{arr[j, i]:g} kg mm^2"
+            )
+        eig = np.linalg.eigvalsh(0.5 * (unit + unit.T))
+        moments = ", ".join(f"{e * scale:.6g}" for e in eig)
+        if float(mass) > 0.0 and eig.min() <= _INERTIA_RTOL:
+            raise ValueError(
+                f"not positive definite (principal moments {moments} kg mm^2): a body with a "
+                "mass needs three positive ones, or none (all zeros: a point mass)"
+            )
+        if eig.min() < -_INERTIA_RTOL:
+            raise ValueError(f"not positive semi-definite (principal moments {moments} kg mm^2)")
     arr.setflags(write=False)
     return arr
 
@@ -39,6 +103,13 @@ class Robot:
         Actuator acceleration limits, mm/s^2.
     j_max : np.ndarray, shape (9,), or None
         Actuator jerk limits, mm/s^3; None (the default) when the robot file sets none.
+    f_max : np.ndarray, shape (9,), or None
+        Actuator force limits (magnitude of the axial force), N, > 0; None (the default)
+        when the robot file sets none (no force condition).
+    bodies : tuple of Body
+        The rigid bodies the robot moves itself: platform A with the tripod's fixed parts
+        (frame ``"A"``) and platform E (frame ``"E"``); empty (the default) when the robot
+        file gives none. The legs are massless.
     """
 
     name: str
@@ -48,14 +119,16 @@ class Robot:
     v_max: np.ndarray
     a_max: np.ndarray
     j_max: np.ndarray | None = None
+    f_max: np.ndarray | None = None
+    bodies: tuple[Body, ...] = ()
     _home: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
         # a hand-built robot is checked as a robot file is, and its arrays are frozen (a
         # robot is shared by every problem made from it: a change would reach them all)
-        for name in ("leg_min", "leg_max", "v_max", "a_max", "j_max"):
+        for name in ("leg_min", "leg_max", "v_max", "a_max", "j_max", "f_max"):
             value = getattr(self, name)
-            if value is None and name == "j_max":
+            if value is None and name in ("j_max", "f_max"):
                 continue
             arr = _limits(name, value)
             if name != "leg_max" and np.any(arr <= 0):
@@ -63,6 +136,15 @@ class Robot:
             object.__setattr__(self, name, arr)
         if np.any(self.leg_min >= self.leg_max):
             raise InputError("Robot.leg_min: must be below leg_max for every leg")
+        bodies = self.bodies
+        if not isinstance(bodies, tuple | list) or not all(isinstance(b, Body) for b in bodies):
+            raise InputError("Robot.bodies: must be a tuple of Body (hybrid_opt.kinematics.Body)")
+        for k, body in enumerate(bodies):
+            try:
+                check_inertia(body.mass, body.inertia)
+            except ValueError as exc:
+                raise InputError(f"Robot.bodies[{k}].inertia: {exc}") from None
+        object.__setattr__(self, "bodies", tuple(bodies))
         geo = self.geometry
         for name, rows in (
             ("base_joints", 6),
@@ -147,6 +229,44 @@ class Robot:
     def leg_lengths(self, poses, delta=0.5) -> np.ndarray:
         """The nine leg lengths, shape (N, 9), mm."""
         return self._batch(poses, delta, "")["legs"]
+
+    def leg_forces(self, poses, delta=0.5, load: Load | None = None) -> np.ndarray:
+        """The nine static leg forces that hold a load still at each pose.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+            End-effector poses relative to home, mm and rad.
+        delta : float or array_like, shape (N,) or (N, 3)
+            In [0, 1].
+        load : Load, optional
+            Bodies, gravity (mm/s^2) and external wrench (N, N mm); None means the robot's
+            own bodies (:attr:`bodies`) under the default gravity ``[0, 0, -9810]`` and no
+            wrench. A problem's load (its payload too) is ``Problem.load``.
+
+        Returns
+        -------
+        np.ndarray, shape (N, 9)
+            Axial force of legs 1..9 (1-6 hexapod, 7-9 tripod), N, positive in compression
+            (the leg pushes its joints apart); inf or nan at a singular pose.
+
+        Raises
+        ------
+        InputError
+            Poses or delta not real, finite and of a known shape; delta outside [0, 1];
+            ``load`` not a Load.
+        """
+        p = as_poses(poses)
+        deltas = as_deltas(delta, p.shape[0])
+        if load is None:
+            load = Load(self.bodies)
+        elif not isinstance(load, Load):
+            raise InputError(
+                f"Robot.leg_forces: load must be a Load (hybrid_opt.kinematics.Load) or None, "
+                f"got {type(load).__name__}"
+            )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return leg_forces_batch(self.geometry, p, deltas, load)
 
     def hexapod_matrix(self, poses, delta=0.5) -> np.ndarray:
         """H of paper eq. 11, shape (N, 6, 6): column i = ``[s_i ; (R_A a_i) x s_i]``."""

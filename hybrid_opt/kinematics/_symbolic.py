@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hybrid_opt.kinematics._loads import Load, statics_residual
 from hybrid_opt.kinematics._model import Geometry, Ops, inverse_kinematics
 
 CASADI_OPS = Ops(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, column=ca.DM)
@@ -69,4 +70,17 @@ def leg_derivatives3_function(geo: Geometry) -> ca.Function:
         [legs, dl, ddl, dddl],
         ["q", "dq", "ddq", "dddq"],
         ["l", "dl", "ddl", "dddl"],
+    )
+
+
+def statics_function(geo: Geometry, load: Load) -> ca.Function:
+    """``(pose[6], delta[3], f[9]) -> residual[9]``: ``H f_hex - W_A`` (N; N mm) and
+    ``J_T^T f_tri - J_E^T W_E`` under ``load`` (its constants built in); zero exactly at the
+    static leg forces f (N, compression positive)."""
+    pose, delta, f = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3), ca.SX.sym("f", 9)
+    p = tuple(pose[k] for k in range(6))
+    kin = inverse_kinematics(CASADI_OPS, geo, p, tuple(delta[k] for k in range(3)))
+    res = statics_residual(CASADI_OPS, geo, kin, p, load, [f[k] for k in range(9)])
+    return ca.Function(
+        "statics", [pose, delta, f], [ca.vertcat(*res)], ["pose", "delta", "f"], ["residual"]
     )

@@ -11,9 +11,11 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_figures": ["plot_results", "plot_task"],
         "_files": [
             "JERK_COLUMNS",
+            "FORCE_COLUMNS",
             "PATH_COLUMNS",
             "PROFILE_COLUMNS",
             "csv_text",
+            "path_columns",
             "path_table",
             "read_path_csv",
             "write_path_csv",

@@ -23,10 +23,12 @@ if TYPE_CHECKING:
     from hybrid_opt.timing import Profile
 
 __all__ = [
+    "FORCE_COLUMNS",
     "JERK_COLUMNS",
     "PATH_COLUMNS",
     "PROFILE_COLUMNS",
     "csv_text",
+    "path_columns",
     "path_table",
     "read_path_csv",
     "write_path_csv",
@@ -45,6 +47,9 @@ PROFILE_COLUMNS = (
     + [f"v{i}" for i in range(1, 10)]
     + [f"a{i}" for i in range(1, 10)]
 )
+#: the static leg forces of a path (N, compression positive), after PATH_COLUMNS where the
+#: robot has force limits
+FORCE_COLUMNS = [f"f{i}" for i in range(1, 10)]
 #: the jerk columns of a jerk-limited profile (mm/s^3), after PROFILE_COLUMNS
 JERK_COLUMNS = [f"j{i}" for i in range(1, 10)]
 
@@ -58,25 +63,26 @@ def csv_text(columns: list[str], rows: np.ndarray) -> str:
     return buf.getvalue()
 
 
+def path_columns(problem: Problem) -> list[str]:
+    """The columns of ``<method>_path.csv``: :data:`PATH_COLUMNS`, then :data:`FORCE_COLUMNS`
+    (static leg forces, N) where the robot has force limits."""
+    return PATH_COLUMNS + (FORCE_COLUMNS if problem.force_limits is not None else [])
+
+
 def path_table(problem: Problem, path: PlannedPath) -> np.ndarray:
-    """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21)."""
+    """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21), or (N, 30) with
+    the static leg forces (N)."""
     ev = problem.robot.evaluate(path.poses, path.deltas)
-    return np.column_stack(
-        [
-            path.u,
-            path.poses,
-            path.deltas,
-            ev["legs"],
-            ev["det_hex_ratio"],
-            ev["det_tri_ratio"],
-        ]
-    )
+    parts = [path.u, path.poses, path.deltas, ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]]
+    if problem.force_limits is not None:
+        parts.append(problem.robot.leg_forces(path.poses, path.deltas, problem.load))
+    return np.column_stack(parts)
 
 
 def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path:
     """Write ``<method>_path.csv`` (docs/model.md's columns, one row per planning sample)."""
     target = Path(directory) / f"{path.method}_path.csv"
-    write_atomic(target, csv_text(PATH_COLUMNS, path_table(problem, path)))
+    write_atomic(target, csv_text(path_columns(problem), path_table(problem, path)))
     return target
 
 

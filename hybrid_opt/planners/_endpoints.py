@@ -134,6 +134,8 @@ def check_endpoint(
         "eps_hex": m.det_hex_ratio,
         "eps_tri": m.det_tri_ratio,
     }
+    if problem.force_limits is not None:
+        limits.update(force_caps=problem.force_limits, load=problem.load)
     dset = delta_admissible_set(
         robot,
         pose,

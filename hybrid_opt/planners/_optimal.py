@@ -345,6 +345,7 @@ def _solve_rounds(
             opt.max_iter,
             problem.via_u,
             warm=warm is not None,
+            statics=() if problem.force_limits is None else problem.load.statics_key(),
         )
         nlp, cached = get_nlp(problem.robot, st)
         run = nlp.solve(problem, seed, warm)

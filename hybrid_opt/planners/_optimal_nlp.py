@@ -59,8 +59,8 @@ __all__ = [
     "robot_fingerprint",
 ]
 
-#: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm)
-BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3}
+#: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm), force (N)
+BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3, "force": 1e-2}
 #: weights of the ``smooth`` objective
 W_OFFSET, W_DELTA_D1, W_DELTA_D2 = 10.0, 1.0, 1.0
 #: weight of the smoothness regulariser under the ``margin`` and ``fast`` objectives
@@ -121,6 +121,9 @@ class Structure:
     zeros: tuple[float, ...] = ()
     #: IPOPT started from a previous round's primal and dual solution (see :data:`WARM`)
     warm: bool = False
+    #: the force condition's load (:meth:`~hybrid_opt.kinematics.Load.statics_key`), or ()
+    #: without one: the static leg forces are then lifted variables bounded by the caps
+    statics: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -171,6 +174,8 @@ class OptimalNLP:
         self.u = np.asarray(st.points)
         self.nd = 3 if st.per_freedom else 1
         kernels = {"point": self._point_function(robot, self.nd)}
+        if st.statics:
+            kernels["statics"] = self._statics_function(robot, self.nd, st.statics)
         if st.objective == "fast":
             kernels["rate"] = self._rate_function(robot, self.nd)
         #: how the per-point kernels were evaluated: ``compiled`` (C from the cache, or
@@ -309,6 +314,25 @@ class OptimalNLP:
             constant(-INF),
             lambda p: max(offset_bound(p) - BACKOFF["offset"], 0.0) ** 2,
         )
+        if st.statics:
+            # the static leg forces (N), lifted: H f = W_A and J_T^T f = J_E^T W_E at every
+            # point, f within the caps (less the back-off)
+            def force_bound(side: int) -> Bound:
+                def bound(p):
+                    return side * np.maximum(p.force_limits - BACKOFF["force"], 0.0)[:, None]
+
+                return bound
+
+            forces = d.variable(
+                "forces",
+                ca.MX.sym("F", 9, n),
+                force_bound(-1),
+                force_bound(1),
+                constant(0.0),
+                True,
+            )
+            residual = kernels["statics"].map(n)(zz[: 3 + nd, :], nom, forces)
+            d.constraint("statics", residual, constant(0.0), constant(0.0))
         d.variable("Z", zz, constant(-INF), constant(INF), lifted_seed, True)  # bounded by links
 
         self.declaration = d
@@ -346,6 +370,17 @@ class OptimalNLP:
         q = OptimalNLP._lifted_q(z, nom, nd)
         legs, rh, rt = robot.casadi_function(q[0:6], q[6:9])
         return ca.Function("point", [z, nom], [legs, rh, rt, ca.sumsqr(z[0:3])])
+
+    @staticmethod
+    def _statics_function(robot: Robot, nd: int, statics: tuple) -> ca.Function:
+        """``(z[3 + nd], nominal pose[6], f[9]) -> residual[9]`` of the static equilibrium
+        (:func:`~hybrid_opt.kinematics.statics_function`) under the structure's load."""
+        from hybrid_opt.kinematics import Load, statics_function
+
+        z, nom, f = ca.SX.sym("z", 3 + nd), ca.SX.sym("nom", 6), ca.SX.sym("f", 9)
+        q = OptimalNLP._lifted_q(z, nom, nd)
+        fn = statics_function(robot.geometry, Load.from_statics_key(statics))
+        return ca.Function("statics_point", [z, nom, f], [fn(q[0:6], q[6:9], f)])
 
     @staticmethod
     def _rate_function(robot: Robot, nd: int) -> ca.Function:

@@ -2,7 +2,8 @@
 
 Each validator takes a value as a file holds it and returns it normalised (a float, a tuple
 of floats) or raises ``ValueError`` with the text that becomes the field's message. Lengths in
-mm, angles in rad (a pose's alpha, beta, gamma), times in s.
+mm, angles in rad (a pose's alpha, beta, gamma), times in s, masses in kg, forces in N,
+moments in N mm, inertia in kg mm^2.
 
 Limits that keep a valid-looking file from running for hours or out of memory are part of
 the contract (:data:`LIMITS`): samples, the greedy detour's grid, the control rate, the size
@@ -19,6 +20,8 @@ from pydantic import AfterValidator, BeforeValidator
 __all__ = [
     "LIMITS",
     "Finite",
+    "Fraction",
+    "Inertia",
     "Name",
     "Nine",
     "NonNegative",
@@ -27,6 +30,7 @@ __all__ = [
     "Positive",
     "PositiveMM",
     "PositiveNine",
+    "Six",
     "Three",
     "Vec3",
 ]
@@ -75,6 +79,28 @@ def _scalar_or_three(v: Any) -> tuple[float, ...]:
     if isinstance(v, list | tuple):
         return _vector(3)(v)
     return (_finite(v),) * 3
+
+
+def _inertia_entries(v: Any) -> tuple[tuple[float, ...], ...]:
+    """Three principal moments or a 3x3 matrix (rows), as a 3x3 tuple of finite floats; its
+    symmetry and definiteness are checked with the body's mass (``BodySpec``)."""
+    if not isinstance(v, list | tuple) or len(v) != 3:
+        raise ValueError(f"must be 3 values (principal moments) or a 3x3 matrix, got {_short(v)}")
+    if all(isinstance(row, list | tuple) for row in v):
+        rows = []
+        for i, row in enumerate(v):
+            if len(row) != 3:
+                raise ValueError(f"row {i} must have 3 values, got {len(row)}")
+            rows.append(tuple(_finite(x) for x in row))
+        return tuple(rows)
+    d = tuple(_finite(x) for x in v)
+    return ((d[0], 0.0, 0.0), (0.0, d[1], 0.0), (0.0, 0.0, d[2]))
+
+
+def _fraction(v: float) -> float:
+    if not 0.0 <= v < 1.0:
+        raise ValueError(f"must be in [0, 1) (a fraction of the limit kept in reserve), got {v:g}")
+    return v
 
 
 def _robot_ref(v: Any) -> str | dict:
@@ -148,6 +174,10 @@ Name = Annotated[str, BeforeValidator(_name)]
 Nine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine)]
 PositiveNine = Annotated[tuple[float, ...], BeforeValidator(_one_or_nine), _above(0.0)]
 Three = Annotated[tuple[float, ...], BeforeValidator(_scalar_or_three)]
+Six = Annotated[tuple[float, ...], BeforeValidator(_vector(6))]
+Fraction = Annotated[float, BeforeValidator(_finite), AfterValidator(_fraction)]
+#: kg mm^2, 3x3 rows (three values: the diagonal)
+Inertia = Annotated[tuple[tuple[float, ...], ...], BeforeValidator(_inertia_entries)]
 
 
 def _auto_or_bool(v: Any):

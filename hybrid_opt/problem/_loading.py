@@ -72,6 +72,9 @@ def _problem(spec: ProblemSpec, robot: Robot, source: str) -> Problem:
         objective=spec.objective,
         optimal=spec.optimal,
         source=source,
+        payload=None if spec.payload is None else spec.payload.body("E"),
+        gravity=np.asarray(spec.gravity),
+        wrench=np.asarray(spec.payload.wrench if spec.payload else (0.0,) * 6),
     )
 
 

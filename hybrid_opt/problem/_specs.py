@@ -3,7 +3,8 @@ and "Problem file (YAML)").
 
 Every spec forbids unknown keys, coerces nothing (``strict``) and is frozen; every bound sits
 on its field, so pydantic itself names the field of an error. Lengths in mm, angles in rad (a
-ring's ``angles_deg`` in degrees), actuator limits in mm/s, mm/s^2 and mm/s^3, rates in Hz.
+ring's ``angles_deg`` in degrees), actuator limits in mm/s, mm/s^2, mm/s^3 and N, rates in Hz;
+masses in kg, inertia in kg mm^2, gravity in mm/s^2, a wrench in N and N mm.
 """
 
 from __future__ import annotations
@@ -23,10 +24,12 @@ from pydantic import (
     field_validator,
 )
 
-from hybrid_opt.kinematics import Geometry, Robot
+from hybrid_opt.kinematics import Body, Geometry, Robot, check_inertia
 from hybrid_opt.problem._fields import (
     LIMITS,
     Finite,
+    Fraction,
+    Inertia,
     Name,
     Nine,
     NonNegative,
@@ -34,6 +37,7 @@ from hybrid_opt.problem._fields import (
     Pose,
     PositiveMM,
     PositiveNine,
+    Six,
     Three,
     Vec3,
     _above,
@@ -48,11 +52,14 @@ from hybrid_opt.problem._fields import (
 
 __all__ = [
     "ActuatorSpec",
+    "BodiesSpec",
+    "BodySpec",
     "DetourSpec",
     "HexapodSpec",
     "LegsSpec",
     "MarginsSpec",
     "OptimalSpec",
+    "PayloadSpec",
     "ProblemSpec",
     "Ring",
     "Ring3",
@@ -146,6 +153,54 @@ class ActuatorSpec(_Strict):
     v_max: PositiveNine = Field(description="mm/s")
     a_max: PositiveNine = Field(description="mm/s^2")
     j_max: PositiveNine | None = Field(None, description="mm/s^3, optional")
+    f_max: PositiveNine | None = Field(None, description="N, axial force, optional")
+
+
+_ZERO_INERTIA = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+class BodySpec(_Strict):
+    """A rigid body: mass (kg), centre of mass in the body's frame from its centre (mm) and
+    inertia about the centre of mass in body axes (kg mm^2: three principal moments or a
+    symmetric 3x3 matrix; positive definite for a body with a mass, or all zeros, a point
+    mass, the default)."""
+
+    mass: NonNegative = Field(description="kg")
+    com: Vec3 = Field((0.0, 0.0, 0.0), description="mm, body frame")
+    inertia: Inertia = Field(_ZERO_INERTIA, description="kg mm^2, about the com, body axes")
+
+    @field_validator("inertia")
+    @classmethod
+    def _physical(cls, v, info: ValidationInfo):
+        mass = info.data.get("mass")
+        check_inertia(0.0 if mass is None else mass, v)
+        return v
+
+    def body(self, frame: str) -> Body:
+        """The :class:`~hybrid_opt.kinematics.Body` of frame ``"A"`` or ``"E"``."""
+        return Body(frame, self.mass, np.asarray(self.com), np.asarray(self.inertia))
+
+
+class BodiesSpec(_Strict):
+    """The robot's own rigid bodies: platform A with the tripod's fixed parts, platform E."""
+
+    platform_a: BodySpec | None = None
+    platform_e: BodySpec | None = None
+
+    def bodies(self) -> tuple[Body, ...]:
+        out = []
+        for frame, spec in (("A", self.platform_a), ("E", self.platform_e)):
+            if spec is not None:
+                out.append(spec.body(frame))
+        return tuple(out)
+
+
+class PayloadSpec(BodySpec):
+    """The payload E carries (a body, com in E's frame from E's centre) and a constant
+    external wrench on it at the tool point, ``[Fx, Fy, Fz, Mx, My, Mz]`` in N and N mm,
+    base axes (a process force)."""
+
+    wrench: Six = Field((0.0,) * 6, description="N and N mm, base axes, at the tool point")
 
 
 class RobotSpec(_Strict):
@@ -155,6 +210,7 @@ class RobotSpec(_Strict):
     tool_offset: Vec3 = (0.0, 0.0, 0.0)
     legs: LegsSpec
     actuators: ActuatorSpec
+    bodies: BodiesSpec | None = None
 
     def build(self) -> Robot:
         geo = Geometry(
@@ -174,16 +230,20 @@ class RobotSpec(_Strict):
             v_max=np.asarray(self.actuators.v_max),
             a_max=np.asarray(self.actuators.a_max),
             j_max=None if self.actuators.j_max is None else np.asarray(self.actuators.j_max),
+            f_max=None if self.actuators.f_max is None else np.asarray(self.actuators.f_max),
+            bodies=() if self.bodies is None else self.bodies.bodies(),
         )
 
 
 class MarginsSpec(_Strict):
-    """Margins of the singularity-free condition: both ratios' lower bounds and the distance
-    of every leg from its stroke limits (mm)."""
+    """Margins of the singularity-free condition: both ratios' lower bounds, the distance
+    of every leg from its stroke limits (mm) and the fraction of each actuator's force limit
+    kept in reserve (in [0, 1))."""
 
     det_hex_ratio: NonNegative = 0.1
     det_tri_ratio: NonNegative = 0.1
     stroke: NonNegativeMM = Field(0.0, description="mm")
+    force: Fraction = Field(0.0, description="fraction of f_max in reserve")
 
 
 class DetourSpec(_Strict):
@@ -240,6 +300,8 @@ class ProblemSpec(_Strict):
     timing: TimingSpec = TimingSpec()
     objective: Literal["smooth", "margin", "fast"] = "smooth"
     optimal: OptimalSpec = OptimalSpec()
+    payload: PayloadSpec | None = None
+    gravity: Vec3 = Field((0.0, 0.0, -9810.0), description="mm/s^2, base frame")
 
     @field_validator("detour")
     @classmethod

@@ -1,7 +1,8 @@
 """The validated plan problem: a frozen :class:`Problem` built from a problem file.
 
-Lengths in mm, angles in rad, times in s; every field is validated as a problem file's, also
-when a problem is built by hand or changed with :meth:`Problem.replace`.
+Lengths in mm, angles in rad, times in s, masses in kg, forces in N, moments in N mm; every
+field is validated as a problem file's, also when a problem is built by hand or changed with
+:meth:`Problem.replace`.
 """
 
 from __future__ import annotations
@@ -10,12 +11,13 @@ import dataclasses
 import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from pydantic import BaseModel
 
 from hybrid_opt.errors import ProblemFileError
-from hybrid_opt.kinematics import Robot
+from hybrid_opt.kinematics import Body, Load, Robot
 from hybrid_opt.problem._fields import _pose, _scalar_or_three
 from hybrid_opt.problem._messages import _plain, _validate
 from hybrid_opt.problem._specs import (
@@ -45,7 +47,8 @@ class Problem:
         The problem's split factor (z, alpha, beta).
     delta_bounds : tuple of float
     margins : MarginsSpec
-        ``det_hex_ratio``, ``det_tri_ratio`` (lower bounds of the ratios) and ``stroke`` (mm).
+        ``det_hex_ratio``, ``det_tri_ratio`` (lower bounds of the ratios), ``stroke`` (mm) and
+        ``force`` (the fraction of each ``f_max`` kept in reserve, see :attr:`force_limits`).
     detour : DetourSpec
         ``max_offset`` (mm, the paper's vartheta) and ``step`` (mm, the greedy detour's growth).
     timing : TimingSpec
@@ -54,6 +57,15 @@ class Problem:
     optimal : OptimalSpec
     source : str
         The file it came from (or ``"<inline>"``).
+    payload : Body or None
+        The payload E carries (frame ``"E"``: mass kg, com mm in E's frame from E's centre,
+        inertia kg mm^2), None when the file gives none. By hand also a mapping
+        ``{mass, com, inertia}`` (and ``wrench``), as the file's ``payload``.
+    gravity : np.ndarray, shape (3,)
+        mm/s^2, base frame; ``[0, 0, -9810]`` by default.
+    wrench : np.ndarray, shape (6,)
+        The file's ``payload.wrench``: ``[Fx, Fy, Fz, Mx, My, Mz]`` on the payload at the
+        tool point, N and N mm, base axes; zeros by default.
     spec : ProblemSpec
         The validated file, from which :meth:`replace` builds a changed copy.
     """
@@ -75,6 +87,9 @@ class Problem:
     #: a task segment's Delta at its start, fixed: the Delta the previous segment ended with
     #: at their shared stop (None: free)
     delta_start: tuple | None = None
+    payload: Body | None = None
+    gravity: np.ndarray = dataclasses.field(default_factory=lambda: np.array(_GRAVITY))
+    wrench: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(6))
     spec: ProblemSpec = dataclasses.field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -85,13 +100,21 @@ class Problem:
             raise ProblemFileError(label, "robot", "must be a Robot (see hybrid_opt.load_robot)")
         data = {key: _plain(getattr(self, key)) for key in _SPEC_FIELDS}
         data["robot"] = "<Robot>"  # the robot object was validated when it was built
+        section = self._payload_section(label)
+        if section is not None:
+            data["payload"] = section
         spec = _validate(ProblemSpec, data, label)
         set_ = object.__setattr__
         set_(self, "spec", spec)
-        for key in ("start", "goal", "delta"):  # read-only: a problem is not changed in place
+        for key in ("start", "goal", "delta", "gravity"):  # read-only: not changed in place
             arr = np.array(getattr(spec, key), dtype=float)
             arr.setflags(write=False)
             set_(self, key, arr)
+        wrench = np.array(spec.payload.wrench if spec.payload else (0.0,) * 6, dtype=float)
+        wrench.setflags(write=False)
+        set_(self, "wrench", wrench)
+        has_body = self.payload is not None
+        set_(self, "payload", spec.payload.body("E") if has_body else None)
         set_(self, "delta_bounds", (spec.delta_bounds[0], spec.delta_bounds[1]))
         for key in ("name", "samples", "margins", "detour", "timing", "objective", "optimal"):
             set_(self, key, getattr(spec, key))
@@ -115,6 +138,60 @@ class Problem:
             if not all(lo <= d <= hi for d in ds):
                 raise ProblemFileError(label, "delta_start", f"{ds} is outside delta_bounds")
             set_(self, "delta_start", ds)
+
+    def _payload_section(self, label: str) -> dict | None:
+        """The file's ``payload`` section of :attr:`payload` and :attr:`wrench` (None: no
+        payload and no wrench), to validate as the file's."""
+        payload, wrench = self.payload, _plain(self.wrench)
+        if isinstance(payload, Body):
+            if payload.frame != "E":
+                frame = payload.frame
+                raise ProblemFileError(
+                    label, "payload", f"must be carried by E (frame 'E'), got frame {frame!r}"
+                )
+            section = {
+                "mass": payload.mass,
+                "com": payload.com.tolist(),
+                "inertia": payload.inertia.tolist(),
+            }
+        elif isinstance(payload, Mapping):
+            section = dict(payload)
+        elif payload is None:
+            if _is_zero_wrench(wrench):
+                return None
+            section = {"mass": 0.0}
+        else:
+            raise ProblemFileError(
+                label,
+                "payload",
+                f"must be a Body, a mapping {{mass, com, inertia, wrench}} or None, got "
+                f"{type(payload).__name__}",
+            )
+        if "wrench" in section:
+            if not _is_zero_wrench(wrench):
+                raise ProblemFileError(
+                    label, "payload.wrench", "given twice (as payload.wrench and as wrench)"
+                )
+        else:
+            section["wrench"] = wrench
+        return section
+
+    @cached_property
+    def load(self) -> Load:
+        """What the actuators carry: the robot's bodies and the payload, :attr:`gravity` and
+        :attr:`wrench` (built once per problem)."""
+        payload = () if self.payload is None else (self.payload,)
+        return Load(self.robot.bodies + payload, self.gravity, self.wrench)
+
+    @cached_property
+    def force_limits(self) -> np.ndarray | None:
+        """The force limits in force, shape (9,), N: ``(1 - margins.force) * robot.f_max``;
+        None when the robot has no ``f_max`` (no force condition)."""
+        if self.robot.f_max is None:
+            return None
+        caps = (1.0 - self.margins.force) * self.robot.f_max
+        caps.setflags(write=False)
+        return caps
 
     @property
     def via_u(self) -> tuple[float, ...]:
@@ -145,7 +222,10 @@ class Problem:
         """A validated copy with some fields changed, e.g. ``replace(samples=11)``.
 
         A section given as a mapping is merged into the current one:
-        ``replace(detour={"max_offset": 0.5})`` keeps ``detour.step``.
+        ``replace(detour={"max_offset": 0.5})`` keeps ``detour.step``. So is ``payload``, as
+        the file's section: ``replace(payload={"mass": 5})`` keeps its com, inertia and the
+        wrench, ``replace(payload={"wrench": [...]})`` changes :attr:`wrench`, and
+        ``replace(payload=None)`` drops the payload and its wrench (unless ``wrench`` is given).
 
         Raises
         ------
@@ -163,7 +243,37 @@ class Problem:
             current = getattr(self, key)
             if isinstance(value, Mapping) and isinstance(current, BaseModel):
                 changes[key] = {**current.model_dump(), **value}
+            elif key == "payload" and value is None:
+                changes.setdefault("wrench", np.zeros(6))  # the file's section, wrench and all
+            elif key == "payload" and isinstance(value, Mapping):
+                value = dict(value)
+                if "wrench" in value:
+                    if "wrench" in changes:
+                        raise ProblemFileError(
+                            label, "payload.wrench", "given twice (as payload.wrench and as wrench)"
+                        )
+                    changes["wrench"] = value.pop("wrench")
+                if isinstance(current, Body):
+                    value = {
+                        "mass": current.mass,
+                        "com": current.com.tolist(),
+                        "inertia": current.inertia.tolist(),
+                        **value,
+                    }
+                changes[key] = value
         return dataclasses.replace(self, **changes)
+
+
+_GRAVITY = (0.0, 0.0, -9810.0)
+
+
+def _is_zero_wrench(value) -> bool:
+    """``value`` is six zeros (no external wrench)."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return False
+    return arr.shape == (6,) and not np.any(arr)
 
 
 _SPEC_FIELDS = (
@@ -178,4 +288,5 @@ _SPEC_FIELDS = (
     "timing",
     "objective",
     "optimal",
+    "gravity",
 )

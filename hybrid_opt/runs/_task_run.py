@@ -19,9 +19,9 @@ import numpy as np
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.outputs import (
     JERK_COLUMNS,
-    PATH_COLUMNS,
     PROFILE_COLUMNS,
     csv_text,
+    path_columns,
     path_table,
     write_staged,
     write_summary,
@@ -244,7 +244,8 @@ def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path
                 table = path_table(task.segments[k], seg.runs[m].result.path)
                 tables.append(np.column_stack([np.full(len(table), k), table]))
             write_atomic(
-                directory / f"{m}_path.csv", csv_text(["segment", *PATH_COLUMNS], np.vstack(tables))
+                directory / f"{m}_path.csv",
+                csv_text(["segment", *path_columns(task.segments[0])], np.vstack(tables)),
             )
             prof = profiles[m]
             if prof is not None:

@@ -123,9 +123,20 @@ def _load_source(path: str | Path) -> tuple[Any, Margins, str]:
             float(m.det_tri_ratio),
             float(m.stroke),
             tuple(float(b) for b in problem.delta_bounds),
+            *_force_condition(problem.force_limits, problem.load),
         )
         return problem.robot, margins, "problem"
-    return load_robot(path), Margins(), "robot"
+    robot = load_robot(path)
+    if robot.f_max is None:
+        return robot, Margins(), "robot"
+    from hybrid_opt.kinematics import Load
+
+    return robot, Margins(force_caps=tuple(robot.f_max), load=Load(robot.bodies)), "robot"
+
+
+def _force_condition(caps, load) -> tuple:
+    """``(force_caps, load)`` of :class:`Margins`: none without force limits."""
+    return (None, None) if caps is None else (tuple(float(c) for c in caps), load)
 
 
 def run_workspace(
@@ -250,6 +261,7 @@ def run_workspace(
             "det_tri_ratio": margins.det_tri_ratio,
             "stroke_mm": margins.stroke,
             "delta_bounds": list(margins.delta_bounds),
+            **({} if margins.force_caps is None else {"force_caps_n": list(margins.force_caps)}),
         },
         "grid": {
             a: {"lo": v[0], "hi": v[-1], "n": len(v)} for a, v in zip(AXES, g.axes, strict=True)

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from hybrid_opt.kinematics import leg_forces_batch
 from hybrid_opt.runs._workspace_grid import Grid, Margins
 
 __all__ = ["evaluate_chunk"]
@@ -74,6 +75,14 @@ def evaluate_chunk(
         & (rh > 0)
         & (rt > 0)
     )
+    if margins.force_caps is not None:  # static leg forces within their caps (N)
+        caps = np.asarray(margins.force_caps)
+        flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            size = np.abs(leg_forces_batch(robot.geometry, flat_poses, flat_deltas, margins.load))
+        size = np.where(np.isnan(size), np.inf, size)
+        ok &= np.all(size <= caps, axis=1)
+        margin = np.minimum(margin, np.min(1.0 - size / caps, axis=1))
     return ok.reshape(p, k), margin.reshape(p, k)
 
 

@@ -23,12 +23,15 @@ _POS_LIMIT, _ANG_LIMIT = 10_000.0, 2 * math.pi
 @dataclass(frozen=True)
 class Margins:
     """The singularity-free condition's margins: ratios (dimensionless), stroke (mm), and
-    the bounds of Delta."""
+    the bounds of Delta; with force limits, the caps (N) and the load whose static leg forces
+    must keep within them."""
 
     det_hex_ratio: float = 0.1
     det_tri_ratio: float = 0.1
     stroke: float = 0.0
     delta_bounds: tuple[float, float] = (0.0, 1.0)
+    force_caps: tuple[float, ...] | None = None
+    load: object = None
 
 
 @dataclass(frozen=True)
