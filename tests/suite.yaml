@@ -8,3 +8,5 @@ narrow_goal.yaml:         {nominal: not_certified, greedy: failed,     optimal: 
 yaw_infeasible.yaml:      {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
 start_out_of_stroke.yaml: {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
 task_square.yaml:         {nominal: certified,     greedy: certified,  optimal: certified}
+payload.yaml:             {nominal: not_certified, greedy: certified,  optimal: certified}
+force_infeasible.yaml:    {nominal: infeasible,    greedy: infeasible, optimal: infeasible}

@@ -142,7 +142,8 @@ def _split_dim(batch: _DeltaBatch, undecided_rows: np.ndarray, lo, hi, resolutio
     wider than ``resolution``; -1 where no side is wider."""
     width = hi - lo
     sm = batch.smear  # (20, M, d)
-    norm = sm / (np.sum(sm, axis=2, keepdims=True) + 1e-300)
+    with np.errstate(over="ignore", invalid="ignore"):  # a force bound of ~1e308: no guide
+        norm = sm / (np.sum(sm, axis=2, keepdims=True) + 1e-300)
     norm = np.where(np.isfinite(norm), norm, 1.0)
     score = np.sum(norm * undecided_rows[:, :, None], axis=0)
     # a side on which no undecided margin depends is never cut (a Delta of a freedom the

@@ -20,6 +20,6 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_numeric": ["DELTA_SLACK", "as_deltas", "leg_forces_batch", "mat_array"],
         "_robot": ["Robot", "check_inertia"],
         "_rounding": ["check_float_environment", "down", "up"],
-        "_symbolic": ["leg_derivatives3_function", "statics_function"],
+        "_symbolic": ["dynamic_forces_function", "leg_derivatives3_function", "statics_function"],
     },
 )

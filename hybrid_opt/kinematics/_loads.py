@@ -175,8 +175,15 @@ def _cramer_columns(cols: list, rhs: tuple, det, solve6: bool) -> list:
     return out
 
 
-def support_wrenches(ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load: Load):
-    """What the legs must carry at a pose held still under ``load``.
+def support_wrenches(
+    ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load: Load, frame_wrenches=None
+):
+    """What the legs must carry at a pose under ``load``: held still, or with the frames'
+    own support wrenches given (``frame_wrenches``, a moving load).
+
+    ``frame_wrenches`` maps ``"A"`` and ``"E"`` to ``(F, M)``: the force (N) and the moment
+    about the frame's centre (N mm, base axes) the frame's bodies need (their weight and
+    inertia); None: the static ones. The external wrench is taken from ``load`` either way.
 
     Returns
     -------
@@ -189,7 +196,11 @@ def support_wrenches(ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load
     sp = kin.split
     r_e = rot_xyz(ops, pose[3], pose[4], pose[5])
     # W_E about E's centre: E's bodies, less the external wrench moved from the tool point
-    f_e, m_e = _support(ops, load, "E", r_e)
+    if frame_wrenches is None:
+        f_e, m_e = _support(ops, load, "E", r_e)
+        f_a, m_a = _support(ops, load, "A", sp.r_a)
+    else:
+        (f_e, m_e), (f_a, m_a) = frame_wrenches["E"], frame_wrenches["A"]
     w = [float(x) for x in load.wrench]
     if any(w):
         f_ext, m_ext = tuple(w[:3]), tuple(w[3:])
@@ -198,7 +209,6 @@ def support_wrenches(ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load
         f_e = tuple(a - b for a, b in zip(f_e, f_ext, strict=True))
         m_e = tuple(a - b for a, b in zip(m_e, m_ext, strict=True))
     # W_A about A's centre: A's bodies plus W_E moved from E's centre
-    f_a, m_a = _support(ops, load, "A", sp.r_a)
     e_from_a = _matvec(sp.r_a, (0.0, 0.0, sp.q_tri[0] + geo.h_tri))
     f_total = tuple(a + b for a, b in zip(f_a, f_e, strict=True))
     m_total = _add(_add(m_a, m_e), _cross(e_from_a, f_e))
@@ -218,8 +228,11 @@ def _columns(kin: Kinematics) -> tuple[list, list]:
     return cols6, cols3
 
 
-def static_leg_forces(ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load: Load):
-    """The nine static leg forces (N, compression positive) of a pose under ``load``.
+def static_leg_forces(
+    ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, load: Load, frame_wrenches=None
+):
+    """The nine static leg forces (N, compression positive) of a pose under ``load`` (with
+    ``frame_wrenches``, see :func:`support_wrenches`: the forces of a moving load).
 
     Parameters
     ----------
@@ -238,7 +251,7 @@ def static_leg_forces(ops: Ops, geo: Geometry, kin: Kinematics, pose: tuple, loa
     list of 9 scalars
         f_1 .. f_9, N (legs 1-6 hexapod, 7-9 tripod).
     """
-    w_a, w_tri = support_wrenches(ops, geo, kin, pose, load)
+    w_a, w_tri = support_wrenches(ops, geo, kin, pose, load, frame_wrenches)
     cols6, cols3 = _columns(kin)
     hexf = _cramer_columns(cols6, w_a, kin.det_hex(), solve6=True)
     trif = _cramer_columns(cols3, w_tri, kin.det_tri(), solve6=False)

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from hybrid_opt.kinematics._loads import Load, statics_residual
-from hybrid_opt.kinematics._model import Geometry, Ops, inverse_kinematics
+from hybrid_opt.kinematics._loads import Load, static_leg_forces, statics_residual
+from hybrid_opt.kinematics._model import Geometry, Ops, inverse_kinematics, rot_xyz
 
 CASADI_OPS = Ops(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, column=ca.DM)
 
@@ -83,4 +83,72 @@ def statics_function(geo: Geometry, load: Load) -> ca.Function:
     res = statics_residual(CASADI_OPS, geo, kin, p, load, [f[k] for k in range(9)])
     return ca.Function(
         "statics", [pose, delta, f], [ca.vertcat(*res)], ["pose", "delta", "f"], ["residual"]
+    )
+
+
+def _mat(rows) -> ca.SX:
+    return ca.vertcat(
+        *[ca.horzcat(*[ca.SX(x) if isinstance(x, float) else x for x in r]) for r in rows]
+    )
+
+
+def _vec(v) -> ca.SX:
+    return ca.vertcat(*[ca.SX(x) if isinstance(x, float) else x for x in v])
+
+
+def dynamic_forces_function(geo: Geometry, load: Load) -> ca.Function:
+    """``(q[9], qd[9], qdd[9]) -> f[9]``: the leg forces (N, compression positive) of a
+    moving load, ``q = [pose, delta]`` (mm, rad) and its first and second time derivatives.
+
+    Each body (massless legs; frictionless joints) needs the support wrench ``F = 1e-3 m (a -
+    g)`` (N), ``M = 1e-3 (I w' + w x I w) + (c - p) x F`` (N mm) about its frame's centre p,
+    with its centre of mass c, acceleration a, angular velocity w and acceleration w' (base
+    axes; I in base axes) from the chain rule of the model's split; the forces then follow as
+    for a static load (:func:`~hybrid_opt.kinematics.static_leg_forces`). With qd = qdd = 0
+    they are the static forces.
+    """
+    q, qd, qdd = ca.SX.sym("q", 9), ca.SX.sym("qd", 9), ca.SX.sym("qdd", 9)
+    pose = tuple(q[k] for k in range(6))
+    kin = inverse_kinematics(CASADI_OPS, geo, pose, tuple(q[6 + k] for k in range(3)))
+    sp = kin.split
+    r_e = _mat(rot_xyz(CASADI_OPS, pose[3], pose[4], pose[5]))
+    r_a = _mat(sp.r_a)
+    tool = ca.DM(list(map(float, geo.tool_offset)))
+    p_tool = ca.vertcat(
+        pose[0] + float(tool[0]),
+        pose[1] + float(tool[1]),
+        pose[2] + (geo.h_hex + geo.h_tri + float(tool[2])),
+    )
+    centres = {"E": p_tool - ca.mtimes(r_e, tool), "A": _vec(sp.p_a)}
+    rotations = {"E": r_e, "A": r_a}
+
+    def rate(expr):
+        return ca.jtimes(expr, q, qd)
+
+    def accel(expr):
+        first = rate(expr)
+        return ca.jtimes(first, q, qd) + ca.jtimes(expr, q, qdd)
+
+    g = ca.DM(list(map(float, load.gravity)))
+    wrenches = {}
+    for frame in ("A", "E"):
+        rot, centre = rotations[frame], centres[frame]
+        r_dot = ca.reshape(rate(ca.vec(rot)), 3, 3)
+        w_hat = ca.mtimes(r_dot, rot.T)
+        w = ca.vertcat(w_hat[2, 1], w_hat[0, 2], w_hat[1, 0])
+        w_dot = ca.jtimes(w, q, qd) + ca.jtimes(w, qd, qdd)
+        force, moment = ca.SX.zeros(3), ca.SX.zeros(3)
+        for body in load.bodies:
+            if body.frame != frame or body.mass == 0.0:
+                continue
+            c = centre + ca.mtimes(rot, ca.DM(list(map(float, body.com))))
+            f_body = 1e-3 * body.mass * (accel(c) - g)
+            inertia = ca.mtimes(ca.mtimes(rot, ca.DM(body.inertia)), rot.T)
+            spin = ca.mtimes(inertia, w_dot) + ca.cross(w, ca.mtimes(inertia, w))
+            force = force + f_body
+            moment = moment + 1e-3 * spin + ca.cross(c - centre, f_body)
+        wrenches[frame] = (tuple(force[k] for k in range(3)), tuple(moment[k] for k in range(3)))
+    forces = static_leg_forces(CASADI_OPS, geo, kin, pose, load, wrenches)
+    return ca.Function(
+        "dynamic_forces", [q, qd, qdd], [ca.vertcat(*forces)], ["q", "qd", "qdd"], ["f"]
     )

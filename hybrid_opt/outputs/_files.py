@@ -87,11 +87,15 @@ def write_path_csv(directory: Path, problem: Problem, path: PlannedPath) -> Path
 
 
 def write_profile_csv(directory: Path, method: str, prof: Profile) -> Path:
-    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2, and j1..j9 mm/s^3
-    when the profile is jerk-limited)."""
+    """Write ``<method>_profile.csv`` (t s, u, l mm, v mm/s, a mm/s^2, then j1..j9 mm/s^3
+    when the profile is jerk-limited and f1..f9 N, the legs' forces under the moving load,
+    where the robot has force limits)."""
     target = Path(directory) / f"{method}_profile.csv"
-    jerks = getattr(prof, "jerks", None) is not None
-    columns = PROFILE_COLUMNS + JERK_COLUMNS if jerks else PROFILE_COLUMNS
+    columns = list(PROFILE_COLUMNS)
+    if getattr(prof, "jerks", None) is not None:
+        columns += JERK_COLUMNS
+    if getattr(prof, "forces", None) is not None:
+        columns += FORCE_COLUMNS
     write_atomic(target, csv_text(columns, prof.table()))
     return target
 

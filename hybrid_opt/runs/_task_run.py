@@ -18,6 +18,7 @@ import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.outputs import (
+    FORCE_COLUMNS,
     JERK_COLUMNS,
     PROFILE_COLUMNS,
     csv_text,
@@ -249,7 +250,10 @@ def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path
             )
             prof = profiles[m]
             if prof is not None:
-                columns = PROFILE_COLUMNS + (JERK_COLUMNS if prof.shape[1] > 30 else [])
+                forces = task.segments[0].force_limits is not None
+                extra = prof.shape[1] - 1 - len(PROFILE_COLUMNS) - (9 if forces else 0)
+                columns = PROFILE_COLUMNS + (JERK_COLUMNS if extra == 9 else [])
+                columns = columns + (FORCE_COLUMNS if forces else [])
                 write_atomic(directory / f"{m}_profile.csv", csv_text(["segment", *columns], prof))
         write_summary(directory, task.name, outcome.summaries())
         if plots:

@@ -68,6 +68,13 @@ class Profile:
         Points of the path at which the legs' derivatives were evaluated, each once: the
         reference durations' sampling, TOPP-RA's grid, the dense check and the control
         periods.
+    forces : np.ndarray, shape (K, 9), or None
+        The legs' forces under the moving load at the rows, N (compression positive), where
+        the robot has force limits.
+    max_dynamic_force_ratio : float or None
+        Largest ``|f| / f_max`` found along the motion (the rows and the law's knots).
+    force_stretch : float or None
+        The uniform slowing of the time law that the force limits needed (1.0: none).
     """
 
     t: np.ndarray
@@ -95,12 +102,16 @@ class Profile:
     corrected_intervals: int = 0
     correction_rounds: int = 0
     evaluated_points: int = 0
+    forces: np.ndarray | None = None
+    max_dynamic_force_ratio: float | None = None
+    force_stretch: float | None = None
 
     def table(self) -> np.ndarray:
-        """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9 (and j1..j9
-        when the profile has jerks)."""
+        """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9 (then j1..j9
+        when the profile has jerks, and f1..f9 when it has forces)."""
         cols = [self.t, self.u, self.legs, self.speeds, self.accels]
-        return np.column_stack(cols if self.jerks is None else [*cols, self.jerks])
+        cols += [x for x in (self.jerks, self.forces) if x is not None]
+        return np.column_stack(cols)
 
     def summary(self) -> dict:
         return {
@@ -127,6 +138,14 @@ class Profile:
                     "max_jerk_ratio": self.max_jerk_ratio,
                     "jerk_time_s": self.jerk_time_s,
                     "jerk": self.jerk_info,
+                }
+            ),
+            **(
+                {}
+                if self.forces is None
+                else {
+                    "max_dynamic_force_ratio": self.max_dynamic_force_ratio,
+                    "force_stretch": self.force_stretch,
                 }
             ),
         }

@@ -32,7 +32,8 @@ import numpy as np
 
 from hybrid_opt.errors import InputError, TimingError
 from hybrid_opt.paths import PlannedPath
-from hybrid_opt.timing._law import _time_law, _verified_law
+from hybrid_opt.timing._forces import force_check, row_rates
+from hybrid_opt.timing._law import _eval_law, _time_law, _verified_law
 from hybrid_opt.timing._legs import _bounds, _LegCache
 from hybrid_opt.timing._profile import Profile
 from hybrid_opt.timing._verify import LIMIT_RTOL, MAX_ROWS, check_on_path
@@ -186,6 +187,9 @@ def time_optimal_profile(
             f"the {path.method} profile breaks the limits (speed {law.vr:.6f}, acceleration "
             f"{law.ar:.6f} of the limit)"
         )
+    forces, before = None, law.duration
+    if problem.force_limits is not None:
+        law, forces = _force_limited(problem, path, cache, grid, law, v_max, a_max)
     leg_err, pos_err, ang_err = check_on_path(robot, path, law.s, law.legs, 1e-9, "")
     profile = Profile(
         t=law.times,
@@ -208,12 +212,71 @@ def time_optimal_profile(
         corrected_intervals=law.corrected_intervals,
         correction_rounds=law.rounds,
         evaluated_points=law.evaluated_points,
+        **(
+            {}
+            if forces is None
+            else _force_fields(forces, law.duration / before, rows=len(law.times))
+        ),
     )
     if j_max is None:
         return profile
     from hybrid_opt.timing._jerk import jerk_limited_profile
 
-    return jerk_limited_profile(problem, path, profile, grid, law.sd, v_max, a_max, j_max, s_cap)
+    jerked = jerk_limited_profile(problem, path, profile, grid, law.sd, v_max, a_max, j_max, s_cap)
+    if problem.force_limits is None:
+        return jerked
+    sd_r, sdd_r = row_rates(problem, path, jerked)
+    chk = force_check(problem, path, jerked.u, sd_r, sdd_r)
+    if chk.stretch > 1.0:
+        leg, u_at = chk.worst
+        raise TimingError(
+            f"the {path.method} jerk-limited profile breaks the force limits: leg {leg} at "
+            f"u = {u_at:.4f} needs the motion {chk.stretch:.4g}x slower (the jerk stage "
+            "does not slow a profile for its forces)"
+        )
+    return replace(jerked, **_force_fields(chk, profile.force_stretch, rows=len(jerked.t)))
+
+
+#: rounds of the uniform slowing for the force limits (each one exact at the checked points;
+#: the next one checks the slowed law's own rows)
+FORCE_ROUNDS = 4
+
+
+def _force_limited(problem, path, cache, grid, law, v_max, a_max):
+    """The verified law slowed uniformly until the leg forces of the moving load keep within
+    their caps at its rows and on both sides of every knot (where its acceleration jumps);
+    returns the law and the :class:`~hybrid_opt.timing._forces.ForceCheck` of its points."""
+    period = 1.0 / problem.timing.rate_hz
+    for _ in range(FORCE_ROUNDS):
+        ts, acc = _time_law(grid, law.sd)
+        s_r, sd_r, sdd_r = _eval_law(grid, law.sd, ts, acc, law.times)
+        inner = slice(1, len(grid) - 1)
+        u = np.concatenate([s_r, grid[inner], grid[inner]])
+        sd = np.concatenate([sd_r, law.sd[inner], law.sd[inner]])
+        sdd = np.concatenate([sdd_r, acc[:-1], acc[1:]])
+        chk = force_check(problem, path, u, sd, sdd)
+        if chk.stretch <= 1.0:
+            return law, chk
+        leg, u_at = chk.worst
+        if not np.isfinite(chk.stretch):
+            raise TimingError(
+                f"the {path.method} path's static force of leg {leg} at u = {u_at:.4f} is "
+                "over its limit: not timed"
+            )
+        law = _verified_law(cache, grid, law.sd / (chk.stretch * (1 + 1e-9)), v_max, a_max, period)
+    raise TimingError(
+        f"the {path.method} profile could not be slowed within the force limits in "
+        f"{FORCE_ROUNDS} rounds (leg {leg} at u = {u_at:.4f})"
+    )
+
+
+def _force_fields(chk, stretch: float, rows: int) -> dict:
+    """The Profile fields of a force check (its first ``rows`` points are the profile's)."""
+    return {
+        "forces": chk.forces[:rows],
+        "max_dynamic_force_ratio": chk.ratio,
+        "force_stretch": stretch,
+    }
 
 
 #: a path whose legs move less than this (mm, far below an actuator's resolution) is no

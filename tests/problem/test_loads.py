@@ -210,7 +210,16 @@ def test_inertia_forms_and_per_leg_force_limits():
     assert massless.payload.mass == 0.0 and massless.wrench.tolist() == [1.0] * 6
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in PROBLEMS.glob("*.yaml")))
+WITHOUT_LOAD = sorted(p.name for p in PROBLEMS.glob("*.yaml") if "payload:" not in p.read_text())
+
+
+def test_the_suite_has_problems_with_and_without_loads():
+    assert len(WITHOUT_LOAD) >= 8 and {"payload.yaml", "force_infeasible.yaml"}.isdisjoint(
+        WITHOUT_LOAD
+    )
+
+
+@pytest.mark.parametrize("name", WITHOUT_LOAD)
 def test_problems_without_load_data_are_as_before(name):
     """No f_max, bodies, payload or gravity in a file: nothing new to check."""
     if name == "task_square.yaml":
