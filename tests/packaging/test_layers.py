@@ -131,10 +131,93 @@ def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
     return out
 
 
+#: what a stage may take from the top-level package itself (not its API: that is the stages')
+TOP_LEVEL_ALLOWED = {"__version__"}
+#: dynamic imports, read like import statements when their argument is a literal
+DYNAMIC = {"import_module", "__import__", "load"}
+
+
+def door_violations(root: Path) -> list[str]:
+    """Imports of a stage's module that skip the doors: the top-level API (``import
+    hybrid_opt``, ``from hybrid_opt import run``), another stage's private module
+    (``hybrid_opt.paths._planned``; the private ``_runtime`` is every stage's), and dynamic
+    imports of literal names (``importlib.import_module("hybrid_opt.runs")``) that go up."""
+    files = {_module_name(root, f): f for f in root.rglob("*.py")}
+    rank = {
+        s: i
+        for i, layer in enumerate(contract_layers(root.parent / "pyproject.toml"))
+        for s in layer
+    }
+    bad = []
+    for name, file in sorted(files.items()):
+        here = _stage(name)
+        if here is None or here in ("cli", "testing"):
+            continue  # the top level and its command line may use the public API
+        tree = ast.parse(file.read_text(), str(file))
+        targets = []
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                targets += [(a.name, node.lineno) for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                if node.module == PACKAGE:
+                    names = {a.name for a in node.names} - TOP_LEVEL_ALLOWED
+                    bad += [
+                        f"{name}:{node.lineno}: from {PACKAGE} import {n}" for n in sorted(names)
+                    ]
+                else:
+                    targets.append((node.module, node.lineno))
+            elif isinstance(node, ast.Call):
+                f = node.func
+                called = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+                arg = node.args[0] if node.args else None
+                if (
+                    called in DYNAMIC
+                    and isinstance(arg, ast.Constant)
+                    and isinstance(arg.value, str)
+                ):
+                    other = _stage(arg.value) if arg.value.startswith(PACKAGE) else None
+                    if arg.value == PACKAGE or (
+                        other not in (None, here) and rank.get(other, -1) <= rank.get(here, -1)
+                    ):
+                        bad.append(f"{name}:{node.lineno}: {called}({arg.value!r}) goes up")
+                    targets.append((arg.value, node.lineno))
+        for target, line in targets:
+            if target == PACKAGE:
+                bad.append(f"{name}:{line}: import {PACKAGE} (the top-level API)")
+                continue
+            parts = target.split(".")
+            if parts[0] != PACKAGE or len(parts) < 3:
+                continue
+            if parts[1] not in (here, "_runtime") and parts[2].startswith("_"):
+                bad.append(f"{name}:{line}: {target} is private to the stage {parts[1]}")
+    return bad
+
+
 def test_every_module_is_in_a_layer_and_no_import_goes_up():
     graph = import_graph(ROOT / PACKAGE)
     assert len(graph) > 50  # the whole package was read
     assert upward_imports(graph, contract_layers()) == []
+
+
+def test_stages_import_each_other_only_through_their_doors():
+    assert door_violations(ROOT / PACKAGE) == []
+
+
+DOOR_PLANTS = {
+    "the top-level API": "def _planted():\n    from hybrid_opt import run\n",
+    "the bare package": "import hybrid_opt\n",
+    "a dynamic import": "import importlib\nimportlib.import_module('hybrid_opt.runs')\n",
+    "another stage's private module": "from hybrid_opt.paths._planned import offset_path\n",
+}
+
+
+@pytest.mark.parametrize("plant", DOOR_PLANTS)
+def test_an_import_past_the_doors_is_found(tmp_path, plant):
+    pkg = _copy(tmp_path)
+    target = pkg / "certify" / "_certificate.py"
+    target.write_text(target.read_text() + "\n\n" + DOOR_PLANTS[plant])
+    bad = door_violations(pkg)
+    assert len(bad) >= 1 and all("certify._certificate" in b for b in bad), bad
 
 
 def test_no_import_circle_in_any_scope():
@@ -196,7 +279,7 @@ def test_an_upward_import_in_any_scope_breaks_the_contract(tmp_path, scope):
         text=True,
         timeout=120,
     )
-    assert done.returncode == 1 and "BROKEN" in done.stdout.upper(), done.stdout + done.stderr
+    assert done.returncode == 1 and "0 kept, 1 broken" in done.stdout, done.stdout + done.stderr
 
 
 def test_an_import_circle_inside_a_stage_is_found(tmp_path):
@@ -219,6 +302,11 @@ def test_the_real_tree_passes_lint_imports():
     if lint is None:
         pytest.skip("lint-imports (import-linter, in the dev extra) is not installed")
     done = subprocess.run(
-        [lint, "--no-cache"], cwd=ROOT, capture_output=True, text=True, timeout=120
+        [lint, "--no-cache"],
+        cwd=ROOT,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},  # this tree, not an install
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
-    assert done.returncode == 0, done.stdout + done.stderr
+    assert done.returncode == 0 and "1 kept, 0 broken" in done.stdout, done.stdout + done.stderr
