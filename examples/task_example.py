@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hybrid_opt.problem._task import load_task
-from hybrid_opt.runs._task_run import run_task
+from hybrid_opt.problem import load_task
+from hybrid_opt.runs import run_task
 
 HERE = Path(__file__).resolve().parent
 

@@ -317,7 +317,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         "--video", action="store_true", help="also write animation.mp4 (or .gif), optimal path"
     )
     s.set_defaults(func=cmd_solve)
-    b = sub.add_parser("bench", help="benchmarks (speed targets of the issues)")
+    b = sub.add_parser("bench", help="benchmarks and their speed targets")
     b.add_argument(
         "which",
         nargs="?",

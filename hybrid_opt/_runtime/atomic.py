@@ -33,26 +33,29 @@ def fsync_folder(folder: str | Path) -> None:
         os.close(fd)
 
 
-def write_atomic(path: str | Path, data: str | bytes, *, mode: int = 0o644) -> Path:
+def write_atomic(path: str | Path, data, *, mode: int = 0o644) -> Path:
     """Replace ``path`` with ``data`` atomically and durably; returns ``path``.
 
     Parameters
     ----------
     path : str or Path
         The target; its folder is created if missing.
-    data : str or bytes
-        The content; text is written as UTF-8 with its line ends as given.
+    data : str, bytes or an iterable of them
+        The content; text is written as UTF-8 with its line ends as given. An iterable is
+        written piece by piece (a large file is never held whole in memory).
     mode : int
-        The permissions of the file (a temporary file is private until chmod).
+        The permissions of the file (a temporary file is private until chmod): results
+        are ordinary files, 0644 by default.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
+    pieces = [data] if isinstance(data, str | bytes | bytearray) else data
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path.name), suffix=TEMP_SUFFIX)
     try:
         with os.fdopen(fd, "wb") as fh:
             os.fchmod(fh.fileno(), mode)
-            fh.write(raw)
+            for piece in pieces:
+                fh.write(piece.encode("utf-8") if isinstance(piece, str) else piece)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -66,7 +66,7 @@ __all__ = [
 _LOG = logging.getLogger(__name__)
 
 #: compiler flags: -O1 took about 4x longer to compile (7-9 s against ~2 s for the per-point
-#: kernel) for a ~20 % faster Hessian (README, "Speed"): compiled without optimisation
+#: kernel) for a ~20 % faster Hessian (docs/performance.md): compiled without optimisation
 CFLAGS = ("-O0", "-shared", "-fPIC")
 #: functions compiled with other flags, by name: the ``fast`` objective's leg rates at -O1
 #: (their Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan

@@ -172,8 +172,14 @@ def _carry_over(old: Path, new: Path) -> None:
 def _link_or_copy(src, dst) -> None:
     try:
         os.link(src, dst, follow_symlinks=False)
-    except OSError:
+    except OSError:  # no hard links here: a copy, made durable like the run's own files
         shutil.copy2(src, dst, follow_symlinks=False)
+        if not os.path.islink(dst):
+            fd = os.open(dst, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -258,7 +264,9 @@ def _recover_inside(out: Path) -> None:
     The journal is trusted only as far as it names the staging folder and plain file names
     inside ``out`` (no ``/``, no ``..``)."""
     journal = out / JOURNAL
-    for tmp in out.glob(f"{temp_prefix(JOURNAL)}*{TEMP_SUFFIX}"):  # a journal never written
+    # a journal never written (the helper's temporary names, and the older fixed one)
+    leftovers = [*out.glob(f"{temp_prefix(JOURNAL)}*{TEMP_SUFFIX}"), out / f"{JOURNAL}.tmp"]
+    for tmp in leftovers:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
     if journal.exists():

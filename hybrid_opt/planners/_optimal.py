@@ -54,7 +54,7 @@ __all__ = [
     "spline_path",
 ]
 
-#: the objectives of the optimal planner (README, "The optimal planner")
+#: the objectives of the optimal planner (docs/planners.md)
 OBJECTIVES = ("smooth", "margin", "fast")
 
 

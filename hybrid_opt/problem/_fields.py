@@ -35,7 +35,7 @@ __all__ = [
     "Vec3",
 ]
 
-#: what a problem file may ask for on this machine (README, "Limits")
+#: what a problem file may ask for on this machine (docs/safety.md, "Hostile input")
 LIMITS = {
     "samples": 2001,  # ~6 s per planner at 2001 (the paper uses 101)
     "detour_sizes": 1000,  # detour.max_offset / detour.step: 6 via points per size and sample

@@ -274,7 +274,7 @@ class TimingSpec(_Strict):
 
 
 class OptimalSpec(_Strict):
-    """Options of the optimal planner (not in docs/model.md; see the README)."""
+    """Options of the optimal planner (docs/planners.md)."""
 
     delta_per_freedom: Annotated[bool | Literal["auto"], BeforeValidator(_auto_or_bool)] = "auto"
     delta_control_points: int = Field(8, ge=4, le=40)

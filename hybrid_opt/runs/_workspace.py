@@ -290,7 +290,7 @@ def run_workspace(
     }
 
     def fill(folder: Path) -> None:
-        write_atomic(folder / "workspace.csv", "".join([header, *(p["text"] for p in parts)]))
+        write_atomic(folder / "workspace.csv", [header, *(p["text"] for p in parts)])
         if plots:
             from hybrid_opt.outputs import plot_workspace
 

@@ -293,7 +293,7 @@ def test_a_child_dies_with_its_parent_even_by_sigkill(tmp_path):
         "print(child.pid, flush=True)\n"
         "time.sleep(60)\n"
     )
-    # its folder stays behind (the README says so): in tmp_path, not in /tmp
+    # its folder stays behind (docs/performance.md says so): in tmp_path, not in /tmp
     env = {**os.environ, "HYBRID_OPT_PARALLEL": "1", "TMPDIR": str(tmp_path)}
     parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, env=env)
     try:

@@ -22,7 +22,7 @@ def test_suite_outcomes(tmp_path, planner, name):
     assert summary["status"] == expected, summary["reason"]
     assert rc == (0 if expected == "certified" else 3)
     assert summary["certified"] is (expected == "certified")
-    if "segments" in summary:  # a task: re-checked segment by segment in tests/test_task.py
+    if "segments" in summary:  # a task: re-checked segment by segment in tests/problem/test_task.py
         assert all(seg["certified"] for seg in summary["segments"]) is (expected == "certified")
         return
     if expected != "certified":

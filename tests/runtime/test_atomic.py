@@ -119,3 +119,9 @@ def test_the_scan_sees_a_direct_write(tmp_path):
     )
     found = sorted(k for k, _ in _writes(ast.parse(code)))
     assert found == ["open", "replace", "replace", "write_text"]
+
+
+def test_write_atomic_streams_an_iterable_of_pieces(tmp_path):
+    pieces = iter(["a,b\n", b"1,2\n", "3,4\n"])  # a generator: never joined in memory
+    target = atomic.write_atomic(tmp_path / "w.csv", pieces)
+    assert target.read_bytes() == b"a,b\n1,2\n3,4\n"
