@@ -55,6 +55,10 @@ def run_bench(args) -> int:
         bench_optimal(problems, args.quick)
     if which in ("timing", "all"):
         bench_timing(problems, args.quick)
+    if which in ("forces", "all"):
+        from hybrid_opt_bench.forces import bench_forces
+
+        bench_forces(problems, args.quick)
     if which in ("jerk", "all"):
         from hybrid_opt_bench.jerk import bench_jerk
 

@@ -322,7 +322,17 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         "which",
         nargs="?",
         default="kinematics",
-        choices=["kinematics", "certify", "optimal", "timing", "jerk", "speed", "batch", "all"],
+        choices=[
+            "kinematics",
+            "certify",
+            "forces",
+            "optimal",
+            "timing",
+            "jerk",
+            "speed",
+            "batch",
+            "all",
+        ],
     )
     b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
     b.add_argument(

@@ -33,9 +33,13 @@ _FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def _function(problem: Problem):
     fn = _FUNCTIONS.get(problem)
     if fn is None:
+        from hybrid_opt._runtime.kernel_cache import compiled
         from hybrid_opt.kinematics import dynamic_forces_function
 
-        fn = _FUNCTIONS[problem] = dynamic_forces_function(problem.robot.geometry, problem.load)
+        sx = dynamic_forces_function(problem.robot.geometry, problem.load)
+        # compiled to C through the kernel cache (about 0.4 s once per robot and load, then
+        # 5x the virtual machine); the SX function where nothing compiles
+        fn = _FUNCTIONS[problem] = compiled(sx, ()) or sx
     return fn
 
 
@@ -83,7 +87,10 @@ class ForceCheck:
 def force_check(problem: Problem, path: PlannedPath, u, sd, sdd) -> ForceCheck:
     """Forces at ``(u, u', u'')`` and the stretch of the time law they need (see the module)."""
     f = dynamic_forces(problem, path, u, sd, sdd)
-    c = dynamic_forces(problem, path, u, np.zeros_like(sd), np.zeros_like(sdd))
+    poses, deltas = path.curve(np.asarray(u, dtype=float))  # the static part, by numpy
+    with np.errstate(all="ignore"):
+        c = problem.robot.leg_forces(poses, deltas, problem.load)
+    c = np.where(np.isnan(c), np.inf, c)
     caps = problem.force_limits
     f_max = problem.robot.f_max
     d = f - c
