@@ -180,6 +180,29 @@ def plot_profiles(directory: Path, problem: Problem, profiles: dict) -> Path | N
     )
 
 
+def plot_forces(directory: Path, problem: Problem, profiles: dict) -> Path | None:
+    """``forces.png``: each timed method's nine leg forces under the moving load against
+    time (N, compression positive), with the caps ``(1 - margins.force) f_max`` (dashed) and
+    ``f_max`` in red; None without force limits or without a timed profile."""
+    timed = {m: p for m, p in profiles.items() if getattr(p, "forces", None) is not None}
+    if problem.force_limits is None or not timed:
+        return None
+    fig, axes = _subplots(1, len(timed), figsize=(5 * len(timed), 3.6), squeeze=False)
+    for c, (method, prof) in enumerate(timed.items()):
+        ax = axes[0, c]
+        for i in range(9):
+            ax.plot(prof.t, prof.forces[:, i], label=f"f{i + 1}")
+        for sign in (1, -1):
+            ax.axhline(sign * problem.robot.f_max.max(), color="red", linewidth=1)
+            ax.axhline(sign * problem.force_limits.max(), color="red", linewidth=1, ls="--")
+        ratio = prof.max_dynamic_force_ratio
+        _title(ax, f"{method}: largest |f| / f_max {ratio:.3f}")
+        ax.set_xlabel("t (s)")
+    axes[0, 0].set_ylabel("leg force (N, compression > 0)")
+    axes[0, 0].legend(ncol=3, fontsize=7)
+    return _save(fig, directory / "forces.png", f"{problem.name}: actuator forces under the load")
+
+
 @_literal_text
 def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
     """Write every figure into ``directory``; returns their paths (platforms, delta,
@@ -194,7 +217,11 @@ def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> 
 
     def theirs(folder: Path) -> list[Path]:
         return _existing(
-            [plot_delta(folder, problem, results), plot_profiles(folder, problem, profiles)]
+            [
+                plot_delta(folder, problem, results),
+                plot_profiles(folder, problem, profiles),
+                plot_forces(folder, problem, profiles),
+            ]
         )
 
     child = forked.start(theirs)
@@ -210,7 +237,7 @@ def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> 
     drawn = child.collect(directory) if child is not None else None
     if drawn is None:  # no child, or it failed: drawn here
         drawn = theirs(directory)
-    order = ("platforms.png", "delta.png", "measures.png", "profiles.png")
+    order = ("platforms.png", "delta.png", "measures.png", "profiles.png", "forces.png")
     return sorted(ours + drawn, key=lambda p: order.index(p.name))
 
 

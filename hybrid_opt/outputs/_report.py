@@ -31,6 +31,7 @@ FIGURES = {
     "profiles.png": "Time-optimal actuator lengths, speeds and accelerations, limits in red",
     "platforms.png": "Platform A and E centres along u (the paper's Figs. 3-8)",
     "delta.png": "The split factor Delta(u)",
+    "forces.png": "Leg forces under the moving load against time, N; f_max in red, caps dashed",
 }
 #: the method whose verdict decides the run (as for ``solve``'s exit code), when it was run
 DECISIVE = "optimal"

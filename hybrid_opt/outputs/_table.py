@@ -1,7 +1,8 @@
 """The side-by-side table of the methods that ``hybrid-opt solve`` prints and report.html shows.
 
-One row per figure of ``summary.json`` (units in the labels: mm, s); one column per method.
-A cell is one word (no spaces), so the text table and the HTML table hold the same cells.
+One row per figure of ``summary.json`` (units in the labels: mm, s, N); one column per
+method; the force rows only where the robot has force limits. A cell is one word (no
+spaces), so the text table and the HTML table hold the same cells.
 """
 
 from __future__ import annotations
@@ -39,13 +40,39 @@ def _rows():
     ]
 
 
+def _number(key: str, digits: int):
+    def cell(m: dict) -> str:
+        value = m.get(key)
+        return "-" if value is None else f"{value:.{digits}f}"
+
+    return cell
+
+
+def _force_rows():
+    """The static and moving largest ``|f| / f_max`` and the proof's least force reserve
+    (``certificate.min_lower_bound.force``, N: cap less the largest proven |f|)."""
+
+    def reserve(m: dict) -> str:
+        value = (m.get("certificate") or {}).get("min_lower_bound", {}).get("force")
+        return "-" if value is None else f"{value:.1f}"
+
+    return [
+        ("max force / f_max", _number("max_force_ratio", 3)),
+        ("moving force / f_max", _number("max_dynamic_force_ratio", 3)),
+        ("force reserve (N)", reserve),
+    ]
+
+
 def comparison_rows(summaries: dict[str, dict]) -> tuple[list[str], list[tuple[str, list[str]]]]:
     """The table's methods and rows: ``(methods, [(label, [cell per method]), ...])``.
 
     ``summaries`` maps each method to its ``summary.json`` entry.
     """
     methods = list(summaries)
-    return methods, [(label, [cell(summaries[m]) for m in methods]) for label, cell in _rows()]
+    rows = _rows()
+    if any("max_force_ratio" in s for s in summaries.values()):
+        rows += _force_rows()
+    return methods, [(label, [cell(summaries[m]) for m in methods]) for label, cell in rows]
 
 
 def comparison_table(summaries: dict[str, dict]) -> str:
