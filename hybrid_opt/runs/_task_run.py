@@ -161,17 +161,29 @@ def run_task(
 
 
 def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
-    """The task's profile table (rows: ``segment, t, u, l1..l9, v1..v9, a1..a9``): each
-    segment's, then the dwell at the stop after it held at the control rate; None when a
-    segment is not timed."""
+    """The task's profile table (rows: ``segment, t, u, l1..l9, v1..v9, a1..a9`` [``,
+    j1..j9``] [``, f1..f9``]): each segment's, then the dwell at the stop after it held at
+    the control rate (at rest: zero rates, the static forces); None when a segment is not
+    timed."""
     task = outcome.task
     rate = task.segments[0].timing.rate_hz
     rows, t0 = [], 0.0
     profiles = [seg.runs[method].timing.profile for seg in outcome.segments]
     if any(p is None for p in profiles):
         return None
-    # rates after the legs: v, a (18 columns), and j (9 more) when a jerk limit is set
-    n_rates = min(p.table().shape[1] for p in profiles) - 11
+    # after the legs: v, a (18 columns), j (9 more) when a jerk limit is set, then the forces
+    # f (9, N) where the robot has force limits: at a stop they are the static ones
+    forced = task.segments[0].force_limits is not None
+    n_rates = min(p.table().shape[1] for p in profiles) - 11 - (9 if forced else 0)
+
+    def at_rest(k: int, u: float) -> np.ndarray:
+        """The columns after the legs of a row at rest at u of segment k."""
+        rates = np.zeros(n_rates)
+        if not forced:
+            return rates
+        seg = task.segments[k]
+        poses, deltas = outcome.segments[k].runs[method].result.path.curve(np.array([u]))
+        return np.concatenate([rates, seg.robot.leg_forces(poses, deltas, seg.load)[0]])
 
     def hold(legs: np.ndarray, u: float, seg: int, dwell: float):
         nonlocal t0
@@ -180,14 +192,13 @@ def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
         times = np.arange(1, int(np.floor(dwell * rate + 1e-9)) + 1) / rate
         if len(times) == 0 or dwell - times[-1] > 1e-12:
             times = np.append(times, dwell)
-        zeros = np.zeros((len(times), n_rates))
         block = np.column_stack(
             [
                 np.full(len(times), seg),
                 t0 + times,
                 np.full(len(times), u),
                 np.repeat(legs[None], len(times), axis=0),
-                zeros,
+                np.repeat(at_rest(seg, u)[None], len(times), axis=0),
             ]
         )
         rows.append(block)
@@ -196,9 +207,12 @@ def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
     for k, seg in enumerate(outcome.segments):
         prof = profiles[k]
         table = _with_waypoint_rows(prof.table(), task.segments[k], seg.runs[method].result)
-        table = table[:, : 11 + n_rates]
+        if forced:  # the rates kept (v, a, and j where every segment has them), then f
+            table = np.column_stack([table[:, : 11 + n_rates], table[:, -9:]])
+        else:
+            table = table[:, : 11 + n_rates]
         if k == 0:
-            first = np.column_stack([[0.0], [t0], [0.0], table[:1, 2:11], np.zeros((1, n_rates))])
+            first = np.column_stack([[0.0], [t0], [0.0], table[:1, 2:11], at_rest(0, 0.0)[None]])
             rows.append(first)
             hold(table[0, 2:11], 0.0, 0, task.dwells[0])
         start = 1 if len(table) > 1 else 0  # its first row repeats the stop held before
