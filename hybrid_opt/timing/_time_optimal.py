@@ -32,7 +32,7 @@ import numpy as np
 
 from hybrid_opt.errors import InputError, TimingError
 from hybrid_opt.paths import PlannedPath
-from hybrid_opt.timing._forces import force_check, row_rates
+from hybrid_opt.timing._forces import dynamic_forces, force_check, row_rates
 from hybrid_opt.timing._law import _eval_law, _time_law, _verified_law
 from hybrid_opt.timing._legs import _bounds, _LegCache
 from hybrid_opt.timing._profile import Profile
@@ -154,9 +154,10 @@ def time_optimal_profile(
     # is timed at another (toppra, seen on a task segment whose Delta varies by 1e-6: failed
     # at 50 and 10^4, worked at 20 and 200, durations within 0.1 %); the caps are tried in
     # turn, the first one that works kept.
+    extra = None if problem.force_limits is None else _force_rows(problem, path, grid)
     for cap in S_RATE_CAPS:
         s_cap = cap / max(lower, 1e-9)
-        result = topp_ra(grid, dl, ddl, v_max, a_max, s_cap)
+        result = topp_ra(grid, dl, ddl, v_max, a_max, s_cap, extra)
         if result.ok:
             break
     else:
@@ -235,6 +236,17 @@ def time_optimal_profile(
             "does not slow a profile for its forces)"
         )
     return replace(jerked, **_force_fields(chk, profile.force_stretch, rows=len(jerked.t)))
+
+
+def _force_rows(problem: Problem, path: PlannedPath, grid: np.ndarray) -> tuple:
+    """TOPP-RA's second-order rows of the leg forces on ``grid``: ``f = A u'' + B u'^2 +
+    C`` (N) from three evaluations of the moving load's forces (exact: f is affine in u''
+    and in u'^2), within the caps ``(1 - margins.force) f_max``."""
+    zeros, ones = np.zeros_like(grid), np.ones_like(grid)
+    c = dynamic_forces(problem, path, grid, zeros, zeros)
+    a = dynamic_forces(problem, path, grid, zeros, ones) - c
+    b = dynamic_forces(problem, path, grid, ones, zeros) - c
+    return a, b, c, problem.force_limits
 
 
 #: rounds of the uniform slowing for the force limits (each one exact at the checked points;

@@ -10,7 +10,10 @@ u_i``. Stage i's constraints are
 - the speed limits at ``s_i``: ``|l'_j(s_i)| sqrt(x_i) <= v_j`` and ``sqrt(x_i) <= s_cap``
   (a cap on ds/dt where the legs hardly move), ``x_i >= 0``;
 - the acceleration limits at ``s_i`` and, through ``x_{i+1}``, at ``s_{i+1}``:
-  ``|l'_j(s) u + l''_j(s) x(s)| <= a_j``.
+  ``|l'_j(s) u + l''_j(s) x(s)| <= a_j``;
+- optional second-order rows, ``|A_r(s) u + B_r(s) x(s) + C_r(s)| <= F_r`` at the same
+  points (a leg's force under a moving load: ``C`` its static force, ``F`` its cap), whose
+  intervals of u are offset by ``C / A``; the path must be feasible at rest (``|C| <= F``).
 
 The backward pass computes the controllable sets ``K_i`` (the x from which the path can be
 followed to rest, ``K_N = {0}``): each is the projection on x of a polygon in (u, x), found
@@ -88,47 +91,63 @@ class ToppResult:
 
 @dataclass(frozen=True)
 class _Stages:
-    """Stage i's acceleration limits as intervals of u that move with x: the limit on leg j
-    at ``s_i`` (and at ``s_{i+1}``), ``|P u + Q x| <= a_j``, is ``u in [-m x - h, -m x + h]``
-    with slope ``m = Q / P`` and half-width ``h = a_j / |P|``; shape (N, R), R = 2 J."""
+    """Stage i's limits as intervals of u that move with x: a limit at ``s_i`` (and at
+    ``s_{i+1}``), ``|P u + Q x + K| <= a``, is ``u in [-m x - c - h, -m x - c + h]`` with
+    slope ``m = Q / P``, offset ``c = K / P`` (0 for the legs' accelerations) and half-width
+    ``h = a / |P|``; shape (N, R), R = 2 J (+ 2 rows per extra limit)."""
 
     m: np.ndarray
     h: np.ndarray
     x_hi: np.ndarray  # (N,): x's bound from stage i's own limits (speed, and u-free rows)
     ds: np.ndarray  # (N,)
+    c: np.ndarray  # (N, R)
 
 
-def _stages(grid, dl, ddl, v_max, a_max, s_cap) -> _Stages:
+def _stages(grid, dl, ddl, v_max, a_max, s_cap, extra=None) -> _Stages:
     ds = np.diff(grid)
     a = np.asarray(a_max, dtype=float)
-    big_p = np.hstack([dl[:-1], dl[1:] + 2 * ds[:, None] * ddl[1:]])
-    big_q = np.hstack([ddl[:-1], ddl[1:]])
-    a2 = np.concatenate([a, a])[None, :]
-    # a row without u, |Q x| <= a; also where P is negligible beside Q (its m = Q / P and
-    # h = a / |P| would be ~1e16 and h - m x, at the ends of K, a difference of huge numbers)
+    two = 2 * ds[:, None]
+    big_p = [dl[:-1], dl[1:] + two * ddl[1:]]
+    big_q = [ddl[:-1], ddl[1:]]
+    bound = [a, a]
+    offset = [np.zeros_like(dl[:-1]), np.zeros_like(dl[1:])]
+    if extra is not None:
+        ea, eb, ec, ef = extra
+        big_p += [ea[:-1], ea[1:] + two * eb[1:]]
+        big_q += [eb[:-1], eb[1:]]
+        bound += [ef, ef]
+        offset += [ec[:-1], ec[1:]]
+    big_p, big_q, big_k = np.hstack(big_p), np.hstack(big_q), np.hstack(offset)
+    a2 = np.concatenate(bound)[None, :]
+    # a row without u, |Q x + K| <= a; also where P is negligible beside Q (its m = Q / P
+    # and h = a / |P| would be ~1e16 and h - m x, at the ends of K, a difference of huge
+    # numbers)
     free = np.abs(big_p) <= FREE * np.abs(big_q)
     with np.errstate(divide="ignore", invalid="ignore"):
         m = np.where(free, 0.0, big_q / big_p)
         h = np.where(free, np.inf, a2 / np.abs(big_p))
+        c = np.where(free | (big_k == 0), 0.0, big_k / big_p)
         rate = np.max(np.abs(dl) / np.asarray(v_max, dtype=float), axis=1)
         x_speed = np.minimum(1.0 / rate**2, float(s_cap) ** 2)
-        x_free = np.min(np.where(free, a2 / np.abs(big_q), np.inf), axis=1)
-    x_hi = np.minimum(np.minimum(x_speed[:-1], x_free), _pairs_bound(m, h))
-    return _Stages(m, h, x_hi, ds)
+        room = a2 - np.sign(big_q) * big_k
+        x_free = np.min(np.where(free, room / np.abs(big_q), np.inf), axis=1)
+    x_hi = np.minimum(np.minimum(x_speed[:-1], x_free), _pairs_bound(m, h, c))
+    return _Stages(m, h, x_hi, ds, c)
 
 
-def _pairs_bound(m: np.ndarray, h: np.ndarray) -> np.ndarray:
+def _pairs_bound(m: np.ndarray, h: np.ndarray, c: np.ndarray) -> np.ndarray:
     """The largest x at which every two of a stage's u intervals meet (then all do: they
-    are intervals of one variable), shape (N,): intervals j and k meet while
-    ``|m_j - m_k| x <= h_j + h_k``. At x = 0 every interval holds u = 0."""
+    are intervals of one variable), shape (N,): intervals j and k meet while ``(m_k - m_j)
+    x <= h_j + h_k + c_j - c_k`` for both orders. At x = 0 every interval holds u = 0 when
+    the offsets are feasible at rest (``|c| <= h``)."""
     out = np.full(m.shape[0], np.inf)
-    for c in range(0, m.shape[0], CHUNK):
-        mc, hc = m[c : c + CHUNK], h[c : c + CHUNK]
-        gap = np.abs(mc[:, :, None] - mc[:, None, :])
-        room = hc[:, :, None] + hc[:, None, :]
+    for lo in range(0, m.shape[0], CHUNK):
+        mc, hc, cc = m[lo : lo + CHUNK], h[lo : lo + CHUNK], c[lo : lo + CHUNK]
+        gap = mc[:, None, :] - mc[:, :, None]  # [j, k] = m_k - m_j
+        room = hc[:, :, None] + hc[:, None, :] + cc[:, :, None] - cc[:, None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = np.where(gap > 0, room / gap, np.inf)
-        out[c : c + CHUNK] = np.min(np.where(np.isnan(bound), np.inf, bound), axis=(1, 2))
+        out[lo : lo + CHUNK] = np.min(np.where(np.isnan(bound), np.inf, bound), axis=(1, 2))
     return out
 
 
@@ -142,7 +161,11 @@ def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
     n = len(st.ds)
     k = np.full((n + 1, 2), np.nan)
     k[n] = 0.0
-    two_h = 2 * st.ds[:, None] * st.h
+    # the offset c moves limit j's interval: its upper end is h - c - m x, its lower one
+    # -h - c - m x, so the bounds through K_{i+1}'s upper end use h + c, through its lower
+    # end h - c (both 2 ds h when c = 0)
+    two_up = 2 * st.ds[:, None] * (st.h + st.c)
+    two_dn = 2 * st.ds[:, None] * (st.h - st.c)
     g = 1.0 - 2 * st.ds[:, None] * st.m
     pos, neg = g > 0, g < 0
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -151,10 +174,10 @@ def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
         c0 = np.stack(
             [
                 np.hstack(
-                    [np.where(pos, two_h * inv, np.inf), np.where(neg, -two_h * inv, np.inf)]
+                    [np.where(pos, two_up * inv, np.inf), np.where(neg, -two_dn * inv, np.inf)]
                 ),
                 np.hstack(
-                    [np.where(pos, -two_h * inv, -np.inf), np.where(neg, two_h * inv, -np.inf)]
+                    [np.where(pos, -two_dn * inv, -np.inf), np.where(neg, two_up * inv, -np.inf)]
                 ),
             ],
             axis=1,
@@ -168,14 +191,14 @@ def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
         [np.hstack([zero, np.where(neg, inv, 0.0)]), np.hstack([np.where(pos, inv, 0.0), zero])],
         axis=1,
     )
-    flat = ~(pos | neg)  # g = 0: needs k_lo <= 2 ds h
+    flat = ~(pos | neg)  # g = 0: needs k_lo <= 2 ds (h - c)
     any_flat = flat.any(axis=1)
     for i in range(n - 1, -1, -1):
         klo, khi = k[i + 1]
         b = c0[i] + c_hi[i] * khi + c_lo[i] * klo
         hi = min(st.x_hi[i], float(b[0].min()))
         lo = max(0.0, float(b[1].max()))
-        if any_flat[i] and np.any(klo > two_h[i][flat[i]] * (1 + TOL)):
+        if any_flat[i] and np.any(klo > two_dn[i][flat[i]] * (1 + TOL)):
             return k, i
         if not lo <= hi + TOL * max(1.0, hi):
             return k, i
@@ -183,7 +206,7 @@ def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
     return k, None
 
 
-def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
+def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf, extra=None) -> ToppResult:
     """The time-optimal rest-to-rest ds/dt on ``grid`` under the legs' speed and
     acceleration limits (TOPP-RA, interpolation discretisation).
 
@@ -197,6 +220,10 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
         Speed (mm/s) and acceleration (mm/s^2) limits, positive.
     s_cap : float
         An upper bound on ds/dt, 1/s (where no leg moves, nothing else bounds it).
+    extra : tuple (A, B, C, F), optional
+        Second-order limits ``|A u + B x + C| <= F`` at the grid points: A, B, C of shape
+        (N + 1, R) and F (R,) positive (a leg's force under a moving load, N: A and B in
+        N s^2, C the static force, F its cap); ``|C| <= F`` is needed.
 
     Returns
     -------
@@ -211,7 +238,11 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
     limits = np.concatenate([np.ravel(v_max), np.ravel(a_max)]).astype(float)
     if not (np.all(np.isfinite(limits)) and np.all(limits > 0)) or not s_cap > 0:
         return ToppResult(ToppCode.NOT_FINITE, stage=0)
-    st = _stages(grid, dl, ddl, v_max, a_max, s_cap)
+    if extra is not None:
+        extra = tuple(np.asarray(e, dtype=float) for e in extra)
+        if not all(np.all(np.isfinite(e)) for e in extra) or not np.all(extra[3] > 0):
+            return ToppResult(ToppCode.NOT_FINITE, stage=0)
+    st = _stages(grid, dl, ddl, v_max, a_max, s_cap, extra)
     if not np.all(np.isfinite(st.x_hi)):
         return ToppResult(ToppCode.UNBOUNDED, stage=int(np.argmin(np.isfinite(st.x_hi))))
     k, failed = _controllable_sets(st)
@@ -221,10 +252,10 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf) -> ToppResult:
     xs = np.zeros(n + 1)
     for i in range(n):
         two = 2 * st.ds[i]
-        m, h = st.m[i], st.h[i]
+        m, h, c = st.m[i], st.h[i], st.c[i]
         x = xs[i]
         for _ in range(MAX_TRIES + 1):
-            mx = m * x
+            mx = m * x + c
             u_hi = min(float((h - mx).min()), (k[i + 1, 1] - x) / two)
             u_lo = max(float((-h - mx).max()), (k[i + 1, 0] - x) / two)
             if u_lo <= u_hi:

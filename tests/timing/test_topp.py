@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from conftest import ROOT
 from hybrid_opt.planners._greedy import plan_greedy
 from hybrid_opt.planners._optimal import plan_optimal
 from hybrid_opt.runs._pipeline import timing_path
@@ -142,3 +143,98 @@ def test_legs_that_never_move_need_a_cap():
     grid = np.linspace(0.0, 1.0, 11)
     res = topp_ra(grid, np.zeros((11, 9)), np.zeros((11, 9)), np.ones(9), np.ones(9))
     assert res.code is ToppCode.UNBOUNDED and res.stage == 0 and not res.ok
+
+
+# --- second-order rows: the legs' forces under a moving load -----------------------------------
+
+
+@pytest.fixture(scope="module")
+def payload_rows():
+    """payload.yaml's optimal path and its force rows on a 301-point grid."""
+    import hybrid_opt as ho
+    from hybrid_opt.timing._time_optimal import _force_rows
+
+    problem = ho.load_problem(ROOT / "problems" / "payload.yaml")
+    path, why = timing_path(problem, plan_optimal(problem))
+    assert path is not None, why
+    grid = np.linspace(0.0, 1.0, 301)
+    _, dl, ddl = problem.robot.leg_derivatives(*path.derivatives(grid))
+    return problem, path, grid, dl, ddl, _force_rows(problem, path, grid)
+
+
+def test_force_rows_hold_at_the_grid_points_on_both_ends_of_each_interval(payload_rows):
+    problem, _, grid, dl, ddl, (a, b, c, cap) = payload_rows
+    res = topp_ra(grid, dl, ddl, problem.v_max, problem.a_max, 50.0, (a, b, c, cap))
+    assert res.ok, res.code
+    x = res.sd**2
+    u = np.diff(x) / (2 * np.diff(grid))
+    at_start = a[:-1] * u[:, None] + b[:-1] * x[:-1, None] + c[:-1]
+    at_end = a[1:] * u[:, None] + b[1:] * x[1:, None] + c[1:]
+    worst = max(np.max(np.abs(at_start) / cap), np.max(np.abs(at_end) / cap))
+    assert worst <= 1 + 1e-9
+    assert worst > 0.999  # the forces bind somewhere: the rows are not idle
+    plain = topp_ra(grid, dl, ddl, problem.v_max, problem.a_max, 50.0)
+    slower, faster = (_time_law(grid, r.sd)[0][-1] for r in (res, plain))
+    assert slower > faster * 1.01  # the force rows cost time on this path
+
+
+def test_force_rows_give_the_controllable_sets_of_a_linear_program(payload_rows):
+    """An independent backward pass: each controllable set's upper end by scipy's linprog
+    (maximise x subject to every row of the stage, its speed bound and ``x + 2 ds u`` within
+    the next set), against the sets of the Fourier-Motzkin elimination."""
+    from scipy.optimize import linprog
+
+    problem, _, grid, dl, ddl, (a, b, c, cap) = payload_rows
+    s_cap = 50.0
+    res = topp_ra(grid, dl, ddl, problem.v_max, problem.a_max, s_cap, (a, b, c, cap))
+    assert res.ok
+    k = res.controllable
+    ds = np.diff(grid)
+    acc, v = problem.a_max, problem.v_max
+    checked = 0
+    for i in range(len(ds) - 1, -1, -1):
+        # rows P u + Q x + K in [-bound, bound] at s_i and, through x_{i+1}, at s_{i+1}
+        p_rows = np.concatenate([dl[i], dl[i + 1] + 2 * ds[i] * ddl[i + 1]])
+        q_rows = np.concatenate([ddl[i], ddl[i + 1]])
+        k_rows = np.zeros(18)
+        bound = np.concatenate([acc, acc])
+        p_rows = np.concatenate([p_rows, a[i], a[i + 1] + 2 * ds[i] * b[i + 1]])
+        q_rows = np.concatenate([q_rows, b[i], b[i + 1]])
+        k_rows = np.concatenate([k_rows, c[i], c[i + 1]])
+        bound = np.concatenate([bound, cap, cap])
+        a_ub = np.vstack(
+            [
+                np.column_stack([p_rows, q_rows]),
+                -np.column_stack([p_rows, q_rows]),
+                [[2 * ds[i], 1.0]],  # x + 2 ds u <= K_{i+1} top
+                [[-2 * ds[i], -1.0]],  # ... >= K_{i+1} bottom
+            ]
+        )
+        b_ub = np.concatenate([bound - k_rows, bound + k_rows, [k[i + 1, 1]], [-k[i + 1, 0]]])
+        x_speed = min(1.0 / np.max(np.abs(dl[i]) / v) ** 2, s_cap**2)
+        lp = linprog(
+            [0.0, -1.0], A_ub=a_ub, b_ub=b_ub, bounds=[(None, None), (0.0, x_speed)], method="highs"
+        )
+        assert lp.status == 0, (i, lp.message)
+        assert k[i, 1] == pytest.approx(lp.x[1], rel=1e-6, abs=1e-9), i
+        checked += 1
+    assert checked == len(ds)
+
+
+def test_a_static_offset_narrows_the_rows():
+    """|A u + B x + C| <= F: an offset C takes room from one side; with C = F at rest the
+    path cannot move at all on that side (no u > 0 where A > 0)."""
+    grid = np.linspace(0.0, 1.0, 51)
+    dl = np.ones((51, 1))
+    ddl = np.zeros((51, 1))
+    free = topp_ra(grid, dl, ddl, [10.0], [5.0])
+    a, b, c = np.ones((51, 1)), np.zeros((51, 1)), np.full((51, 1), 0.5)
+    narrowed = topp_ra(grid, dl, ddl, [10.0], [5.0], np.inf, (a, b, c, np.array([1.0])))
+    assert free.ok and narrowed.ok
+    t_free = _time_law(grid, free.sd)[0][-1]
+    t_narrow = _time_law(grid, narrowed.sd)[0][-1]
+    # bang-bang under |u| <= 5 against u in [-1.5, 0.5]: slower, and exactly as theory says
+    assert t_narrow > t_free
+    x = narrowed.sd**2
+    u = np.diff(x) / (2 * np.diff(grid))
+    assert u.max() <= 0.5 + 1e-9 and u.min() >= -1.5 - 1e-9
