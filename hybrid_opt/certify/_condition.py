@@ -64,7 +64,7 @@ class Violation:
         elif self.measure == "stroke_min":
             what = f"leg {self.leg} below its stroke limit ({self.value:.3f} < {self.limit:.3f} mm)"
         elif self.measure == "force":
-            size = f"|f| {self.value:.1f} > {self.limit:.1f} N"
+            size = f"|f| {self.value:.3f} > {self.limit:.3f} N"
             what = f"leg {self.leg} force above its limit ({size})"
         elif self.measure == "offset":
             what = (

@@ -273,11 +273,11 @@ def test_the_ds_dt_caps_are_tried_in_turn(monkeypatch):
     path = nominal_path(problem)
     real, caps = topp.topp_ra, []
 
-    def first_fails(grid, dl, ddl, v, a, s_cap):
+    def first_fails(grid, dl, ddl, v, a, s_cap, extra=None):
         caps.append(s_cap)
         if len(caps) == 1:
             return topp.ToppResult(topp.ToppCode.FORWARD_FAILED, stage=3)
-        return real(grid, dl, ddl, v, a, s_cap)
+        return real(grid, dl, ddl, v, a, s_cap, extra)
 
     monkeypatch.setattr(topp, "topp_ra", first_fails)
     prof = time_optimal_profile(problem, path)
