@@ -110,6 +110,11 @@ def cmd_check(args) -> int:
         f"problem {problem.name} ({problem.source}), robot {problem.robot.name}, "
         f"{problem.samples} samples"
     )
+    if problem.force_limits is None and (problem.payload is not None or problem.robot.bodies):
+        print(
+            "note: a load is given (payload or bodies) but the robot file sets no "
+            "actuators.f_max: the actuator forces are not checked"
+        )
     # the admissible Delta sets at both ends, proven; per freedom too when the scalar set is
     # empty at an end and the optimal planner may use one (auto), or is told to (true)
     choice = problem.optimal.delta_per_freedom

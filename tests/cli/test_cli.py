@@ -165,3 +165,19 @@ def test_the_command_ends_at_once_after_its_exit_handlers_and_flushes(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "paper-example" in done.stdout and done.stdout.rstrip().endswith("handler ran")
     assert "not reached" not in done.stdout
+
+
+def test_check_says_when_a_load_is_given_without_force_limits(tmp_path, capsys):
+    """A payload on a robot without actuators.f_max: nothing about forces is checked, and
+    check says so (a user would otherwise read the silence as 'the forces are fine')."""
+    text = (
+        (PROBLEMS / "payload.yaml")
+        .read_text()
+        .replace("robot: robots/loaded.yaml", f"robot: {PROBLEMS / 'robots' / 'default.yaml'}")
+    )
+    (tmp_path / "p.yaml").write_text(text)
+    assert main(["check", str(tmp_path / "p.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "the actuator forces are not checked" in out
+    assert main(["check", str(PROBLEMS / "payload.yaml")]) == 0
+    assert "not checked" not in capsys.readouterr().out
