@@ -155,6 +155,14 @@ def time_optimal_profile(
     # at 50 and 10^4, worked at 20 and 200, durations within 0.1 %); the caps are tried in
     # turn, the first one that works kept.
     extra = None if problem.force_limits is None else _force_rows(problem, path, grid)
+    if extra is not None and np.any(np.abs(extra[2]) > extra[3]):
+        # at rest already over a cap: no time law can help (TOPP-RA would only say that no
+        # profile starts from rest)
+        i, k = np.unravel_index(int(np.argmax(np.abs(extra[2]) / extra[3])), extra[2].shape)
+        raise TimingError(
+            f"the {path.method} path's static force of leg {k + 1} at u = {grid[i]:.4f} is "
+            f"over its limit ({abs(extra[2][i, k]):.3f} > {extra[3][k]:.3f} N): not timed"
+        )
     for cap in S_RATE_CAPS:
         s_cap = cap / max(lower, 1e-9)
         result = topp_ra(grid, dl, ddl, v_max, a_max, s_cap, extra)

@@ -185,3 +185,18 @@ def test_uniform_slowing_brings_the_forces_exactly_to_their_caps():
     # a check whose static forces already break a cap cannot be slowed into it
     over = force_check(PAYLOAD, path, u, sd, sdd)
     assert over.stretch == np.inf
+
+
+def test_a_static_force_over_its_cap_is_not_timed_and_says_which_leg():
+    """A path certified under one force margin, timed under a stricter one: its static
+    force at rest is over the cap, which no time law can help; the reason names the leg."""
+    import hybrid_opt as ho
+    from hybrid_opt.errors import TimingError
+    from hybrid_opt.runs import timing_path
+
+    problem = ho.load_problem(PROBLEMS / "payload.yaml")
+    path, why = timing_path(problem, ho.plan_optimal(problem))
+    assert path is not None, why
+    strict = problem.replace(margins={"force": 0.12})
+    with pytest.raises(TimingError, match=r"static force of leg 2 .* over its limit .* N\): not"):
+        ho.time_optimal_profile(strict, path)
