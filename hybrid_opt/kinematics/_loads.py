@@ -159,6 +159,71 @@ def _support(ops: Ops, load: Load, frame: str, rot):
     return force, _cross(arm, force)
 
 
+def _block_products(cols: list, rows: range) -> dict:
+    """The cross products over three rows of every pair of H's columns: ``{(j, k): (x, y, z)}``
+    for j < k, each component a 2x2 minor (``col_j x col_k`` restricted to ``rows``)."""
+    r0, r1, r2 = rows
+    out = {}
+    for j in range(6):
+        for k in range(j + 1, 6):
+            a, b = cols[j], cols[k]
+            out[(j, k)] = (
+                a[r1] * b[r2] - a[r2] * b[r1],
+                a[r2] * b[r0] - a[r0] * b[r2],
+                a[r0] * b[r1] - a[r1] * b[r0],
+            )
+    return out
+
+
+def _hexapod_cramer(cols: list, rhs: tuple) -> list:
+    """``f`` of ``H f = rhs`` by Cramer's rule, H given by its six columns (tuples of six
+    entries), with the generalised Laplace expansion along rows 0-2 of the model's
+    determinant: every 3x3 minor of the top and bottom blocks over a triple of columns is
+    ``col_a . (col_b x col_c)``, and replacing column i by ``rhs`` changes only the minors
+    whose triple holds i, each then ``rhs . (cross of the other two)``. The minors and cross
+    products are shared by det H and the six numerators (about a third of the operations of
+    six separate determinants); the division comes last."""
+    from hybrid_opt.kinematics._model import _LAPLACE
+
+    ix = _LAPLACE
+    blocks = []
+    for rows in (range(0, 3), range(3, 6)):
+        cross = _block_products(cols, rows)
+        r = list(rows)
+        minors = [
+            _dot(tuple(cols[a][q] for q in r), cross[(b, c)])
+            for a, b, c in zip(ix["ta"], ix["tb"], ix["tc"], strict=True)
+        ]
+        w = tuple(rhs[q] for q in r)
+        blocks.append((cross, minors, w))
+    triples = list(zip(ix["ta"], ix["tb"], ix["tc"], strict=True))
+
+    def replaced(block, t: int, i: int):
+        cross, minors, w = block
+        a, b, c = triples[t]
+        if i == a:
+            return _dot(w, cross[(b, c)])
+        if i == b:  # col_a . (w x col_c) = w . (col_c x col_a) = -w . (col_a x col_c)
+            return -_dot(w, cross[(a, c)])
+        if i == c:
+            return _dot(w, cross[(a, b)])
+        return minors[t]
+
+    top, bottom = blocks
+
+    def expansion(i: int | None):
+        total = 0.0
+        for t, (rest, sign) in enumerate(zip(ix["rest"], ix["sign"], strict=True)):
+            term = (top[1][t] if i is None else replaced(top, t, i)) * (
+                bottom[1][rest] if i is None else replaced(bottom, rest, i)
+            )
+            total = total + term if sign > 0 else total - term
+        return total
+
+    det = expansion(None)
+    return [expansion(i) / det for i in range(6)]
+
+
 def _cramer_columns(cols: list, rhs: tuple, det, solve6: bool) -> list:
     """``x`` of ``M x = rhs`` by Cramer's rule, M given by its columns (each a tuple of
     entries), ``det`` its determinant (division last: one division per unknown)."""
@@ -253,7 +318,7 @@ def static_leg_forces(
     """
     w_a, w_tri = support_wrenches(ops, geo, kin, pose, load, frame_wrenches)
     cols6, cols3 = _columns(kin)
-    hexf = _cramer_columns(cols6, w_a, kin.det_hex(), solve6=True)
+    hexf = _hexapod_cramer(cols6, w_a)
     trif = _cramer_columns(cols3, w_tri, kin.det_tri(), solve6=False)
     return [*hexf, *trif]
 

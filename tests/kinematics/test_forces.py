@@ -369,3 +369,26 @@ def test_robot_file_bodies_become_bodies_of_a_and_e():
     only_e = robot_from_dict({**ROBOT_FILE, "bodies": {"platform_e": {"mass": 1.0}}}, "bot.yaml")
     assert [b.frame for b in only_e.bodies] == ["E"]
     assert robot_from_dict({**ROBOT_FILE, "bodies": {}}, "bot.yaml").bodies == ()
+
+
+def test_the_shared_minor_cramer_solve_equals_a_dense_solve():
+    """The hexapod forces from the Laplace minors shared by det H and the six numerators
+    equal numpy's LU solve of H f = W_A on random poses (1e-12 relative)."""
+    import hybrid_opt as ho
+    from hybrid_opt.kinematics import NUMPY_OPS, inverse_kinematics
+    from hybrid_opt.kinematics._loads import _columns, _hexapod_cramer, support_wrenches
+
+    problem = ho.load_problem(PROBLEMS / "payload.yaml")
+    rng = np.random.default_rng(7)
+    poses = rng.uniform(-1, 1, (300, 6)) * [40, 40, 40, 0.25, 0.25, 0.3]
+    deltas = rng.uniform(0, 1, (300, 3))
+    cols = tuple(poses[:, k] for k in range(6))
+    kin = inverse_kinematics(
+        NUMPY_OPS, problem.robot.geometry, cols, tuple(deltas[:, k] for k in range(3))
+    )
+    w_a, _ = support_wrenches(NUMPY_OPS, problem.robot.geometry, kin, cols, problem.load)
+    mine = np.array(_hexapod_cramer(_columns(kin)[0], w_a)).T
+    h = problem.robot.hexapod_matrix(poses, deltas)
+    w = np.column_stack([np.broadcast_to(np.asarray(x, float), (300,)) for x in w_a])
+    dense = np.linalg.solve(h, w[..., None])[..., 0]
+    assert np.max(np.abs(mine - dense) / np.maximum(1.0, np.abs(dense))) < 1e-12
