@@ -69,6 +69,22 @@ class TaskRun:
             vals = [lb.get(key) for lb in lbs]
             return None if any(v is None for v in vals) else min(vals)
 
+        def largest(key):
+            vals = [p.get(key) for p in parts]
+            return None if any(v is None for v in vals) else max(vals)
+
+        forced = "max_force_ratio" in parts[0]  # the segments share the robot and its limits
+        bound_keys = ("stroke", "det_hex_ratio", "det_tri_ratio", "offset")
+        forces = {}
+        if forced:
+            bound_keys += ("force",)
+            forces = {
+                "max_force_ratio": largest("max_force_ratio"),
+                "max_force": np.max([p["max_force"] for p in parts], axis=0).tolist(),
+            }
+            if all("max_dynamic_force_ratio" in p for p in parts):
+                forces["max_dynamic_force_ratio"] = largest("max_dynamic_force_ratio")
+
         return {
             "status": status,
             "certified": status == "certified",
@@ -87,6 +103,7 @@ class TaskRun:
                 else None
             ),
             "dwell_s": sum(self.task.dwells),
+            **forces,
             "delta_mode": (
                 "per_freedom" if any(p["delta_mode"] == "per_freedom" for p in parts) else "scalar"
             ),
@@ -96,9 +113,7 @@ class TaskRun:
                 "intervals": sum(c["intervals"] for c in certs),
                 "bisections": sum(c["bisections"] for c in certs),
                 "time_s": sum(c["time_s"] for c in certs),
-                "min_lower_bound": {
-                    k: lowest(k) for k in ("stroke", "det_hex_ratio", "det_tri_ratio", "offset")
-                },
+                "min_lower_bound": {k: lowest(k) for k in bound_keys},
             },
             "segments": parts,
         }

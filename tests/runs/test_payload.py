@@ -205,3 +205,31 @@ def test_force_infeasible_solve_exits_3_with_every_method_infeasible(tmp_path):
         assert r["duration_s"] is None
         assert not (out / f"{method}_profile.csv").exists()
         assert r["max_force_ratio"] > CAP / F_MAX, r["max_force_ratio"]
+
+
+@pytest.mark.slow
+def test_a_task_with_a_payload_sums_up_its_segments_forces(tmp_path):
+    """The task totals of summary.json carry the force figures of its segments: the largest
+    ratios, the per-leg maxima and the least proven force reserve; its profile's stops hold
+    the static forces (the legs carry the load at rest)."""
+    text = (PROBLEMS / "task_square.yaml").read_text()
+    loaded = PROBLEMS / "robots" / "loaded.yaml"
+    text = text.replace("robot: robots/default.yaml", f"robot: {loaded}")
+    text += "\npayload: {mass: 5, com: [10, 0, 40]}\n"
+    task_file = tmp_path / "task_payload.yaml"
+    task_file.write_text(text)
+    out = tmp_path / "o"
+    argv = ["solve", str(task_file), "--method", "optimal", "--out", str(out), "--no-plots"]
+    assert main(argv) == 0
+    result = json.loads((out / "summary.json").read_text())["results"]["optimal"]
+    segs = result["segments"]
+    assert result["max_force_ratio"] == max(s["max_force_ratio"] for s in segs)
+    assert result["max_dynamic_force_ratio"] == max(s["max_dynamic_force_ratio"] for s in segs)
+    assert result["max_force"] == np.max([s["max_force"] for s in segs], axis=0).tolist()
+    reserve = result["certificate"]["min_lower_bound"]["force"]
+    assert reserve == min(s["certificate"]["min_lower_bound"]["force"] for s in segs) > 0
+    header, rows = _csv(out / "optimal_profile.csv")
+    f = _cols(header, rows, [f"f{i}" for i in range(1, 10)])
+    v = _cols(header, rows, [f"v{i}" for i in range(1, 10)])
+    at_rest = np.all(v == 0.0, axis=1)
+    assert at_rest.sum() >= 2 and np.all(np.abs(f[at_rest]).max(axis=1) > 1.0)  # not zeros
