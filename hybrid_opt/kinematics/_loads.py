@@ -224,6 +224,73 @@ def _hexapod_cramer(cols: list, rhs: tuple) -> list:
     return [expansion(i) / det for i in range(6)]
 
 
+def _concat(parts: list):
+    """Stack arrays of the interval back-ends (Interval or Dual, equal trailing shapes)
+    along the first axis."""
+    from hybrid_opt.kinematics._intervals import Dual, Interval
+
+    if isinstance(parts[0], Dual):
+        return Dual(_concat([q.val for q in parts]), _concat([q.der for q in parts]))
+    out = object.__new__(Interval)
+    out.lo = np.concatenate([q.lo for q in parts])
+    out.hi = np.concatenate([q.hi for q in parts])
+    return out
+
+
+def _stacked_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gather indices of :func:`_hexapod_cramer_stacked`: for each of the 20 Laplace terms
+    (t-major) and each of the six numerators then det H (7), the top factor's and the
+    bottom factor's index into ``[20 minors, 20 x 3 replaced minors]``, and the terms'
+    signs."""
+    from hybrid_opt.kinematics._model import _LAPLACE
+
+    ix = _LAPLACE
+    triples = list(zip(ix["ta"], ix["tb"], ix["tc"], strict=True))
+    top = np.zeros((20, 7), dtype=int)
+    bottom = np.zeros((20, 7), dtype=int)
+    for t, rest in enumerate(ix["rest"]):
+        for i in range(7):
+            top[t, i] = 20 + 20 * triples[t].index(i) + t if i in triples[t] else t
+            bottom[t, i] = 20 + 20 * triples[rest].index(i) + rest if i in triples[rest] else rest
+    return top.ravel(), bottom.ravel(), np.asarray(ix["sign"])
+
+
+_STACKED = None
+
+
+def _hexapod_cramer_stacked(rows: list, rhs: tuple) -> list:
+    """:func:`_hexapod_cramer` for the interval back-ends, whose cost is per operation: the
+    rows of H are arrays over its six columns, and every step is one operation on stacked
+    arrays (the 15 cross products of a block, its 20 minors, the 60 replaced minors, the
+    140 products of the six numerators and det H)."""
+    global _STACKED
+    from hybrid_opt.kinematics._model import _LAPLACE
+
+    if _STACKED is None:
+        _STACKED = _stacked_indices()
+    top_ix, bottom_ix, signs = _STACKED
+    ix = _LAPLACE
+    pa, pb = ix["pair_a"], ix["pair_b"]
+    blocks = []
+    for r in (0, 3):
+        r0, r1, r2 = rows[r], rows[r + 1], rows[r + 2]
+        a0, a1, a2 = r0[pa], r1[pa], r2[pa]
+        b0, b1, b2 = r0[pb], r1[pb], r2[pb]
+        c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+        bc = ix["bc"]
+        minors = r0[ix["ta"]] * c0[bc] + r1[ix["ta"]] * c1[bc] + r2[ix["ta"]] * c2[bc]
+        w = rhs[r : r + 3]
+        wc = c0 * w[0] + c1 * w[1] + c2 * w[2]  # w . (col_j x col_k) for the 15 pairs
+        blocks.append(_concat([minors, wc[ix["bc"]], -wc[ix["ac"]], wc[ix["ab"]]]))
+    prod = blocks[0][top_ix] * blocks[1][bottom_ix]  # (20 x 7, M), t-major
+    total = prod[0:7] if signs[0] > 0 else -prod[0:7]
+    for t in range(1, 20):
+        part = prod[7 * t : 7 * t + 7]
+        total = total + part if signs[t] > 0 else total - part
+    det = total[6]
+    return [total[i] / det for i in range(6)]
+
+
 def _cramer_columns(cols: list, rhs: tuple, det, solve6: bool) -> list:
     """``x`` of ``M x = rhs`` by Cramer's rule, M given by its columns (each a tuple of
     entries), ``det`` its determinant (division last: one division per unknown)."""
@@ -318,7 +385,10 @@ def static_leg_forces(
     """
     w_a, w_tri = support_wrenches(ops, geo, kin, pose, load, frame_wrenches)
     cols6, cols3 = _columns(kin)
-    hexf = _hexapod_cramer(cols6, w_a)
+    if ops.stacked:
+        hexf = _hexapod_cramer_stacked(kin.hex_rows, w_a)
+    else:
+        hexf = _hexapod_cramer(cols6, w_a)
     trif = _cramer_columns(cols3, w_tri, kin.det_tri(), solve6=False)
     return [*hexf, *trif]
 
