@@ -7,7 +7,10 @@ slider in seconds, a method switch and a playback speed. Drawn: the base, platfo
 as filled polygons, the passive column, the nine legs (one trace for the six hexapod legs,
 one for the three tripod legs) coloured by their stroke margin (red at or within the
 problem's stroke margin), the end-effector trace so far, the whole timed path and the
-nominal path.
+nominal path. Where the problem has force limits and the profiles carry the legs' forces,
+the legs are coloured by ``|f| / f_max`` instead (red at or over the cap ``1 -
+margins.force``), with a switch back to the stroke margin, and the readout gives the frame's
+largest ``|f|``.
 """
 
 from __future__ import annotations
@@ -20,7 +23,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
-from hybrid_opt.outputs._animation_page import PAGE_SCRIPT, PAGE_TEMPLATE
+from hybrid_opt.outputs._animation_page import (
+    COLOURING_CONTROL,
+    FORCE_LEGEND,
+    FORCE_PAGE_SCRIPT,
+    PAGE_SCRIPT,
+    PAGE_TEMPLATE,
+    STROKE_LEGEND,
+)
 from hybrid_opt.outputs._scene import DEFAULT_FPS, MethodFrames, animated_methods, nominal_tool_path
 
 if TYPE_CHECKING:
@@ -32,6 +42,8 @@ __all__ = [
     "AnimationError",
     "colour_scale",
     "figure_dict",
+    "force_colour_scale",
+    "has_forces",
     "plotly_js",
     "write_animation",
 ]
@@ -106,6 +118,79 @@ def colour_scale(required_mm: float, span_mm: float = COLOUR_SPAN_MM) -> dict:
     }
 
 
+def force_colour_scale(cap: float) -> dict:
+    """The legs' colour mapping by force: ``|f| / f_max`` from green at 0 through yellow
+    and orange to red at ``cap`` (the fraction of f_max the problem allows, ``1 -
+    margins.force``) and beyond.
+
+    Returns
+    -------
+    dict
+        ``cmin`` = 0, ``cmax`` = 1 (of f_max) and ``colorscale`` (plotly's [[fraction,
+        colour], ...]); a ratio over 1 is drawn in the colour of 1.
+    """
+    f0 = float(np.clip(cap, 1e-3, 1.0))
+    scale = [
+        [0.0, "#1a9850"],
+        [0.4 * f0, "#d9ef8b"],
+        [0.7 * f0, "#fdae61"],
+        [f0 - 1e-4, "#f46d43"],
+        [f0, "#c00000"],
+    ]
+    if f0 < 1.0:
+        scale.append([1.0, "#c00000"])
+    return {"cmin": 0.0, "cmax": 1.0, "colorscale": scale}
+
+
+def has_forces(problem: Problem, frames: dict[str, MethodFrames]) -> bool:
+    """Whether the page colours the legs by force: the problem has force limits and some
+    method's frames carry forces."""
+    return problem.force_limits is not None and any(f.forces is not None for f in frames.values())
+
+
+def _stroke_colorbar(problem: Problem, scale: dict) -> dict:
+    return {
+        "title": {"text": "leg stroke<br>margin (mm)"},
+        "tickvals": [scale["cmin"] + COLOUR_SPAN_MM / 20, scale["cmax"]],
+        "ticktext": [f"{problem.margins.stroke:g} (limit)", f">= {scale['cmax']:g}"],
+        "len": 0.6,
+    }
+
+
+def _newtons(values: np.ndarray) -> str:
+    """``"139.5 N"`` when every leg has the same figure, else the range."""
+    lo, hi = float(np.min(values)), float(np.max(values))
+    return f"{lo:g} N" if np.isclose(lo, hi) else f"{lo:g}-{hi:g} N"
+
+
+def _force_colorbar(problem: Problem) -> dict:
+    cap = 1.0 - float(problem.margins.force)
+    f_max = _newtons(np.asarray(problem.robot.f_max, dtype=float))
+    caps = _newtons(np.asarray(problem.force_limits, dtype=float))
+    if cap >= 1.0:
+        ticks, text = [0.0, 1.0], ["0 N", f"1 = f_max = cap ({f_max})"]
+    else:
+        ticks = [0.0, cap, 1.0]
+        text = ["0 N", f"{cap:g} = cap ({caps})", f"1 = f_max ({f_max})"]
+    return {
+        "title": {"text": "leg force<br>|f| / f_max"},
+        "tickvals": ticks,
+        "ticktext": text,
+        "len": 0.6,
+    }
+
+
+def _colourings(problem: Problem) -> dict:
+    """Both colourings of the legs, for the page's switch: ``cmin``, ``cmax``,
+    ``colorscale`` and the hexapod trace's ``colorbar`` of each."""
+    stroke = colour_scale(float(problem.margins.stroke))
+    force = force_colour_scale(1.0 - float(problem.margins.force))
+    return {
+        "stroke": {**stroke, "colorbar": _stroke_colorbar(problem, stroke)},
+        "force": {**force, "colorbar": _force_colorbar(problem)},
+    }
+
+
 def _closed(points: np.ndarray) -> np.ndarray:
     return np.vstack([points, points[:1]])
 
@@ -133,10 +218,13 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
 
     Every trace is a ``scatter3d`` (WebGL); the moving ones are replaced frame by frame by
     the page's script. Axes are fixed to the extent of every frame so the view holds still.
+    The legs start on the force colouring where the page has forces (:func:`has_forces`),
+    else on the stroke margin's.
     """
     first = next(iter(frames.values()))
     pts = first.points
-    scale = colour_scale(float(problem.margins.stroke))
+    scale = _colourings(problem)["force" if has_forces(problem, frames) else "stroke"]
+    colorbar = scale.pop("colorbar")
     nominal = nominal_tool_path(problem)
     everything = np.vstack(
         [pts.base, nominal]
@@ -151,12 +239,6 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
     ext = hi - lo
     ratio = ext / float(np.max(ext))
     colour = METHOD_COLOURS.get(first.method, "#762a83")
-    colorbar = {
-        "title": {"text": "leg stroke<br>margin (mm)"},
-        "tickvals": [scale["cmin"] + COLOUR_SPAN_MM / 20, scale["cmax"]],
-        "ticktext": [f"{problem.margins.stroke:g} (limit)", f">= {scale['cmax']:g}"],
-        "len": 0.6,
-    }
     ends = np.vstack([nominal[0], nominal[-1]])
     data = [
         _line(
@@ -266,6 +348,17 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
     return {"data": data, "layout": layout}
 
 
+def _force_data(f: MethodFrames, f_max: np.ndarray) -> dict:
+    """A method's forces at its frames: ``forces`` (F, 9), N, compression positive, and
+    ``force_ratio`` (F, 9), ``|f| / f_max``; empty when the frames have no forces."""
+    if f.forces is None:
+        return {}
+    return {
+        "forces": np.round(f.forces, 2).tolist(),
+        "force_ratio": np.round(np.abs(f.forces) / f_max, 4).tolist(),
+    }
+
+
 def _method_data(f: MethodFrames) -> dict:
     p = f.points
     flat = np.concatenate(
@@ -294,15 +387,28 @@ def _method_data(f: MethodFrames) -> dict:
 def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[str, str]) -> str:
     """The whole page: plotly.js, the figure, the frames and the controls."""
     fig = figure_dict(problem, frames)
+    forces = has_forces(problem, frames)
+    methods = {m: _method_data(f) for m, f in frames.items()}
+    if forces:
+        f_max = np.asarray(problem.robot.f_max, dtype=float)
+        for m, f in frames.items():
+            methods[m].update(_force_data(f, f_max))
     payload = {
         "problem": problem.name,
         "stroke_required": float(problem.margins.stroke),
         "order": list(frames),
-        "methods": {m: _method_data(f) for m, f in frames.items()},
+        "methods": methods,
         "traces": TRACES,
         "figure": fig,
         "config": {"displaylogo": False, "responsive": True, "showSendToCloud": False},
     }
+    if forces:
+        payload["force"] = {
+            "f_max": f_max.tolist(),
+            "caps": np.asarray(problem.force_limits, dtype=float).tolist(),
+            "cap_ratio": 1.0 - float(problem.margins.force),
+        }
+        payload["colouring"] = _colourings(problem)
     blob = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     options = "".join(
         f'<option value="{html.escape(m)}">{html.escape(m)} ({f.duration_s:.2f} s)</option>'
@@ -312,15 +418,24 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
         f"<li>{html.escape(m)}: not animated, {html.escape(why)}</li>" for m, why in skipped.items()
     )
     name = html.escape(problem.name)
+    stroke = f"{problem.margins.stroke:g}"
+    if forces:
+        cap = 1.0 - float(problem.margins.force)
+        legend = FORCE_LEGEND.format(
+            stroke=stroke, cap=f"{cap:g}", cap_n=_newtons(np.asarray(problem.force_limits))
+        )
+    else:
+        legend = STROKE_LEGEND.format(stroke=stroke)
     return PAGE_TEMPLATE.format(
         title=f"{name}: robot animation",
         name=name,
         plotlyjs=plotly_js(),
         options=options,
+        colouring=COLOURING_CONTROL if forces else "",
         notes=f"<ul class='notes'>{notes}</ul>" if notes else "",
         data=blob,
-        script=PAGE_SCRIPT,
-        stroke=f"{problem.margins.stroke:g}",
+        script=FORCE_PAGE_SCRIPT if forces else PAGE_SCRIPT,
+        legend=legend,
     )
 
 

@@ -1,9 +1,27 @@
 """The HTML page and the browser script of ``animation.html`` (plotly.js is inlined by
-:func:`~hybrid_opt.outputs._animation.page_html`, so the page works offline)."""
+:func:`~hybrid_opt.outputs._animation.page_html`, so the page works offline).
 
-__all__ = ["PAGE_SCRIPT", "PAGE_TEMPLATE"]
+The script has two variants cut from one source: :data:`PAGE_SCRIPT` colours the legs by
+their stroke margin; :data:`FORCE_PAGE_SCRIPT`, for a problem with force limits whose
+profiles carry forces, also by ``|f| / f_max`` (a switch, force by default) and reads the
+frame's largest ``|f|`` out. A source line tagged ``/*force*/`` belongs to the second
+variant only, one tagged ``/*plain*/`` to the first only.
+"""
 
-#: the page: ``str.format`` fields title, name, plotlyjs, options, notes, data, script, stroke
+import re
+
+__all__ = [
+    "COLOURING_CONTROL",
+    "FORCE_LEGEND",
+    "FORCE_PAGE_SCRIPT",
+    "PAGE_SCRIPT",
+    "PAGE_TEMPLATE",
+    "STROKE_LEGEND",
+    "script_variant",
+]
+
+#: the page: ``str.format`` fields title, name, plotlyjs, options, colouring, notes, data,
+#: script, legend (``colouring`` is empty without forces)
 PAGE_TEMPLATE = """<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -32,13 +50,10 @@ PAGE_TEMPLATE = """<!DOCTYPE html>
  <span id="tlabel">t = 0.00 s</span>
  <label>speed <select id="speed"><option value="0.25">0.25x</option>
  <option value="0.5">0.5x</option><option value="1" selected>1x</option>
- <option value="2">2x</option></select></label>
+ <option value="2">2x</option></select></label>{colouring}
 </div>
 <div id="status"></div>
-<div class="legend">Legs are coloured by their stroke margin (distance to the nearer stroke
-limit, mm); red means at or within the required margin of {stroke} mm. Grey dashes: the
-nominal path; thin line: the method's timed path; thick line: the end-effector so far.
-Drag to turn the view, scroll to zoom.</div>
+<div class="legend">{legend}</div>
 {notes}
 <div id="robot"></div>
 <script type="application/json" id="hv-data">{data}</script>
@@ -47,8 +62,29 @@ Drag to turn the view, scroll to zoom.</div>
 </html>
 """
 
-#: the player in the browser: frames, slider, play/pause, method switch (``window.hybridView``)
-PAGE_SCRIPT = r"""
+#: the legend without forces: ``str.format`` field stroke (the required margin, mm)
+STROKE_LEGEND = """Legs are coloured by their stroke margin (distance to the nearer stroke
+limit, mm); red means at or within the required margin of {stroke} mm. Grey dashes: the
+nominal path; thin line: the method's timed path; thick line: the end-effector so far.
+Drag to turn the view, scroll to zoom."""
+
+#: the legend with forces: fields stroke (mm), cap (the cap's fraction of f_max, 1 -
+#: margins.force) and cap_n (the cap in N)
+FORCE_LEGEND = """Legs are coloured, as chosen under "legs by", by the force of each leg
+under the moving load over its rating, |f| / f_max (red at or over the cap of {cap} f_max,
+{cap_n}), or by their stroke margin (distance to the nearer stroke limit, mm; red at or
+within the required margin of {stroke} mm). Grey dashes: the nominal path; thin line: the
+method's timed path; thick line: the end-effector so far. Drag to turn the view, scroll to
+zoom."""
+
+#: the switch of the legs' colouring (the page's ``colouring`` field where there are forces)
+COLOURING_CONTROL = """
+ <label>legs by <select id="colouring"><option value="force" selected>force |f| / f_max</option>
+ <option value="stroke">stroke margin</option></select></label>"""
+
+#: the player's source: frames, slider, play/pause, method switch (``window.hybridView``), and
+#: the force lines (tagged) of the colouring switch
+_SCRIPT_SOURCE = r"""
 (function () {
   "use strict";
   var D = JSON.parse(document.getElementById("hv-data").textContent);
@@ -62,6 +98,9 @@ PAGE_SCRIPT = r"""
   var speedSel = document.getElementById("speed");
   var first = D.order.indexOf("optimal") >= 0 ? "optimal" : D.order[0];
   var state = {method: first, t: 0, playing: false, last: null, frame: 0, ready: false};
+  /*force*/ var colourSel = document.getElementById("colouring");
+  /*force*/ state.colouring = "force";
+  /*force*/ state.maxForce = null;
 
   function frameAt(m, t) {
     var ts = m.t, lo = 0, hi = ts.length - 1;
@@ -105,6 +144,18 @@ PAGE_SCRIPT = r"""
       var s2 = legText(6 + j, lg, mg);
       tc.push(mg[6 + j], mg[6 + j], mg[6 + j]); tt.push(s2, s2, "");
     }
+    /*force*/ var fn = m.forces ? m.forces[k] : null, fr = m.forces ? m.force_ratio[k] : null;
+    /*force*/ if (fn) {
+    /*force*/   var byForce = state.colouring === "force";
+    /*force*/   hc = []; tc = []; ht = []; tt = [];
+    /*force*/   for (var n = 0; n < 9; n++) {
+    /*force*/     var c = byForce ? fr[n] : mg[n];
+    /*force*/     var s3 = legText(n, lg, mg) + ", f " + fn[n].toFixed(1) + " N (" +
+    /*force*/       fr[n].toFixed(3) + " f_max)";
+    /*force*/     if (n < 6) { hc.push(c, c, c); ht.push(s3, s3, ""); }
+    /*force*/     else { tc.push(c, c, c); tt.push(s3, s3, ""); }
+    /*force*/   }
+    /*force*/ }
     var a = poly([0, 1, 2, 3, 4, 5], p), e = poly([9, 10, 11], p);
     var ca = pt(p, 12), ce = pt(p, 13), tool = pt(p, 14);
     var done = {x: [], y: [], z: []};
@@ -125,11 +176,28 @@ PAGE_SCRIPT = r"""
     var worst = 0;
     for (var w = 1; w < 9; w++) if (mg[w] < mg[worst]) worst = w;
     var warn = mg[worst] <= D.stroke_required;
-    status.className = warn ? "warn" : "";
-    status.textContent = state.method + ": t = " + m.t[k].toFixed(2) + " s, u = " +
-      m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
-      (worst + 1) + ")" +
-      (warn ? "  WITHIN THE STROKE MARGIN" : "");
+    /*plain*/ status.className = warn ? "warn" : "";
+    /*plain*/ status.textContent = state.method + ": t = " + m.t[k].toFixed(2) + " s, u = " +
+      /*plain*/ m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
+      /*plain*/ (worst + 1) + ")" +
+      /*plain*/ (warn ? "  WITHIN THE STROKE MARGIN" : "");
+    /*force*/ var big = 0, over = false, ftext = "";
+    /*force*/ if (fn) {
+    /*force*/   for (var b = 0; b < 9; b++) {
+    /*force*/     if (Math.abs(fn[b]) > Math.abs(fn[big])) big = b;
+    /*force*/     if (Math.abs(fn[b]) > D.force.caps[b]) over = true;
+    /*force*/   }
+    /*force*/   state.maxForce = {leg: big + 1, force: Math.abs(fn[big]), ratio: fr[big]};
+    /*force*/   ftext = ", max |f| " + Math.abs(fn[big]).toFixed(1) + " N (leg " + (big + 1) +
+    /*force*/     ", " + fr[big].toFixed(3) + " f_max)";
+    /*force*/ } else {
+    /*force*/   state.maxForce = null;
+    /*force*/ }
+    /*force*/ status.className = warn || over ? "warn" : "";
+    /*force*/ status.textContent = state.method + ": t = " + m.t[k].toFixed(2) + " s, u = " +
+    /*force*/   m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
+    /*force*/   (worst + 1) + ")" + ftext +
+    /*force*/   (warn ? "  WITHIN THE STROKE MARGIN" : "") + (over ? "  OVER THE FORCE CAP" : "");
     label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s";
   }
   function setTime(t) {
@@ -146,6 +214,20 @@ PAGE_SCRIPT = r"""
                    [T.plan]);
     setTime(Math.min(state.t, m.duration));
   }
+  /*force*/ function setColouring(name) {
+  /*force*/   var c = D.colouring[name];
+  /*force*/   state.colouring = name;
+  /*force*/   colourSel.value = name;
+  /*force*/   Plotly.restyle(gd, {
+  /*force*/     "line.cmin": c.cmin, "line.cmax": c.cmax, "line.colorscale": [c.colorscale],
+  /*force*/     "line.colorbar.title.text": c.colorbar.title.text,
+  /*force*/     "line.colorbar.tickvals": [c.colorbar.tickvals],
+  /*force*/     "line.colorbar.ticktext": [c.colorbar.ticktext]
+  /*force*/   }, [T.hex]);
+  /*force*/   Plotly.restyle(gd, {"line.cmin": c.cmin, "line.cmax": c.cmax,
+  /*force*/                       "line.colorscale": [c.colorscale]}, [T.tri]);
+  /*force*/   draw();
+  /*force*/ }
   function tick(ts) {
     if (!state.playing) return;
     if (state.last !== null) {
@@ -168,6 +250,7 @@ PAGE_SCRIPT = r"""
   playBtn.addEventListener("click", function () { if (state.playing) pause(); else play(); });
   slider.addEventListener("input", function () { pause(); setTime(parseFloat(slider.value)); });
   methodSel.addEventListener("change", function () { setMethod(methodSel.value); });
+  /*force*/ colourSel.addEventListener("change", function () { setColouring(colourSel.value); });
   methodSel.value = state.method;
   Plotly.newPlot(gd, D.figure.data, D.figure.layout, D.config).then(function () {
     setMethod(state.method);
@@ -175,5 +258,31 @@ PAGE_SCRIPT = r"""
   });
   window.hybridView = {state: state, setTime: setTime, setMethod: setMethod, play: play,
                        pause: pause, data: D};
+  /*force*/ window.hybridView.setColouring = setColouring;
 })();
 """
+
+_TAG = re.compile(r"^(\s*)/\*(force|plain)\*/ ?(.*)$")
+
+
+def script_variant(source: str, forces: bool) -> str:
+    """The script without forces (``forces`` False: the ``/*plain*/`` lines kept, the
+    ``/*force*/`` lines dropped) or with them (the other way round); tags are removed and
+    untagged lines kept as they are."""
+    keep = "force" if forces else "plain"
+    out = []
+    for line in source.split("\n"):
+        tagged = _TAG.match(line)
+        if tagged is None:
+            out.append(line)
+        elif tagged.group(2) == keep:
+            out.append(tagged.group(1) + tagged.group(3))
+    return "\n".join(out)
+
+
+#: the player in the browser: frames, slider, play/pause, method switch (``window.hybridView``)
+PAGE_SCRIPT = script_variant(_SCRIPT_SOURCE, forces=False)
+#: the player where there are forces: also the colouring switch (``#colouring``,
+#: ``hybridView.setColouring``, ``state.colouring``) and the frame's largest |f|
+#: (``state.maxForce``: leg 1..9, N, |f| / f_max)
+FORCE_PAGE_SCRIPT = script_variant(_SCRIPT_SOURCE, forces=True)

@@ -156,6 +156,10 @@ class MethodFrames:
     trace : np.ndarray, shape (M, 3)
         The end-effector point along the whole timed path (dense in u), mm.
     duration_s : float
+    forces : np.ndarray, shape (F, 9), or None
+        Each leg's force under the moving load at the frame times, N (compression
+        positive): the profile's rows at those times; None when the problem has no force
+        limits or the profile no forces.
     """
 
     method: str
@@ -165,6 +169,7 @@ class MethodFrames:
     margins: np.ndarray
     trace: np.ndarray
     duration_s: float
+    forces: np.ndarray | None = None
 
 
 def animated_methods(
@@ -199,6 +204,9 @@ def animated_methods(
         pts = robot_points(robot, *path.curve(u))
         dense = np.linspace(0.0, 1.0, 301)
         trace = robot_points(robot, *path.curve(dense)).tool
+        forces = None
+        if problem.force_limits is not None and prof.forces is not None:
+            forces = np.asarray(prof.forces, dtype=float)[idx]
         frames[method] = MethodFrames(
             method=method,
             t=np.asarray(prof.t, dtype=float)[idx],
@@ -207,6 +215,7 @@ def animated_methods(
             margins=robot.stroke_margins(pts.legs),
             trace=trace,
             duration_s=float(prof.duration_s),
+            forces=forces,
         )
     return frames, skipped
 

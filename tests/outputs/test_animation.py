@@ -3,6 +3,7 @@ and ``hybrid-opt view``; failures of a view are data, never a lost run."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 
@@ -12,7 +13,8 @@ import pytest
 import hybrid_opt as ho
 from conftest import PROBLEMS
 from hybrid_opt.cli import main
-from hybrid_opt.outputs._animation import colour_scale, figure_dict
+from hybrid_opt.outputs._animation import TRACES, colour_scale, figure_dict, force_colour_scale
+from hybrid_opt.outputs._animation_page import FORCE_PAGE_SCRIPT, PAGE_SCRIPT, script_variant
 from hybrid_opt.outputs._scene import animated_methods, frame_indices, robot_points
 from hybrid_opt.outputs._table import comparison_rows
 from hybrid_opt.outputs._views import open_report
@@ -226,3 +228,135 @@ def test_names_are_escaped_in_the_views(tmp_path):
     for name in ("report.html", "animation.html"):
         page = (out / name).read_text()
         assert "<b>x</b>" not in page and "&lt;b&gt;x&lt;/b&gt; &amp;" in page, name
+
+
+#: sha256 of the paper's animation.html with plotly.js, the frame data, the method options
+#: and the notes cut out (the page and its script as they are without forces)
+PAPER_SKELETON_SHA256 = "a0440d8560fe0a8b97c9391a07c5e6634ae5f9884df957464174fbfe155c38f5"
+
+
+def _skeleton(page: str) -> str:
+    page = re.sub(
+        r"(<script>window\.PlotlyConfig = \{MathJaxConfig: 'local'\};</script>\n<script>)"
+        r".*?(</script>\n</head>)",
+        r"\1PLOTLY\2",
+        page,
+        count=1,
+        flags=re.S,
+    )
+    page = re.sub(
+        r'(<select id="method">).*?(</select>)', r"\1OPTIONS\2", page, count=1, flags=re.S
+    )
+    page = re.sub(r"<ul class='notes'>.*?</ul>", "NOTES", page, count=1, flags=re.S)
+    return re.sub(r'(id="hv-data">).*?(</script>)', r"\1DATA\2", page, count=1, flags=re.S)
+
+
+def _page_data(page: str) -> dict:
+    return json.loads(re.search(r'id="hv-data">(.*?)</script>', page, re.S).group(1))
+
+
+@pytest.fixture(scope="module")
+def payload_page(tmp_path_factory):
+    """payload.yaml's run, its frames and its animation.html (text and embedded data)."""
+    from _payload_run import payload_outcome
+
+    from hybrid_opt.outputs._animation import write_animation
+
+    outcome = payload_outcome()
+    path, _ = write_animation(tmp_path_factory.mktemp("payload-animation"), outcome)
+    page = path.read_text(encoding="utf-8")
+    return outcome, animated_methods(outcome)[0], page, _page_data(page)
+
+
+def test_force_colour_scale_is_red_at_and_over_the_cap():
+    for cap in (0.9, 0.5, 1.0):
+        sc = force_colour_scale(cap)
+        assert (sc["cmin"], sc["cmax"]) == (0.0, 1.0)
+        fractions = [f for f, _ in sc["colorscale"]]
+        assert fractions[0] == 0.0 and fractions[-1] == 1.0
+        assert np.all(np.diff(fractions) > 0)
+        assert {c for f, c in sc["colorscale"] if f >= cap} == {"#c00000"}
+        assert "#c00000" not in {c for f, c in sc["colorscale"] if f < cap}
+
+
+def test_frames_carry_the_profiles_forces(payload_page, paper_run):
+    outcome, frames, _, _ = payload_page
+    assert list(frames) == ["optimal", "optimal_fast"]
+    for method, f in frames.items():
+        prof = outcome.runs[method].timing.profile
+        rows = np.searchsorted(prof.t, f.t)
+        np.testing.assert_array_equal(prof.t[rows], f.t)  # the frames are profile rows
+        np.testing.assert_allclose(f.forces, prof.forces[rows], rtol=0, atol=1e-12)
+    paper_frames, _ = animated_methods(paper_run[0])
+    assert all(f.forces is None for f in paper_frames.values())  # no force limits
+
+
+def test_force_page_holds_the_force_ratios_at_the_frames(payload_page):
+    """The page's force ratios are |f| / f_max of the profile at the frame times (linear
+    interpolation of its rows, which holds the rows themselves), N and ratio rounded."""
+    outcome, frames, page, data = payload_page
+    problem = outcome.problem
+    f_max = np.asarray(problem.robot.f_max, dtype=float)
+    assert data["force"]["f_max"] == f_max.tolist()
+    assert data["force"]["caps"] == pytest.approx(problem.force_limits.tolist())
+    assert data["force"]["cap_ratio"] == pytest.approx(1 - problem.margins.force)
+    for method, f in frames.items():
+        prof = outcome.runs[method].timing.profile
+        m = data["methods"][method]
+        np.testing.assert_allclose(m["t"], f.t, atol=5e-5)
+        at = np.column_stack([np.interp(f.t, prof.t, prof.forces[:, i]) for i in range(9)])
+        ratio = np.abs(at) / f_max
+        assert np.shape(m["force_ratio"]) == (len(f.t), 9)
+        np.testing.assert_allclose(m["force_ratio"], ratio, rtol=0, atol=5e-5 + 1e-12)
+        np.testing.assert_allclose(m["forces"], at, rtol=0, atol=5e-3 + 1e-9)
+        assert np.max(m["force_ratio"]) > 0.5  # the payload loads the legs
+        assert np.all(np.abs(m["forces"]) <= np.asarray(data["force"]["caps"]) + 1e-6)
+    # the switch, the force variant of the script, the legend in N and the legs' start
+    assert '<select id="colouring"><option value="force" selected>' in page
+    assert FORCE_PAGE_SCRIPT in page and "/*force*/" not in page
+    assert "139.5 N" in page and "0.9 f_max" in page
+    assert set(data["colouring"]) == {"stroke", "force"}
+    assert data["colouring"]["stroke"]["cmin"] == colour_scale(problem.margins.stroke)["cmin"]
+    hexlegs = data["figure"]["data"][TRACES["hex"]]["line"]
+    assert (hexlegs["cmin"], hexlegs["cmax"]) == (0.0, 1.0)
+    bar = hexlegs["colorbar"]
+    assert "|f| / f_max" in bar["title"]["text"]
+    assert bar["tickvals"] == pytest.approx([0.0, 0.9, 1.0])
+    assert bar["ticktext"] == ["0 N", "0.9 = cap (139.5 N)", "1 = f_max (155 N)"]
+
+
+def test_force_figure_is_valid_plotly(payload_page):
+    go = pytest.importorskip("plotly.graph_objects")
+    outcome, frames, _, _ = payload_page
+    fig = go.Figure(figure_dict(outcome.problem, frames))
+    assert fig.data[TRACES["hex"]].line.cmax == 1.0
+
+
+def test_page_without_forces_is_unchanged(paper_run):
+    """Without force limits: no force data, no switch, and the page of before the forces
+    (its skeleton's hash; the script is the plain variant, untagged)."""
+    _, out, _ = paper_run
+    page = (out / "animation.html").read_text(encoding="utf-8")
+    data = _page_data(page)
+    assert "force" not in data and "colouring" not in data
+    assert list(data) == [
+        "problem",
+        "stroke_required",
+        "order",
+        "methods",
+        "traces",
+        "figure",
+        "config",
+    ]
+    for m in data["methods"].values():
+        assert list(m) == ["duration", "t", "u", "pts", "legs", "margins", "trace", "colour"]
+    assert 'id="colouring"' not in page and "legs by" not in page
+    assert f"<script>{PAGE_SCRIPT}</script>" in page
+    assert "/*" not in PAGE_SCRIPT and "colouring" not in PAGE_SCRIPT
+    assert hashlib.sha256(_skeleton(page).encode()).hexdigest() == PAPER_SKELETON_SHA256
+
+
+def test_script_variants():
+    assert script_variant("a\n  /*force*/ b\n  /*plain*/ c\nd", True) == "a\n  b\nd"
+    assert script_variant("a\n  /*force*/ b\n  /*plain*/ c\nd", False) == "a\n  c\nd"
+    assert "setColouring" in FORCE_PAGE_SCRIPT and "/*" not in FORCE_PAGE_SCRIPT

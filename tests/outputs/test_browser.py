@@ -2,8 +2,9 @@
 ``chromium``) driven by Playwright with ``executable_path``. No console errors, no network
 request (everything but ``file:`` and ``data:`` is aborted and recorded), a WebGL canvas
 with drawn pixels, the slider moves the drawn legs, and the report's table shows the
-certified methods. Skipped, with the reason, only when no browser can be had; ``.ci/run``
-installs chromium so CI runs it."""
+certified methods; where there are forces (payload.yaml), the switch of the legs' colouring
+between |f| / f_max and the stroke margin. Skipped, with the reason, only when no browser can
+be had; ``.ci/run`` installs chromium so CI runs it."""
 
 from __future__ import annotations
 
@@ -144,6 +145,10 @@ def test_animation_renders_and_the_slider_moves_the_legs(browser, paper_run):
         assert page.evaluate("window.hybridView.state.t") == t_paused  # it stays paused
         assert page.text_content("#play") == "Play"
         assert "greedy: t = " in page.text_content("#status")
+        # no force limits: no colouring switch, the page of before
+        assert page.locator("#colouring").count() == 0
+        assert page.evaluate("window.hybridView.setColouring === undefined")
+        assert "max |f|" not in page.text_content("#status")
         assert w.errors == [], w.errors
         assert w.network() == [], w.network()
     finally:
@@ -166,6 +171,78 @@ def test_report_shows_the_certified_methods(browser, paper_run):
         widths = page.evaluate("Array.from(document.images).map(i => i.naturalWidth)")
         assert len(widths) == 4 and min(widths) > 100  # the embedded figures decode
         assert page.get_attribute("#animation-link", "href") == "animation.html"
+        assert w.errors == [], w.errors
+        assert w.network() == [], w.network()
+    finally:
+        w.close()
+
+
+@pytest.fixture(scope="module")
+def payload_animation(tmp_path_factory):
+    """animation.html of payload.yaml (forces, caps 139.5 N) and its run."""
+    from _payload_run import payload_outcome
+
+    from hybrid_opt.outputs._animation import write_animation
+
+    outcome = payload_outcome()
+    path, _ = write_animation(tmp_path_factory.mktemp("payload-view"), outcome)
+    return path, outcome
+
+
+#: the drawn colours of the hexapod legs (trace 7), its colour range and colour bar title
+HEX_LINE = """() => { const l = document.getElementById('robot').data[7].line;
+  return {color: Array.from(l.color), cmin: l.cmin, cmax: l.cmax,
+          title: l.colorbar.title.text, ticks: Array.from(l.colorbar.ticktext)}; }"""
+
+
+@pytest.mark.slow
+def test_animation_switches_the_legs_between_force_and_stroke(browser, payload_animation):
+    path, outcome = payload_animation
+    f_max = np.asarray(outcome.problem.robot.f_max, dtype=float)
+    w = Watched(browser)
+    page = w.page
+    try:
+        page.goto(path.as_uri())
+        page.wait_for_function(
+            "window.hybridView && window.hybridView.state.ready", timeout=LOAD_TIMEOUT_MS
+        )
+        view = "window.hybridView"
+        assert page.evaluate(f"{view}.state.colouring") == "force"  # forces: the default
+        assert page.input_value("#colouring") == "force"
+        page.evaluate(f"{view}.setTime(0.7)")
+        k = page.evaluate(f"{view}.state.frame")
+        m = page.evaluate(f"{view}.data.methods[{view}.state.method]")
+        ratio, forces = np.asarray(m["force_ratio"][k]), np.asarray(m["forces"][k])
+        prof = outcome.runs[page.evaluate(f"{view}.state.method")].timing.profile
+        row = int(np.searchsorted(prof.t, m["t"][k] - 1e-9))
+        np.testing.assert_allclose(ratio, np.abs(prof.forces[row]) / f_max, atol=5e-5)
+        line = page.evaluate(HEX_LINE)
+        np.testing.assert_allclose(line["color"], np.repeat(ratio[:6], 3), atol=1e-12)
+        assert (line["cmin"], line["cmax"]) == (0, 1) and "|f| / f_max" in line["title"]
+        assert "0.9 = cap (139.5 N)" in line["ticks"]
+        # the readout: the frame's largest |f|, N, and its leg
+        big = int(np.argmax(np.abs(forces)))
+        most = page.evaluate(f"{view}.state.maxForce")
+        assert most["leg"] == big + 1 and most["force"] == pytest.approx(abs(forces[big]))
+        text = page.text_content("#status")
+        assert f"max |f| {abs(forces[big]):.1f} N (leg {big + 1}, " in text, text
+        # the switch as a user uses it: the stroke margins, their own scale and bar
+        page.select_option("#colouring", "stroke")
+        page.wait_for_function(f"{view}.state.colouring === 'stroke'", timeout=10_000)
+        page.wait_for_timeout(500)
+        line = page.evaluate(HEX_LINE)
+        margins = np.asarray(m["margins"][k])
+        np.testing.assert_allclose(line["color"], np.repeat(margins[:6], 3), atol=1e-12)
+        assert line["cmin"] == pytest.approx(-1.0) and "stroke" in line["title"]
+        tri = page.evaluate("Array.from(document.getElementById('robot').data[8].line.color)")
+        np.testing.assert_allclose(tri, np.repeat(margins[6:], 3), atol=1e-12)
+        assert f"max |f| {abs(forces[big]):.1f} N" in page.text_content("#status")
+        # and back through hybridView
+        page.evaluate(f"{view}.setColouring('force')")
+        assert page.input_value("#colouring") == "force"
+        np.testing.assert_allclose(
+            page.evaluate(HEX_LINE)["color"], np.repeat(ratio[:6], 3), atol=1e-12
+        )
         assert w.errors == [], w.errors
         assert w.network() == [], w.network()
     finally:
