@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import strategies as st
 
 import hybrid_opt as ho
 from hybrid_opt.cli import main
@@ -74,3 +75,17 @@ def paper_run(paper, tmp_path_factory):
 def planner(request) -> str:
     """Each planner's method name in turn."""
     return request.param
+
+
+#: any value a YAML field could hold, for the input-validation fuzz tests of the problem stage
+FIELD_VALUES = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(-(10**6), 10**6)
+    | st.floats(allow_nan=True)
+    | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=7) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
+    max_leaves=12,
+)

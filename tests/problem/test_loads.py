@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hybrid_opt as ho
-from conftest import PROBLEMS
+from conftest import FIELD_VALUES, PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.kinematics import Body, Load
 
@@ -301,17 +301,7 @@ def test_tasks_carry_the_load_to_every_segment():
         np.testing.assert_array_equal(seg.force_limits, 540.0)
 
 
-_values = st.recursive(
-    st.none()
-    | st.booleans()
-    | st.integers(-(10**6), 10**6)
-    | st.floats(allow_nan=True)
-    | st.text(max_size=5),
-    lambda inner: (
-        st.lists(inner, max_size=7) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
+_values = FIELD_VALUES
 _paths = [
     "payload",
     "payload.mass",

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hybrid_opt as ho
-from conftest import PROBLEMS
+from conftest import FIELD_VALUES, PROBLEMS
 from hybrid_opt.cli import main
 
 ROBOT = yaml.safe_load((PROBLEMS / "robots" / "default.yaml").read_text())
@@ -149,17 +149,7 @@ def test_defaults_of_model_md(paper):
     assert paper.detour.max_offset == 20 and paper.objective == "smooth"
 
 
-_values = st.recursive(
-    st.none()
-    | st.booleans()
-    | st.integers(-(10**6), 10**6)
-    | st.floats(allow_nan=True)
-    | st.text(max_size=5),
-    lambda inner: (
-        st.lists(inner, max_size=7) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
-    ),
-    max_leaves=12,
-)
+_values = FIELD_VALUES
 _fields = [
     "start",
     "goal",
