@@ -149,3 +149,30 @@ def test_sampled_intervals_lie_in_the_proven_set(tmp_path):
         if not int(r["feasible"]):
             continue
         assert len(ds.admissible), pose
+
+
+@pytest.mark.slow
+def test_a_map_under_a_load_keeps_the_forces_within_their_caps(tmp_path):
+    """payload.yaml's map: every row agrees with check_poses (forces included), the map says
+    which caps it used, and the force condition is what removes the poses that the same
+    problem on a robot without force limits keeps."""
+    problem = ho.load_problem(PROBLEMS / "payload.yaml")
+    grid, orientation = ["x=-60:60:7", "y=-60:60:5", "z=0:60:5"], "-0.215,-0.018,-0.127"
+    loaded = run_workspace(
+        PROBLEMS / "payload.yaml", grid, tmp_path / "a", orientation=orientation, workers=0
+    )
+    rows = _rows(tmp_path / "a" / "workspace.csv")
+    lo, hi = problem.delta_bounds
+    _agree(problem, rows, np.linspace(lo, hi, 21), np.random.default_rng(1), n=25)
+    meta = json.loads((tmp_path / "a" / "workspace.json").read_text())
+    assert meta["margins"]["force_caps_n"] == pytest.approx(list(problem.force_limits))
+    text = (PROBLEMS / "payload.yaml").read_text()
+    unlimited_file = tmp_path / "unlimited.yaml"
+    unlimited_file.write_text(text.replace("robot: robots/loaded.yaml", f"robot: {ROBOT}"))
+    unlimited = run_workspace(
+        unlimited_file, grid, tmp_path / "b", orientation=orientation, workers=0, plots=False
+    )
+    assert (
+        "force_caps_n" not in json.loads((tmp_path / "b" / "workspace.json").read_text())["margins"]
+    )
+    assert 0 < loaded.feasible < unlimited.feasible <= loaded.poses
