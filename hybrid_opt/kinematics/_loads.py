@@ -122,7 +122,7 @@ class Load:
         Hashable: a key of the optimal planner's NLP structure."""
         out: list[float] = []
         for frame in ("A", "E"):
-            mass, first = self.weight_n(frame)
+            mass, first = self.lumped(frame)
             out += [mass, *(float(x) for x in first)]
         return (*out, *(float(g) for g in self.gravity), *(float(w) for w in self.wrench))
 
@@ -137,7 +137,7 @@ class Load:
                 bodies.append(Body(frame, mass, first / mass))
         return Load(tuple(bodies), np.asarray(key[8:11]), np.asarray(key[11:17]))
 
-    def weight_n(self, frame: str) -> tuple[float, np.ndarray]:
+    def lumped(self, frame: str) -> tuple[float, np.ndarray]:
         """The bodies of one frame lumped: total mass (kg) and ``sum m c`` (kg mm)."""
         mass = sum(b.mass for b in self.bodies if b.frame == frame)
         moment = sum((b.mass * b.com for b in self.bodies if b.frame == frame), np.zeros(3))
@@ -151,7 +151,7 @@ def _scale(v, k):
 def _support(ops: Ops, load: Load, frame: str, rot):
     """The static support wrench of one frame's bodies about the frame's centre: F (N, a
     constant) and M (N mm, base axes) = (R sum m c) x F / m."""
-    mass, first = load.weight_n(frame)
+    mass, first = load.lumped(frame)
     force = tuple(float(-_NEWTON * mass * g) for g in load.gravity)
     if mass == 0.0:
         return force, (0.0, 0.0, 0.0)
