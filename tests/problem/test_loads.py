@@ -360,7 +360,9 @@ def test_an_inertia_is_accepted_when_symmetric_and_definite(moments, angles, mas
         )
     except ho.ProblemFileError as exc:
         assert exc.field == "payload.inertia" and str(exc).startswith("f.yaml: payload.inertia: ")
-        clear = low > 1e-6 * high if mass > 0 else low > -1e-6 * high
+        # clearly acceptable: well inside the library's tolerance (1e-9 of the largest
+        # moment), whatever the rounding of the rotation (~1e-16 of it)
+        clear = low > 1e-6 * high if mass > 0 else low > -1e-12 * high
         clear = clear or not np.any(moments)
         assert skew or not clear, (moments, mass, exc.message)
         if skew:
