@@ -37,6 +37,7 @@ from hybrid_opt.kinematics import (
     INTERVAL_OPS,
     Dual,
     Interval,
+    concatenate,
     down,
     intersect_lower,
     intersect_upper,
@@ -70,16 +71,6 @@ def _row_name(row: int) -> tuple[str, int | None]:
 # --- the model on intervals ------------------------------------------------------------------
 
 
-def _stack(parts: list):
-    """Concatenate Intervals or Duals along the first axis (the legs)."""
-    if isinstance(parts[0], Dual):
-        return Dual(_stack([p.val for p in parts]), _stack([p.der for p in parts]))
-    return Interval(
-        np.concatenate([np.broadcast_to(p.lo, p.shape) for p in parts]),
-        np.concatenate([np.broadcast_to(p.hi, p.shape) for p in parts]),
-    )
-
-
 def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS, load=None):
     """The nine legs, both ratios and (with a load) the static leg forces of the model on
     intervals (or duals).
@@ -108,24 +99,14 @@ def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS, load=Non
         N, compression positive; None without a load.
     """
     kin = inverse_kinematics(ops, robot.geometry, pose, delta)
-    legs = _stack([kin.hex_legs, kin.tri_legs])
+    legs = concatenate([kin.hex_legs, kin.tri_legs])
     rh = kin.det_hex() / float(robot.det_hex_home)
     rt = kin.det_tri() / float(robot.det_tri_home)
     if load is None:
         return legs, rh, rt, None
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         parts = static_leg_forces(ops, robot.geometry, kin, pose, load)
-    return legs, rh, rt, _rows(parts)
-
-
-def _rows(parts: list):
-    """Stack scalars of shape (M,) (Intervals or Duals) into rows (len(parts), M)."""
-    if isinstance(parts[0], Dual):
-        return Dual(_rows([p.val for p in parts]), _rows([p.der for p in parts]))
-    return _raw(
-        np.stack([np.broadcast_to(p.lo, p.shape) for p in parts]),
-        np.stack([np.broadcast_to(p.hi, p.shape) for p in parts]),
-    )
+    return legs, rh, rt, concatenate(parts, new_axis=True)
 
 
 def _spread(der: Interval, radius: np.ndarray) -> np.ndarray:

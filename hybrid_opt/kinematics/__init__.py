@@ -14,7 +14,14 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],
-        "_intervals": ["Dual", "Interval", "hull", "intersect_lower", "intersect_upper"],
+        "_intervals": [
+            "Dual",
+            "Interval",
+            "concatenate",
+            "hull",
+            "intersect_lower",
+            "intersect_upper",
+        ],
         "_loads": ["Body", "Load", "static_leg_forces"],
         "_model": ["Geometry", "NUMPY_OPS", "inverse_kinematics", "matmul", "rot_x", "rot_y"],
         "_numeric": ["DELTA_SLACK", "as_deltas", "leg_forces_batch", "mat_array"],

@@ -31,7 +31,15 @@ import numpy as np
 
 from hybrid_opt.kinematics._rounding import _down_in, _up_in, down, up
 
-__all__ = ["Dual", "Interval", "hull", "intersect", "intersect_lower", "intersect_upper"]
+__all__ = [
+    "Dual",
+    "Interval",
+    "concatenate",
+    "hull",
+    "intersect",
+    "intersect_lower",
+    "intersect_upper",
+]
 
 _MAX = float(np.finfo(float).max)
 
@@ -267,6 +275,21 @@ class Interval:
 
 
 # --- set operations -----------------------------------------------------------------------
+
+
+def concatenate(parts: list, new_axis: bool = False):
+    """Intervals or Duals joined along their first axis, or stacked along a new first axis
+    (``new_axis``); each part's bounds broadcast to its shape first (exact: no rounding)."""
+    if isinstance(parts[0], Dual):
+        return Dual(
+            concatenate([p.val for p in parts], new_axis),
+            concatenate([p.der for p in parts], new_axis),
+        )
+    join = np.stack if new_axis else np.concatenate
+    return _new(
+        join([np.broadcast_to(p.lo, p.shape) for p in parts]),
+        join([np.broadcast_to(p.hi, p.shape) for p in parts]),
+    )
 
 
 def hull(a: Interval, b: Interval) -> Interval:

@@ -22,11 +22,14 @@ timed motion); the static forces need the masses, centres of mass, gravity and t
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from hybrid_opt.kinematics._intervals import concatenate
 from hybrid_opt.kinematics._model import (
+    _LAPLACE,
     Geometry,
     Kinematics,
     Ops,
@@ -183,8 +186,6 @@ def _hexapod_cramer(cols: list, rhs: tuple) -> list:
     whose triple holds i, each then ``rhs . (cross of the other two)``. The minors and cross
     products are shared by det H and the six numerators (about a third of the operations of
     six separate determinants); the division comes last."""
-    from hybrid_opt.kinematics._model import _LAPLACE
-
     ix = _LAPLACE
     blocks = []
     for rows in (range(0, 3), range(3, 6)):
@@ -224,26 +225,12 @@ def _hexapod_cramer(cols: list, rhs: tuple) -> list:
     return [expansion(i) / det for i in range(6)]
 
 
-def _concat(parts: list):
-    """Stack arrays of the interval back-ends (Interval or Dual, equal trailing shapes)
-    along the first axis."""
-    from hybrid_opt.kinematics._intervals import Dual, Interval
-
-    if isinstance(parts[0], Dual):
-        return Dual(_concat([q.val for q in parts]), _concat([q.der for q in parts]))
-    out = object.__new__(Interval)
-    out.lo = np.concatenate([q.lo for q in parts])
-    out.hi = np.concatenate([q.hi for q in parts])
-    return out
-
-
+@functools.cache
 def _stacked_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gather indices of :func:`_hexapod_cramer_stacked`: for each of the 20 Laplace terms
     (t-major) and each of the six numerators then det H (7), the top factor's and the
     bottom factor's index into ``[20 minors, 20 x 3 replaced minors]``, and the terms'
     signs."""
-    from hybrid_opt.kinematics._model import _LAPLACE
-
     ix = _LAPLACE
     triples = list(zip(ix["ta"], ix["tb"], ix["tc"], strict=True))
     top = np.zeros((20, 7), dtype=int)
@@ -255,20 +242,12 @@ def _stacked_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return top.ravel(), bottom.ravel(), np.asarray(ix["sign"])
 
 
-_STACKED = None
-
-
 def _hexapod_cramer_stacked(rows: list, rhs: tuple) -> list:
     """:func:`_hexapod_cramer` for the interval back-ends, whose cost is per operation: the
     rows of H are arrays over its six columns, and every step is one operation on stacked
     arrays (the 15 cross products of a block, its 20 minors, the 60 replaced minors, the
     140 products of the six numerators and det H)."""
-    global _STACKED
-    from hybrid_opt.kinematics._model import _LAPLACE
-
-    if _STACKED is None:
-        _STACKED = _stacked_indices()
-    top_ix, bottom_ix, signs = _STACKED
+    top_ix, bottom_ix, signs = _stacked_indices()
     ix = _LAPLACE
     pa, pb = ix["pair_a"], ix["pair_b"]
     blocks = []
@@ -281,7 +260,7 @@ def _hexapod_cramer_stacked(rows: list, rhs: tuple) -> list:
         minors = r0[ix["ta"]] * c0[bc] + r1[ix["ta"]] * c1[bc] + r2[ix["ta"]] * c2[bc]
         w = rhs[r : r + 3]
         wc = c0 * w[0] + c1 * w[1] + c2 * w[2]  # w . (col_j x col_k) for the 15 pairs
-        blocks.append(_concat([minors, wc[ix["bc"]], -wc[ix["ac"]], wc[ix["ab"]]]))
+        blocks.append(concatenate([minors, wc[ix["bc"]], -wc[ix["ac"]], wc[ix["ab"]]]))
     prod = blocks[0][top_ix] * blocks[1][bottom_ix]  # (20 x 7, M), t-major
     total = prod[0:7] if signs[0] > 0 else -prod[0:7]
     for t in range(1, 20):
