@@ -178,14 +178,15 @@ def _block_products(cols: list, rows: range) -> dict:
     return out
 
 
-def _hexapod_cramer(cols: list, rhs: tuple) -> list:
+def _hexapod_cramer(cols: list, rhs: tuple, det) -> list:
     """``f`` of ``H f = rhs`` by Cramer's rule, H given by its six columns (tuples of six
     entries), with the generalised Laplace expansion along rows 0-2 of the model's
     determinant: every 3x3 minor of the top and bottom blocks over a triple of columns is
     ``col_a . (col_b x col_c)``, and replacing column i by ``rhs`` changes only the minors
     whose triple holds i, each then ``rhs . (cross of the other two)``. The minors and cross
-    products are shared by det H and the six numerators (about a third of the operations of
-    six separate determinants); the division comes last."""
+    products are shared by the six numerators (about a third of the operations of six
+    separate determinants); ``det`` is det H (the model's, computed once per pose), the
+    division comes last."""
     ix = _LAPLACE
     blocks = []
     for rows in (range(0, 3), range(3, 6)):
@@ -212,41 +213,38 @@ def _hexapod_cramer(cols: list, rhs: tuple) -> list:
 
     top, bottom = blocks
 
-    def expansion(i: int | None):
+    def expansion(i: int):
         total = 0.0
         for t, (rest, sign) in enumerate(zip(ix["rest"], ix["sign"], strict=True)):
-            term = (top[1][t] if i is None else replaced(top, t, i)) * (
-                bottom[1][rest] if i is None else replaced(bottom, rest, i)
-            )
+            term = replaced(top, t, i) * replaced(bottom, rest, i)
             total = total + term if sign > 0 else total - term
         return total
 
-    det = expansion(None)
     return [expansion(i) / det for i in range(6)]
 
 
 @functools.cache
 def _stacked_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gather indices of :func:`_hexapod_cramer_stacked`: for each of the 20 Laplace terms
-    (t-major) and each of the six numerators then det H (7), the top factor's and the
+    (t-major) and each of the six numerators, the top factor's and the
     bottom factor's index into ``[20 minors, 20 x 3 replaced minors]``, and the terms'
     signs."""
     ix = _LAPLACE
     triples = list(zip(ix["ta"], ix["tb"], ix["tc"], strict=True))
-    top = np.zeros((20, 7), dtype=int)
-    bottom = np.zeros((20, 7), dtype=int)
+    top = np.zeros((20, 6), dtype=int)
+    bottom = np.zeros((20, 6), dtype=int)
     for t, rest in enumerate(ix["rest"]):
-        for i in range(7):
+        for i in range(6):
             top[t, i] = 20 + 20 * triples[t].index(i) + t if i in triples[t] else t
             bottom[t, i] = 20 + 20 * triples[rest].index(i) + rest if i in triples[rest] else rest
     return top.ravel(), bottom.ravel(), np.asarray(ix["sign"])
 
 
-def _hexapod_cramer_stacked(rows: list, rhs: tuple) -> list:
+def _hexapod_cramer_stacked(rows: list, rhs: tuple, det) -> list:
     """:func:`_hexapod_cramer` for the interval back-ends, whose cost is per operation: the
     rows of H are arrays over its six columns, and every step is one operation on stacked
     arrays (the 15 cross products of a block, its 20 minors, the 60 replaced minors, the
-    140 products of the six numerators and det H)."""
+    120 products of the six numerators; ``det`` is det H)."""
     top_ix, bottom_ix, signs = _stacked_indices()
     ix = _LAPLACE
     pa, pb = ix["pair_a"], ix["pair_b"]
@@ -261,12 +259,11 @@ def _hexapod_cramer_stacked(rows: list, rhs: tuple) -> list:
         w = rhs[r : r + 3]
         wc = c0 * w[0] + c1 * w[1] + c2 * w[2]  # w . (col_j x col_k) for the 15 pairs
         blocks.append(concatenate([minors, wc[ix["bc"]], -wc[ix["ac"]], wc[ix["ab"]]]))
-    prod = blocks[0][top_ix] * blocks[1][bottom_ix]  # (20 x 7, M), t-major
-    total = prod[0:7] if signs[0] > 0 else -prod[0:7]
+    prod = blocks[0][top_ix] * blocks[1][bottom_ix]  # (20 x 6, M), t-major
+    total = prod[0:6] if signs[0] > 0 else -prod[0:6]
     for t in range(1, 20):
-        part = prod[7 * t : 7 * t + 7]
+        part = prod[6 * t : 6 * t + 6]
         total = total + part if signs[t] > 0 else total - part
-    det = total[6]
     return [total[i] / det for i in range(6)]
 
 
@@ -365,9 +362,9 @@ def static_leg_forces(
     w_a, w_tri = support_wrenches(ops, geo, kin, pose, load, frame_wrenches)
     cols6, cols3 = _columns(kin)
     if ops.stacked:
-        hexf = _hexapod_cramer_stacked(kin.hex_rows, w_a)
+        hexf = _hexapod_cramer_stacked(kin.hex_rows, w_a, kin.det_hex())
     else:
-        hexf = _hexapod_cramer(cols6, w_a)
+        hexf = _hexapod_cramer(cols6, w_a, kin.det_hex())
     trif = _cramer_columns(cols3, w_tri, kin.det_tri(), solve6=False)
     return [*hexf, *trif]
 

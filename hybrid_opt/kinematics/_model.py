@@ -274,14 +274,22 @@ class Kinematics:
     stacked: bool = False  # the back-end's :attr:`Ops.stacked`
 
     def det_hex(self) -> Scalar:
-        """``det H``, mm^3 (the three moment rows of H are in mm)."""
-        if self.stacked:
-            return det6_laplace(list(self.hex_rows))
-        return det6_laplace([[row[c] for c in range(6)] for row in self.hex_rows])
+        """``det H``, mm^3 (the three moment rows of H are in mm); computed once (the
+        ratio and the force solve both use it)."""
+        if "_det_hex" not in self.__dict__:
+            if self.stacked:
+                det = det6_laplace(list(self.hex_rows))
+            else:
+                det = det6_laplace([[row[c] for c in range(6)] for row in self.hex_rows])
+            object.__setattr__(self, "_det_hex", det)
+        return self.__dict__["_det_hex"]
 
     def det_tri(self) -> Scalar:
-        """``det J_T``, mm^2 (J_T maps (mm, rad, rad) to mm)."""
-        return det3_columns([[col[j] for j in range(3)] for col in self.tri_columns])
+        """``det J_T``, mm^2 (J_T maps (mm, rad, rad) to mm); computed once."""
+        if "_det_tri" not in self.__dict__:
+            det = det3_columns([[col[j] for j in range(3)] for col in self.tri_columns])
+            object.__setattr__(self, "_det_tri", det)
+        return self.__dict__["_det_tri"]
 
 
 def inverse_kinematics(ops: Ops, geo: Geometry, pose: tuple, delta: Vec) -> Kinematics:

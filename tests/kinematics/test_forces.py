@@ -387,7 +387,7 @@ def test_the_shared_minor_cramer_solve_equals_a_dense_solve():
         NUMPY_OPS, problem.robot.geometry, cols, tuple(deltas[:, k] for k in range(3))
     )
     w_a, _ = support_wrenches(NUMPY_OPS, problem.robot.geometry, kin, cols, problem.load)
-    mine = np.array(_hexapod_cramer(_columns(kin)[0], w_a)).T
+    mine = np.array(_hexapod_cramer(_columns(kin)[0], w_a, kin.det_hex())).T
     h = problem.robot.hexapod_matrix(poses, deltas)
     w = np.column_stack([np.broadcast_to(np.asarray(x, float), (300,)) for x in w_a])
     dense = np.linalg.solve(h, w[..., None])[..., 0]
