@@ -10,6 +10,14 @@ from __future__ import annotations
 __all__ = ["comparison_rows", "comparison_table"]
 
 
+def _number(key: str, digits: int):
+    def cell(m: dict) -> str:
+        value = m.get(key)
+        return "-" if value is None else f"{value:.{digits}f}"
+
+    return cell
+
+
 def _rows():
     return [
         ("certified", lambda m: "yes" if m["certified"] else "NO"),
@@ -21,31 +29,10 @@ def _rows():
         ("max delta step", lambda m: f"{m['max_delta_step']:.4f}"),
         ("max leg step (mm)", lambda m: f"{max(m['max_leg_step']):.3f}"),
         ("solve time (s)", lambda m: f"{m['solve_time_s']:.3f}"),
-        (
-            "duration (s)",
-            lambda m: "-" if m.get("duration_s") is None else f"{m['duration_s']:.3f}",
-        ),
-        (
-            "naive duration (s)",
-            lambda m: "-" if m.get("duration_naive_s") is None else f"{m['duration_naive_s']:.3f}",
-        ),
-        (
-            "lower bound (s)",
-            lambda m: (
-                "-"
-                if m.get("duration_lower_bound_s") is None
-                else f"{m['duration_lower_bound_s']:.3f}"
-            ),
-        ),
+        ("duration (s)", _number("duration_s", 3)),
+        ("naive duration (s)", _number("duration_naive_s", 3)),
+        ("lower bound (s)", _number("duration_lower_bound_s", 3)),
     ]
-
-
-def _number(key: str, digits: int):
-    def cell(m: dict) -> str:
-        value = m.get(key)
-        return "-" if value is None else f"{value:.{digits}f}"
-
-    return cell
 
 
 def _force_rows():
