@@ -59,7 +59,8 @@ def evaluate_chunk(
         The smallest normalised margin (>= 0 where ``ok``, up to the ratios' sign test).
     """
     p, k = poses.shape[0], deltas.shape[0]
-    ev = robot.evaluate(np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1)))
+    flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
+    ev = robot.evaluate(flat_poses, flat_deltas)
     legs, rh, rt = ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]
     lo = robot.leg_min + margins.stroke
     hi = robot.leg_max - margins.stroke
@@ -77,7 +78,6 @@ def evaluate_chunk(
     )
     if margins.force_caps is not None:  # static leg forces within their caps (N)
         caps = np.asarray(margins.force_caps)
-        flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
         with np.errstate(divide="ignore", invalid="ignore"):
             size = np.abs(leg_forces_batch(robot.geometry, flat_poses, flat_deltas, margins.load))
         size = np.where(np.isnan(size), np.inf, size)
