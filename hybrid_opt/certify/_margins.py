@@ -46,7 +46,7 @@ from hybrid_opt.kinematics import (
     up,
 )
 
-__all__ = ["MEASURES", "model_enclosure"]
+__all__ = ["MEASURES", "force_enclosure", "kinematics_enclosure", "model_enclosure"]
 
 #: the measures of the singularity-free condition, in the order of the margin arrays
 MEASURES = ("stroke_min", "stroke_max", "det_hex_ratio", "det_tri_ratio", "offset", "force")
@@ -98,15 +98,41 @@ def model_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS, load=Non
     forces : Interval or Dual, shape (9, M), or None
         N, compression positive; None without a load.
     """
+    kin, legs, rh, rt = kinematics_enclosure(robot, pose, delta, ops)
+    if load is None:
+        return legs, rh, rt, None
+    return legs, rh, rt, force_enclosure(robot, kin, pose, load, ops)
+
+
+def kinematics_enclosure(robot, pose: tuple, delta: tuple, ops=INTERVAL_OPS):
+    """:func:`model_enclosure` without the forces, and the kinematics it came from.
+
+    Returns
+    -------
+    kin : Kinematics
+        The model's quantities on intervals or duals (for :func:`force_enclosure`).
+    legs : Interval or Dual, shape (9, M)
+        mm.
+    det_hex_ratio, det_tri_ratio : Interval or Dual, shape (M,)
+    """
     kin = inverse_kinematics(ops, robot.geometry, pose, delta)
     legs = concatenate([kin.hex_legs, kin.tri_legs])
     rh = kin.det_hex() / float(robot.det_hex_home)
     rt = kin.det_tri() / float(robot.det_tri_home)
-    if load is None:
-        return legs, rh, rt, None
+    return kin, legs, rh, rt
+
+
+def force_enclosure(robot, kin, pose: tuple, load, ops=INTERVAL_OPS):
+    """The static leg forces (9, M), N, of :func:`kinematics_enclosure`'s ``kin`` at ``pose``
+    (the same pose objects) under ``load``, on intervals or duals."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         parts = static_leg_forces(ops, robot.geometry, kin, pose, load)
-    return legs, rh, rt, concatenate(parts, new_axis=True)
+    return concatenate(parts, new_axis=True)
+
+
+def value_part(x):
+    """The value interval of a dual (an enclosure over its box), anything else unchanged."""
+    return x.val if isinstance(x, Dual) else x
 
 
 def _spread(der: Interval, radius: np.ndarray) -> np.ndarray:

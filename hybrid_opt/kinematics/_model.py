@@ -284,6 +284,37 @@ class Kinematics:
             object.__setattr__(self, "_det_hex", det)
         return self.__dict__["_det_hex"]
 
+    def map_scalars(self, fn) -> Kinematics:
+        """The same kinematics with ``fn`` applied to every scalar (for example the value part
+        of interval duals: an enclosure of every quantity without its derivatives), and to
+        the determinants computed so far. ``fn`` is applied once per distinct object, so a
+        quantity held twice stays one object (a square stays a square)."""
+        seen: dict[int, Any] = {}
+
+        def f(x):
+            if isinstance(x, tuple | list):
+                return type(x)(f(y) for y in x)
+            if isinstance(x, float | int):
+                return x
+            key = id(x)
+            if key not in seen:
+                seen[key] = fn(x)
+            return seen[key]
+
+        sp = self.split
+        out = Kinematics(
+            split=Split(q_tri=f(sp.q_tri), p_a=f(sp.p_a), r_a=f(sp.r_a), r_ae=f(sp.r_ae)),
+            hex_legs=f(self.hex_legs),
+            tri_legs=f(self.tri_legs),
+            hex_rows=f(self.hex_rows),
+            tri_columns=f(self.tri_columns),
+            stacked=self.stacked,
+        )
+        for name in ("_det_hex", "_det_tri"):
+            if name in self.__dict__:
+                object.__setattr__(out, name, f(self.__dict__[name]))
+        return out
+
     def det_tri(self) -> Scalar:
         """``det J_T``, mm^2 (J_T maps (mm, rad, rad) to mm); computed once."""
         if "_det_tri" not in self.__dict__:
