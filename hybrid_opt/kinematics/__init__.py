@@ -1,8 +1,9 @@
 """The robot's kinematics, written once and evaluated by three back-ends.
 
 The split of a pose between hexapod and tripod, the nine leg lengths (mm), the hexapod matrix
-H and the tripod Jacobian J_T are defined once; numpy evaluates them on batches of poses,
-CasADi on symbols (the optimal planner), intervals and interval duals for the proofs.
+H, the tripod Jacobian J_T, the 18 joint angles (rad) and the 18 leg axis distances (mm) are
+defined once; numpy evaluates them on batches of poses, CasADi on symbols (the optimal
+planner), intervals and interval duals for the proofs.
 :class:`Robot` is the geometry with its limits; :func:`forward_kinematics` goes back from nine
 leg lengths to a pose.
 """
@@ -22,11 +23,35 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "intersect_lower",
             "intersect_upper",
         ],
+        "_joints": [
+            "JOINT_LEGS",
+            "JOINT_NAMES",
+            "PAIRS",
+            "HomeDirections",
+            "home_directions",
+            "joint_angle_cosines",
+            "pair_distance_enclosure",
+            "pair_distances_sq",
+            "segment_distance_sq",
+            "segment_enclosure_sq",
+        ],
         "_loads": ["Body", "Load", "static_leg_forces"],
         "_model": ["Geometry", "NUMPY_OPS", "inverse_kinematics", "matmul", "rot_x", "rot_y"],
-        "_numeric": ["DELTA_SLACK", "as_deltas", "leg_forces_batch", "mat_array"],
+        "_numeric": [
+            "DELTA_SLACK",
+            "as_deltas",
+            "joint_angles_batch",
+            "leg_forces_batch",
+            "mat_array",
+            "pair_distances_batch",
+        ],
         "_robot": ["Robot", "check_inertia"],
         "_rounding": ["check_float_environment", "down", "up"],
-        "_symbolic": ["dynamic_forces_function", "leg_derivatives3_function", "statics_function"],
+        "_symbolic": [
+            "dynamic_forces_function",
+            "joints_function",
+            "leg_derivatives3_function",
+            "statics_function",
+        ],
     },
 )

@@ -182,3 +182,57 @@ def leg_forces_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, load)
         for k in range(9):
             out[lo:hi, k] = forces[k]
     return out
+
+
+def joint_angles_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """The 18 joint angles (N, 18), rad in [0, pi], for checked poses (N, 6) and deltas
+    (N, 3), in the order of :data:`~hybrid_opt.kinematics._joints.JOINT_NAMES`.
+
+    Each is the angle between a leg's direction and its home direction in the frame of the
+    body carrying the joint (:func:`~hybrid_opt.kinematics._joints.joint_directions`), as
+    ``atan2(|d x h|, d . h)`` (accurate near 0, where ``arccos`` of the cosine is not).
+    """
+    from hybrid_opt.kinematics._joints import home_directions, joint_directions
+
+    home = home_directions(geo)
+    homes = (home.hex_base, home.hex_platform, home.tri_lower, home.tri_upper)
+    n = poses.shape[0]
+    out = np.empty((n, 18))
+    for lo in range(0, n, CHUNK):
+        hi = min(n, lo + CHUNK)
+        cols = tuple(poses[lo:hi, k] for k in range(6))
+        dl = tuple(deltas[lo:hi, k] for k in range(3))
+        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+        first = 0
+        for d, h in zip(joint_directions(NUMPY_OPS, geo, kin), homes, strict=True):
+            m = h.shape[0]
+            hk = [h[:, k : k + 1] for k in range(3)]
+            dot = d[0] * hk[0] + d[1] * hk[1] + d[2] * hk[2]
+            cx = d[1] * hk[2] - d[2] * hk[1]
+            cy = d[2] * hk[0] - d[0] * hk[2]
+            cz = d[0] * hk[1] - d[1] * hk[0]
+            angle = np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), dot)
+            out[lo:hi, first : first + m] = np.broadcast_to(angle, (m, hi - lo)).T
+            first += m
+    return out
+
+
+def pair_distances_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> np.ndarray:
+    """The 18 leg axis distances (N, 18), mm, for checked poses (N, 6) and deltas (N, 3), in
+    the order of :data:`~hybrid_opt.kinematics._joints.PAIRS`: the exact distance between
+    the two legs' joint-to-joint segments
+    (:func:`~hybrid_opt.kinematics._joints.pair_distances_sq`). The clearance of a pair is
+    this less the leg diameter."""
+    from hybrid_opt.kinematics._joints import NUMPY_SELECT, pair_distances_sq
+
+    n = poses.shape[0]
+    out = np.empty((n, 18))
+    for lo in range(0, n, CHUNK):
+        hi = min(n, lo + CHUNK)
+        cols = tuple(poses[lo:hi, k] for k in range(6))
+        dl = tuple(deltas[lo:hi, k] for k in range(3))
+        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+        hexapod, tripod = pair_distances_sq(NUMPY_OPS, NUMPY_SELECT, geo, kin)
+        out[lo:hi, :15] = np.sqrt(hexapod).T
+        out[lo:hi, 15:] = np.sqrt(tripod).T
+    return out

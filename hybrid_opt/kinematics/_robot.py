@@ -14,7 +14,9 @@ from hybrid_opt.kinematics._numeric import (
     as_deltas,
     as_poses,
     evaluate_batch,
+    joint_angles_batch,
     leg_forces_batch,
+    pair_distances_batch,
     split_batch,
 )
 
@@ -267,6 +269,59 @@ class Robot:
             )
         with np.errstate(divide="ignore", invalid="ignore"):
             return leg_forces_batch(self.geometry, p, deltas, load)
+
+    def joint_angles(self, poses, delta=0.5) -> np.ndarray:
+        """The 18 joint angles: each leg's direction against its home direction, seen from
+        the body carrying the joint.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+            End-effector poses relative to home, mm and rad.
+        delta : float or array_like, shape (N,) or (N, 3)
+            In [0, 1].
+
+        Returns
+        -------
+        np.ndarray, shape (N, 18)
+            rad in [0, pi], 0 at home; columns in the order of
+            :data:`~hybrid_opt.kinematics.JOINT_NAMES` (hexapod base joints of legs 1-6 in
+            the base frame, platform joints in A's frame, tripod lower joints of legs 7-9 in
+            A's frame, upper joints in E's frame).
+
+        Raises
+        ------
+        InputError
+            Poses or delta not real, finite and of a known shape; delta outside [0, 1].
+        """
+        p = as_poses(poses)
+        return joint_angles_batch(self.geometry, p, as_deltas(delta, p.shape[0]))
+
+    def leg_pair_distances(self, poses, delta=0.5) -> np.ndarray:
+        """The distances between the axes (joint-centre to joint-centre segments) of every
+        two legs of one mechanism.
+
+        Parameters
+        ----------
+        poses : array_like, shape (N, 6) or (6,)
+            End-effector poses relative to home, mm and rad.
+        delta : float or array_like, shape (N,) or (N, 3)
+            In [0, 1].
+
+        Returns
+        -------
+        np.ndarray, shape (N, 18)
+            mm; columns in the order of :data:`~hybrid_opt.kinematics.PAIRS` (the 15
+            hexapod pairs, then the 3 tripod pairs). A pair's clearance is this less the leg
+            diameter.
+
+        Raises
+        ------
+        InputError
+            Poses or delta not real, finite and of a known shape; delta outside [0, 1].
+        """
+        p = as_poses(poses)
+        return pair_distances_batch(self.geometry, p, as_deltas(delta, p.shape[0]))
 
     def hexapod_matrix(self, poses, delta=0.5) -> np.ndarray:
         """H of paper eq. 11, shape (N, 6, 6): column i = ``[s_i ; (R_A a_i) x s_i]``."""

@@ -8,10 +8,22 @@ from __future__ import annotations
 
 import casadi as ca
 
+from hybrid_opt.kinematics._joints import (
+    Select,
+    home_directions,
+    joint_angle_cosines,
+    pair_distances_sq,
+)
 from hybrid_opt.kinematics._loads import Load, static_leg_forces, statics_residual
 from hybrid_opt.kinematics._model import Geometry, Ops, inverse_kinematics, rot_xyz
 
 CASADI_OPS = Ops(sin=ca.sin, cos=ca.cos, sqrt=ca.sqrt, column=ca.DM)
+
+#: the branching of the clearance's closest points in CasADi (if_else evaluates both sides;
+#: the model guards its divisions)
+CASADI_SELECT = Select(
+    where=ca.if_else, clip01=lambda x: ca.fmin(ca.fmax(x, 0.0), 1.0), minimum=ca.fmin
+)
 
 
 def kinematics_expressions(geo: Geometry, pose: ca.SX, delta: ca.SX):
@@ -70,6 +82,36 @@ def leg_derivatives3_function(geo: Geometry) -> ca.Function:
         [legs, dl, ddl, dddl],
         ["q", "dq", "ddq", "dddq"],
         ["l", "dl", "ddl", "dddl"],
+    )
+
+
+def joints_function(geo: Geometry) -> ca.Function:
+    """``(pose[6], delta[3]) -> (cos_angle[18], distance_sq[18])``: the joint angles'
+    cosines (dimensionless, 1 at home; order of
+    :data:`~hybrid_opt.kinematics._joints.JOINT_NAMES`) and the squared axis distances of
+    the leg pairs (mm^2; order of :data:`~hybrid_opt.kinematics._joints.PAIRS`).
+
+    For the optimal planner's constraints ``cos_angle >= cos(max_angle)`` and ``distance_sq
+    >= (diameter + margins.clearance)^2`` at its collocation points: the cosines are smooth;
+    the squared distance is exact (the closest points by :func:`~hybrid_opt.kinematics.
+    _joints.segment_distance_sq`, branches by ``if_else``) and continuously differentiable
+    wherever the two legs are not parallel, its second derivatives jumping where the closest
+    points move between the interior and an end of a leg. Between the collocation points
+    the proof over u bounds both (:func:`~hybrid_opt.kinematics._joints.
+    pair_distance_enclosure`).
+    """
+    pose, delta = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
+    kin = inverse_kinematics(
+        CASADI_OPS, geo, tuple(pose[k] for k in range(6)), tuple(delta[k] for k in range(3))
+    )
+    cosines = joint_angle_cosines(CASADI_OPS, geo, kin, home_directions(geo))
+    hexapod, tripod = pair_distances_sq(CASADI_OPS, CASADI_SELECT, geo, kin)
+    return ca.Function(
+        "joints",
+        [pose, delta],
+        [ca.vertcat(*cosines), ca.vertcat(hexapod, tripod)],
+        ["pose", "delta"],
+        ["cos_angle", "distance_sq"],
     )
 
 
