@@ -162,39 +162,28 @@ def toppra_path(problem: Problem, path):
     """A planned path's legs ``l(s)``, s = u in [0, 1], as toppra sees a geometric path (an
     ``AbstractGeometricPath``, importing toppra), with a tenth coordinate, s itself, whose
     speed limit caps ds/dt (near the ends of a septic path the legs hardly move with s and
-    toppra's solver failed on fine grids without it)."""
-    from toppra.interpolator import AbstractGeometricPath
+    toppra's solver failed on fine grids without it): the path of the timing stage's
+    ``toppra`` engine (:func:`hybrid_opt.timing._toppra_engine.legs_path`), evaluated here
+    through the model at every call."""
+    from hybrid_opt.timing._toppra_engine import legs_path
 
+    return legs_path(_legs_of(problem, path))
+
+
+def _legs_of(problem: Problem, path) -> Callable:
+    """``s -> (l, dl/ds, d2l/ds2)`` (each (M, 9), mm) of a planned path, through the model."""
     if path.derivatives is None:
         raise ValueError(f"the {path.method} path is not twice differentiable in u")
-
-    class _Legs(AbstractGeometricPath):
-        def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-            s = np.atleast_1d(np.asarray(path_positions, dtype=float))
-            if order not in (0, 1, 2):
-                raise ValueError(f"order {order} is not supported (0, 1 or 2)")
-            derivs = path.derivatives(np.clip(s, 0.0, 1.0))
-            legs = problem.robot.leg_derivatives(*derivs)[order]
-            own = s if order == 0 else np.full_like(s, 1.0 if order == 1 else 0.0)
-            out = np.column_stack([legs, own])
-            return out[0] if np.ndim(path_positions) == 0 else out
-
-        @property
-        def dof(self) -> int:
-            return 10
-
-        @property
-        def path_interval(self) -> np.ndarray:
-            return np.array([0.0, 1.0])
-
-    return _Legs()
+    return lambda s: problem.robot.leg_derivatives(*path.derivatives(s))
 
 
 def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
     """toppra's own TOPP-RA (interpolation discretisation, rest to rest) on ``grid`` under
     the problem's ``v_max`` (mm/s) and ``a_max`` (mm/s^2) and a cap on ds/dt ``s_cap``
-    (1/s): an independent check of :mod:`hybrid_opt.timing._topp`, which the timing stage uses.
-    Needs toppra (``toppra==0.6.10``, a dev dependency).
+    (1/s): an independent check of :mod:`hybrid_opt.timing._topp`, which the timing stage uses
+    by default. The constraints are the ``toppra`` engine's
+    (:func:`hybrid_opt.timing._toppra_engine.toppra_constraints`). Needs toppra
+    (``toppra==0.6.10``, the ``toppra`` extra).
 
     Returns
     -------
@@ -205,21 +194,16 @@ def toppra_reference(problem: Problem, path, grid: np.ndarray, s_cap: float):
     duration : float
         Its ``ParametrizeConstAccel`` trajectory's duration, s.
     """
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    from hybrid_opt.timing._toppra_engine import toppra_instance
 
-    v, a = problem.v_max, problem.a_max
-    cons = [
-        constraint.JointVelocityConstraint(
-            np.column_stack([-np.append(v, s_cap), np.append(v, s_cap)])
-        ),
-        constraint.JointAccelerationConstraint(
-            np.column_stack([-np.append(a, np.inf), np.append(a, np.inf)]),
-            discretization_scheme=constraint.DiscretizationType.Interpolation,
-        ),
-    ]
-    actuators = toppra_path(problem, path)
-    inst = algo.TOPPRA(cons, actuators, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    inst = toppra_instance(
+        _legs_of(problem, path),
+        grid,
+        problem.v_max,
+        problem.a_max,
+        s_cap,
+        parametrizer="ParametrizeConstAccel",
+    )
     traj = inst.compute_trajectory(0.0, 0.0)
     if traj is None:
         raise RuntimeError(f"toppra failed: {inst.problem_data.return_code}")

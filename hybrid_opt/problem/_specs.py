@@ -9,6 +9,7 @@ masses in kg, inertia in kg mm^2, gravity in mm/s^2, a wrench in N and N mm.
 
 from __future__ import annotations
 
+import importlib.util
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -265,12 +266,25 @@ class DetourSpec(_Strict):
 
 
 class TimingSpec(_Strict):
-    """Control rate (Hz) and the actuator limits overriding the robot's (mm/s, mm/s^2)."""
+    """Control rate (Hz), the actuator limits overriding the robot's (mm/s, mm/s^2) and the
+    TOPP-RA engine: ``native`` (numpy, :mod:`hybrid_opt.timing._topp`) or ``toppra`` (the
+    library's own TOPPRA, the reference; needs the ``toppra`` extra, checked here)."""
 
     rate_hz: Annotated[float, BeforeValidator(_finite), _above(0.0), Field(le=10_000.0)] = 100.0
     v_max: PositiveNine | None = None
     a_max: PositiveNine | None = None
     j_max: PositiveNine | None = Field(None, description="mm/s^3, the jerk limit")
+    engine: Literal["native", "toppra"] = "native"
+
+    @field_validator("engine")
+    @classmethod
+    def _installed(cls, v):
+        if v == "toppra" and importlib.util.find_spec("toppra") is None:
+            raise ValueError(
+                "toppra is not installed: install the extra (pip install 'hybrid_opt[toppra]') "
+                "or use engine: native"
+            )
+        return v
 
 
 class OptimalSpec(_Strict):

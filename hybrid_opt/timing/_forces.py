@@ -23,7 +23,14 @@ if TYPE_CHECKING:
     from hybrid_opt.paths import PlannedPath
     from hybrid_opt.problem import Problem
 
-__all__ = ["ForceCheck", "dynamic_forces", "force_check", "row_rates"]
+__all__ = [
+    "ForceCheck",
+    "checked_forces",
+    "dynamic_forces",
+    "force_check",
+    "row_rates",
+    "static_forces",
+]
 
 
 #: each problem's CasADi function of the dynamic forces, built once, forgotten with it
@@ -87,10 +94,21 @@ class ForceCheck:
 def force_check(problem: Problem, path: PlannedPath, u, sd, sdd) -> ForceCheck:
     """Forces at ``(u, u', u'')`` and the stretch of the time law they need (see the module)."""
     f = dynamic_forces(problem, path, u, sd, sdd)
-    poses, deltas = path.curve(np.asarray(u, dtype=float))  # the static part, by numpy
+    return checked_forces(problem, u, f, static_forces(problem, path, u))
+
+
+def static_forces(problem: Problem, path: PlannedPath, u) -> np.ndarray:
+    """The static leg forces (M, 9), N, at path parameters ``u`` (numpy; inf where the
+    solve has no value)."""
+    poses, deltas = path.curve(np.asarray(u, dtype=float))
     with np.errstate(all="ignore"):
         c = problem.robot.leg_forces(poses, deltas, problem.load)
-    c = np.where(np.isnan(c), np.inf, c)
+    return np.where(np.isnan(c), np.inf, c)
+
+
+def checked_forces(problem: Problem, u, f: np.ndarray, c: np.ndarray) -> ForceCheck:
+    """The :class:`ForceCheck` of forces ``f`` (M, 9), N, whose static parts are ``c``, at
+    path parameters ``u`` (M,)."""
     caps = problem.force_limits
     f_max = problem.robot.f_max
     d = f - c

@@ -16,7 +16,10 @@ finite time. At every node the leg speed ``l' sdot``, acceleration ``l'' sdot^2 
 and, at both ends of every interval, the jerk ``l''' sdot^3 + 3 l'' sdot sddot + l' sdddot``
 (= sqrt(b) (l''' b + 3 l'' sddot + l' d sddot/ds)) are bounded, with ``l'''`` taken on the
 interval's own side of a node (the B-spline Delta of the optimal planner and the greedy
-spline have a piecewise-constant third derivative). The limits are tightened by
+spline have a piecewise-constant third derivative). With force limits, each leg's dynamic
+force ``A sddot + B sdot^2 + C`` (N, :mod:`hybrid_opt.timing._forces`) is bounded by its cap
+at every node, its dynamic part ``A sddot + B sdot^2`` within the room ``cap - C`` (up) and
+``cap + C`` (down) the static force leaves. The limits (the forces' room) are tightened by
 :data:`NLP_MARGIN`; the speed limit of s itself (TOPP-RA's cap on ds/dt) stays. The
 objective is the sum of the durations plus a small smoothing term (:data:`SMOOTHING`); the
 seed is TOPP-RA's law made feasible (:mod:`hybrid_opt.timing._jerk_seed`).
@@ -129,15 +132,20 @@ def _scales(x: np.ndarray, T: np.ndarray):
 #: (after the node) at the first node and l', l'' and l''' (before the node) at the second,
 #: over j_max
 _N_PAR = 9 + 8 * 9
+#: with force limits, then the nine legs' force rows at the first node: A and B over the
+#: tightened cap, C over the cap (the row ``A sddot + B sdot^2 + C`` over the cap, with its
+#: dynamic part tightened, see solve_jerk_law)
+_N_FORCE_PAR = 3 * 9
 _SOLVERS: dict = {}
 
 
-def _interval_function() -> ca.Function:
+def _interval_function(forces: bool = False) -> ca.Function:
     """The constraints of one interval, in the NLP's scaled variables: the exact integration
     (3 equalities), the nine legs' acceleration at its first node and jerk at both its ends,
-    and the s coordinate's own acceleration and jerk (2), each normalised to [-1, 1]."""
+    the s coordinate's own acceleration and jerk (2) and, with ``forces``, the nine legs'
+    forces at its first node, each normalised to [-1, 1]."""
     X0, A0, X1, A1, U, T = (ca.SX.sym(n) for n in ("x0", "a0", "x1", "a1", "u", "T"))
-    p = ca.SX.sym("p", _N_PAR)
+    p = ca.SX.sym("p", _N_PAR + (_N_FORCE_PAR if forces else 0))
     xs0, as0, xs1, as1, us, ts, h, sa_inv, sj_inv = (p[k] for k in range(9))
     a1c, a2c, j1a, j2a, j3a, j1b, j2b, j3b = (p[9 + 9 * k : 18 + 9 * k] for k in range(8))
     x0, a0, x1, a1, u, t = xs0 * X0, as0 * A0, xs1 * X1, as1 * A1, us * U, ts * T
@@ -150,17 +158,22 @@ def _interval_function() -> ca.Function:
     jr = j3a * x0**3 + 3 * j2a * x0 * a0 + j1a * u
     jl = j3b * x1**3 + 3 * j2b * x1 * a1 + j1b * u
     out = ca.vertcat(eq, acc, jr, jl, a0 * sa_inv, u * sj_inv)
+    if forces:
+        fa, fb, fc = (p[_N_PAR + 9 * k : _N_PAR + 9 + 9 * k] for k in range(3))
+        out = ca.vertcat(out, fa * a0 + fb * x0**2 + fc)
     return ca.Function("jerk_interval", [X0, A0, X1, A1, U, T, p], [out])
 
 
-def _solver(n: int):
-    """The NLP for ``n`` intervals, built once per size (the path enters as parameters)."""
-    if n in _SOLVERS:
-        return _SOLVERS[n]
-    f = _interval_function().map(n, "serial")
+def _solver(n: int, forces: bool = False):
+    """The NLP for ``n`` intervals, with or without the force rows, built once per size (the
+    path enters as parameters)."""
+    key = (n, forces)
+    if key in _SOLVERS:
+        return _SOLVERS[key]
+    f = _interval_function(forces).map(n, "serial")
     X, A = ca.MX.sym("x", n + 1), ca.MX.sym("a", n + 1)
     U, T = ca.MX.sym("u", n), ca.MX.sym("T", n)
-    P = ca.MX.sym("p", _N_PAR, n)
+    P = ca.MX.sym("p", _N_PAR + (_N_FORCE_PAR if forces else 0), n)
     wt = ca.MX.sym("wt", n)  # the objective's weights: the durations' scales / their sum
     us, rw = ca.MX.sym("us", n), ca.MX.sym("rw", n - 1)  # sdddot's scales, smoothing weights
     g = f(X[:-1].T, A[:-1].T, X[1:].T, A[1:].T, U.T, T.T, P)
@@ -171,8 +184,8 @@ def _solver(n: int):
         "f": ca.dot(wt, T) + ca.sumsqr(rw * du),
         "g": ca.vec(g),
     }
-    _SOLVERS[n] = ca.nlpsol("jerk", "ipopt", nlp, {**IPOPT_OPTIONS, "expand": True})
-    return _SOLVERS[n]
+    _SOLVERS[key] = ca.nlpsol("jerk", "ipopt", nlp, {**IPOPT_OPTIONS, "expand": True})
+    return _SOLVERS[key]
 
 
 def solve_jerk_law(
@@ -187,6 +200,7 @@ def solve_jerk_law(
     seed: tuple[np.ndarray, ...],
     nodes: np.ndarray,
     margin: float = NLP_MARGIN,
+    forces: tuple[np.ndarray, ...] | None = None,
 ) -> tuple[JerkLaw, dict]:
     """Solve the jerk-limited NLP on a fixed grid of s.
 
@@ -205,7 +219,12 @@ def solve_jerk_law(
     nodes : np.ndarray, shape (N + 1,)
         The grid of s, from 0 to 1.
     margin : float
-        The limits are tightened by this fraction.
+        The limits are tightened by this fraction (the forces: the room the static force
+        leaves under the cap).
+    forces : (A, B, C, caps), optional
+        The legs' force rows ``A sddot + B sdot^2 + C`` at the nodes (each (N + 1, 9): N s^2,
+        N s^2, N) and their caps (9,), N, bounded at every node; without them the NLP has no
+        force rows.
 
     Returns
     -------
@@ -252,6 +271,12 @@ def solve_jerk_law(
         ddl[1:] / lj,
         dddl_left[1:] / lj,
     ]
+    if forces is not None:
+        fa, fb, fc, caps = forces
+        # the row (A sddot + B sdot^2) / (lim cap) + C / cap within [-1, 1]: the dynamic
+        # part within lim (cap - C) up and lim (cap + C) down
+        blocks += [fa[:-1] / (lim * caps), fb[:-1] / (lim * caps), fc[:-1] / caps]
+        par = np.vstack([par, np.empty((_N_FORCE_PAR, n))])
     for k, blk in enumerate(blocks):
         par[9 + 9 * k : 18 + 9 * k] = blk.T
     # the speed limit is a bound on sdot at each node
@@ -263,7 +288,7 @@ def solve_jerk_law(
     for j in (0, n):  # rest to rest
         lbx[j] = ubx[j] = lbx[n + 1 + j] = ubx[n + 1 + j] = 0.0
     w0 = np.concatenate([x0 / xs, a0 / As, u0 / us, T0 / Ts])
-    solver = _solver(n)
+    solver = _solver(n, forces is not None)
     t1, c1 = time.perf_counter(), time.process_time()
     rows = solver.size_out("g")[0] // n
     lbg = np.tile(np.concatenate([np.zeros(3), -np.ones(rows - 3)]), n)

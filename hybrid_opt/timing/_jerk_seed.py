@@ -24,7 +24,9 @@ SEED_PROJECTION_STEPS = 20
 SEED_PROJECTION_TOL = 1e-10
 
 
-def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SMOOTHING):
+def _seed(
+    grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SMOOTHING, forces=None
+):
     """The NLP's initial point from TOPP-RA's law (its grid and sdot there): b = sdot^2
     smoothed over ``width`` nodes on each side, projected onto the NLP's exact integration
     (:func:`_project_seed`; with trapezoidal durations a start from rest is far off it),
@@ -34,7 +36,10 @@ def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SM
 
     ``coeffs`` = (l', l'', l''' after each node), each (N + 1, 9) mm, and ``limits`` =
     (v_max, a_max, j_max, s acceleration, s jerk) give the constraints; without them the
-    smoothed and projected law is returned as it is.
+    smoothed and projected law is returned as it is. ``forces`` = (A, B, C, caps), the legs'
+    force rows at the nodes (each (N + 1, 9), N s^2, N s^2, N) and their caps (9,), N, adds
+    the force rows: the slow down scales their dynamic part ``A sddot + B sdot^2`` by
+    ``1 / k^2``.
     """
     b = np.minimum(np.interp(nodes, grid, np.asarray(sd, float) ** 2), s_cap**2)
     if limits is not None:
@@ -73,9 +78,20 @@ def _seed(grid, sd, nodes, s_cap, coeffs=None, limits=None, width: int = SEED_SM
         jr = np.max(np.abs(jerk + dl[:-1] * u[:, None]) / j_max)
         ar = max(ar, np.max(np.abs(a)) / sa)
         jr = max(jr, np.max(np.abs(u)) / sj)
-        k = max(vr, np.sqrt(ar), np.cbrt(jr), 1.0) / (1.0 - 2 * NLP_MARGIN)
+        fr = 0.0 if forces is None else _force_need(x, a, *forces)
+        k = max(vr, np.sqrt(ar), np.cbrt(jr), np.sqrt(fr), 1.0) / (1.0 - 2 * NLP_MARGIN)
         x, a, u, T = x / k, a / k**2, u / k**3, T * k
     return x, a, u, T
+
+
+def _force_need(x, a, fa, fb, fc, caps) -> float:
+    """The largest share of its room (``cap - C`` up, ``cap + C`` down) the dynamic part of
+    a leg's force ``A sddot + B sdot^2`` takes at the nodes (inf with no room left)."""
+    d = fa * a[:, None] + fb * (x**2)[:, None]
+    room = np.where(d > 0, caps - fc, caps + fc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        share = np.where(d != 0, np.abs(d) / room, 0.0)
+    return float(np.max(np.where(room > 0, share, np.where(d != 0, np.inf, 0.0))))
 
 
 def _integration(x, a, u, T, h):

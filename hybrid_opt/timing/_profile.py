@@ -75,6 +75,9 @@ class Profile:
         Largest ``|f| / f_max`` found along the motion (the rows and the law's knots).
     force_stretch : float or None
         The uniform slowing of the time law that the force limits needed (1.0: none).
+    engine : str
+        The TOPP-RA that timed it (``timing.engine``): ``"native"`` (numpy) or ``"toppra"``
+        (the library); in the summary as ``timing_engine`` when it is ``"toppra"``.
     """
 
     t: np.ndarray
@@ -105,6 +108,7 @@ class Profile:
     forces: np.ndarray | None = None
     max_dynamic_force_ratio: float | None = None
     force_stretch: float | None = None
+    engine: str = "native"
 
     def table(self) -> np.ndarray:
         """The rows of ``<method>_profile.csv``: t, u, l1..l9, v1..v9, a1..a9 (then j1..j9
@@ -130,6 +134,7 @@ class Profile:
             "time_correction": self.time_correction,
             "corrected_intervals": self.corrected_intervals,
             "correction_rounds": self.correction_rounds,
+            **({} if self.engine == "native" else {"timing_engine": self.engine}),
             **(
                 {}
                 if self.jerks is None

@@ -32,7 +32,11 @@ import numpy as np
 
 from hybrid_opt.errors import InputError, TimingError
 from hybrid_opt.paths import PlannedPath
-from hybrid_opt.timing._forces import dynamic_forces, force_check, row_rates
+from hybrid_opt.timing._forces import (
+    checked_forces,
+    dynamic_forces,
+    static_forces,
+)
 from hybrid_opt.timing._law import _eval_law, _time_law, _verified_law
 from hybrid_opt.timing._legs import _bounds, _LegCache
 from hybrid_opt.timing._profile import Profile
@@ -144,8 +148,9 @@ def time_optimal_profile(
             f"limit of {MAX_ROWS:,}; check the units of v_max (mm/s) and a_max (mm/s^2), or "
             "lower timing.rate_hz"
         )
-    from hybrid_opt.timing._topp import topp_ra
+    from hybrid_opt.timing._toppra_engine import topp_engine
 
+    topp = topp_engine(problem, cache)  # timing.engine (toppra is imported here)
     t0 = time.perf_counter()
     grid = np.linspace(0.0, 1.0, grid_points or default_grid_points(len(path.u)))
     _, dl, ddl = cache(grid)
@@ -165,7 +170,7 @@ def time_optimal_profile(
         )
     for cap in S_RATE_CAPS:
         s_cap = cap / max(lower, 1e-9)
-        result = topp_ra(grid, dl, ddl, v_max, a_max, s_cap, extra)
+        result = topp(grid, dl, ddl, v_max, a_max, s_cap, extra)
         if result.ok:
             break
     else:
@@ -198,7 +203,7 @@ def time_optimal_profile(
         )
     forces, before = None, law.duration
     if problem.force_limits is not None:
-        law, forces = _force_limited(problem, path, cache, grid, law, v_max, a_max)
+        law, forces = _force_limited(problem, path, cache, grid, law, v_max, a_max, extra)
     leg_err, pos_err, ang_err = check_on_path(robot, path, law.s, law.legs, 1e-9, "")
     profile = Profile(
         t=law.times,
@@ -217,6 +222,7 @@ def time_optimal_profile(
         replay_angle_error=ang_err,
         toppra_time_s=toppra_time,
         duration_toppra_s=duration,
+        engine=problem.timing.engine,
         time_correction=law.correction,
         corrected_intervals=law.corrected_intervals,
         correction_rounds=law.rounds,
@@ -231,19 +237,9 @@ def time_optimal_profile(
         return profile
     from hybrid_opt.timing._jerk import jerk_limited_profile
 
-    jerked = jerk_limited_profile(problem, path, profile, grid, law.sd, v_max, a_max, j_max, s_cap)
-    if problem.force_limits is None:
-        return jerked
-    sd_r, sdd_r = row_rates(problem, path, jerked)
-    chk = force_check(problem, path, jerked.u, sd_r, sdd_r)
-    if chk.stretch > 1.0:
-        leg, u_at = chk.worst
-        raise TimingError(
-            f"the {path.method} jerk-limited profile breaks the force limits: leg {leg} at "
-            f"u = {u_at:.4f} needs the motion {chk.stretch:.4g}x slower (the jerk stage "
-            "does not slow a profile for its forces)"
-        )
-    return replace(jerked, **_force_fields(chk, profile.force_stretch, rows=len(jerked.t)))
+    # with force limits the jerk stage bounds the forces in its NLP and checks them at the
+    # very rows it returns (and on its dense grid): its profile carries them
+    return jerk_limited_profile(problem, path, profile, grid, law.sd, v_max, a_max, j_max, s_cap)
 
 
 def _force_rows(problem: Problem, path: PlannedPath, grid: np.ndarray) -> tuple:
@@ -251,7 +247,7 @@ def _force_rows(problem: Problem, path: PlannedPath, grid: np.ndarray) -> tuple:
     C`` (N) from three evaluations of the moving load's forces (exact: f is affine in u''
     and in u'^2), within the caps ``(1 - margins.force) f_max``."""
     zeros, ones = np.zeros_like(grid), np.ones_like(grid)
-    c = dynamic_forces(problem, path, grid, zeros, zeros)
+    c = static_forces(problem, path, grid)
     a = dynamic_forces(problem, path, grid, zeros, ones) - c
     b = dynamic_forces(problem, path, grid, ones, zeros) - c
     return a, b, c, problem.force_limits
@@ -262,20 +258,34 @@ def _force_rows(problem: Problem, path: PlannedPath, grid: np.ndarray) -> tuple:
 FORCE_ROUNDS = 4
 
 
-def _force_limited(problem, path, cache, grid, law, v_max, a_max):
+def _force_limited(problem, path, cache, grid, law, v_max, a_max, rows):
     """The verified law slowed uniformly until the leg forces of the moving load keep within
     their caps at its rows and on both sides of every knot (where its acceleration jumps);
-    returns the law and the :class:`~hybrid_opt.timing._forces.ForceCheck` of its points."""
+    returns the law and the :class:`~hybrid_opt.timing._forces.ForceCheck` of its points.
+
+    ``rows`` are :func:`_force_rows` on ``grid``: at a knot the force is ``A u'' + B u'^2 +
+    C`` exactly, so only the law's rows (between knots) are evaluated anew."""
     period = 1.0 / problem.timing.rate_hz
+    a_k, b_k, c_k = (r[1:-1] for r in rows[:3])
     for _ in range(FORCE_ROUNDS):
         ts, acc = _time_law(grid, law.sd)
         s_r, sd_r, sdd_r = _eval_law(grid, law.sd, ts, acc, law.times)
         inner = slice(1, len(grid) - 1)
         u = np.concatenate([s_r, grid[inner], grid[inner]])
-        sd = np.concatenate([sd_r, law.sd[inner], law.sd[inner]])
-        sdd = np.concatenate([sdd_r, acc[:-1], acc[1:]])
-        chk = force_check(problem, path, u, sd, sdd)
-        if chk.stretch <= 1.0:
+        rate2 = (law.sd[inner] ** 2)[:, None]
+        with np.errstate(invalid="ignore"):  # inf * 0: no value, counted as inf below
+            f = np.concatenate(
+                [
+                    dynamic_forces(problem, path, s_r, sd_r, sdd_r),
+                    a_k * acc[:-1, None] + b_k * rate2 + c_k,
+                    a_k * acc[1:, None] + b_k * rate2 + c_k,
+                ]
+            )
+        c = np.concatenate([static_forces(problem, path, s_r), c_k, c_k])
+        chk = checked_forces(problem, u, np.where(np.isnan(f), np.inf, f), c)
+        # within the caps to the tolerance of the speed and acceleration limits (a stretch
+        # of 1 + 1e-14 is TOPP-RA's rounding at a knot, not a force over its cap)
+        if chk.stretch <= 1.0 + LIMIT_RTOL:
             return law, chk
         leg, u_at = chk.worst
         if not np.isfinite(chk.stretch):
