@@ -17,7 +17,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics import DELTA_SLACK, as_deltas, leg_forces_batch
+from hybrid_opt.kinematics import (
+    DELTA_SLACK,
+    JOINT_LEGS,
+    JOINT_NAMES,
+    PAIRS,
+    as_deltas,
+    joint_angles_batch,
+    leg_forces_batch,
+    pair_distances_batch,
+)
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -32,15 +41,20 @@ class Violation:
     measure : str
         ``"stroke_min"``, ``"stroke_max"``, ``"det_hex_ratio"``, ``"det_tri_ratio"``,
         ``"delta_min"`` / ``"delta_max"`` (the split factor outside ``delta_bounds``),
-        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``) or
-        ``"force"`` (a leg's static force, N, magnitude above its limit).
+        ``"offset"`` (position offset from the nominal path above ``detour.max_offset``),
+        ``"force"`` (a leg's static force, N, magnitude above its limit), ``"joint_angle"``
+        (a joint's tilt from its home direction, rad, above its limit) or ``"clearance"``
+        (two legs' axis distance less their diameter, mm, below ``margins.clearance``).
     leg : int or None
-        Leg 1..9 for a stroke or force violation.
+        Leg 1..9 for a stroke or force violation; the joint 1..18 (in the order of
+        :data:`~hybrid_opt.kinematics.JOINT_NAMES`) for a joint angle, the pair 1..18 (in
+        the order of :data:`~hybrid_opt.kinematics.PAIRS`) for a clearance.
     u_from, u_to : float
         The run of u where it is broken (the worst of the run at ``u_worst``).
     u_worst : float
     value, limit : float
-        The worst value (mm for legs, dimensionless for ratios) and the limit it breaks.
+        The worst value (mm for legs and clearances, rad for joint angles, dimensionless
+        for ratios) and the limit it breaks.
     """
 
     measure: str
@@ -66,6 +80,13 @@ class Violation:
         elif self.measure == "force":
             size = f"|f| {self.value:.3f} > {self.limit:.3f} N"
             what = f"leg {self.leg} force above its limit ({size})"
+        elif self.measure == "joint_angle":
+            what = (
+                f"{joint_label(self.leg)} at {np.rad2deg(self.value):.1f} deg > "
+                f"{np.rad2deg(self.limit):.4g}"
+            )
+        elif self.measure == "clearance":
+            what = f"{pair_label(self.leg)} clearance {self.value:.3f} mm < {self.limit:.4g}"
         elif self.measure == "offset":
             what = (
                 f"offset from the nominal path above detour.max_offset ({self.value:.3f} > "
@@ -86,12 +107,37 @@ class Violation:
         return {
             "measure": self.measure,
             "leg": self.leg,
+            **part_name(self.measure, self.leg),
             "u_from": self.u_from,
             "u_to": self.u_to,
             "u_worst": self.u_worst,
             "value": self.value,
             "limit": self.limit,
         }
+
+
+def joint_label(joint: int) -> str:
+    """``joint 3 (hexapod platform)``: joint 1..18 of :data:`~hybrid_opt.kinematics.JOINT_NAMES`
+    by its leg and its set."""
+    name = JOINT_NAMES[joint - 1]
+    return f"joint {JOINT_LEGS[joint - 1]} ({name.rsplit(' ', 1)[0]})"
+
+
+def pair_label(pair: int) -> str:
+    """``legs 2-3``: pair 1..18 of :data:`~hybrid_opt.kinematics.PAIRS`."""
+    a, b = PAIRS[pair - 1]
+    return f"legs {a}-{b}"
+
+
+def part_name(measure: str, index: int | None) -> dict:
+    """The named part of a joint or clearance measure for a summary (``{"joint": "hexapod
+    platform 3"}``, ``{"pair": "2-3"}``); empty for the other measures."""
+    if measure == "joint_angle":
+        return {"joint": JOINT_NAMES[index - 1]}
+    if measure == "clearance":
+        a, b = PAIRS[index - 1]
+        return {"pair": f"{a}-{b}"}
+    return {}
 
 
 def violation_runs(
@@ -146,6 +192,16 @@ class PoseCheck:
         robot has no force limits.
     force_limits : np.ndarray, shape (9,), or None
         ``(1 - margins.force) f_max``, N.
+    joint_angles : np.ndarray, shape (N, 18), or None
+        The joints' tilts from their home directions, rad (the order of
+        :data:`~hybrid_opt.kinematics.JOINT_NAMES`); None when the robot has no joint limits.
+    joint_limits : np.ndarray, shape (18,), or None
+        rad.
+    clearances : np.ndarray, shape (N, 18), or None
+        Each pair's axis distance less the leg diameter, mm (the order of
+        :data:`~hybrid_opt.kinematics.PAIRS`); None when the robot has no leg diameter.
+    clearance_margin : float or None
+        ``margins.clearance``, mm: the least clearance allowed.
     """
 
     legs: np.ndarray
@@ -161,6 +217,11 @@ class PoseCheck:
     delta_bounds: tuple[float, float]
     forces: np.ndarray | None = None
     force_limits: np.ndarray | None = None
+    joint_angles: np.ndarray | None = None
+    joint_limits: np.ndarray | None = None
+    clearances: np.ndarray | None = None
+    clearance_margin: float | None = None
+    diameter: float | None = None  # mm, the legs' (scales the clearance in :meth:`worst`)
 
     def take(self, index) -> PoseCheck:
         """The check of some of the poses (``index``: a slice or index array)."""
@@ -173,6 +234,8 @@ class PoseCheck:
             ok=self.ok[index],
             deltas=self.deltas[index],
             forces=None if self.forces is None else self.forces[index],
+            joint_angles=None if self.joint_angles is None else self.joint_angles[index],
+            clearances=None if self.clearances is None else self.clearances[index],
         )
 
     @property
@@ -218,6 +281,17 @@ class PoseCheck:
             tests += [
                 ("force", k + 1, size[:, k], self.force_limits[k], True, False) for k in range(9)
             ]
+        if self.joint_angles is not None:
+            tests += [
+                ("joint_angle", k + 1, self.joint_angles[:, k], self.joint_limits[k], True, False)
+                for k in range(18)
+            ]
+        if self.clearances is not None:
+            gap = np.where(np.isnan(self.clearances), -np.inf, self.clearances)
+            tests += [
+                ("clearance", k + 1, gap[:, k], self.clearance_margin, False, False)
+                for k in range(18)
+            ]
         out: list[Violation] = []
         for measure, leg, values, limit, above, inclusive in tests:
             out += violation_runs(measure, leg, values, limit, above, u, inclusive)
@@ -250,6 +324,15 @@ class PoseCheck:
             force_n = 1.0 - self.force_magnitudes() / self.force_limits
             k = np.unravel_index(np.argmin(force_n), force_n.shape)
             cand.append(("force", int(k[1]) + 1, float(force_n[k]), int(k[0])))
+        if self.joint_angles is not None:
+            joint_n = 1.0 - self.joint_angles / self.joint_limits
+            k = np.unravel_index(np.argmin(joint_n), joint_n.shape)
+            cand.append(("joint_angle", int(k[1]) + 1, float(joint_n[k]), int(k[0])))
+        if self.clearances is not None:
+            # the clearance's reserve over its margin, as a fraction of the legs' diameter
+            clear_n = (self.clearances - self.clearance_margin) / self.diameter
+            k = np.unravel_index(np.argmin(clear_n), clear_n.shape)
+            cand.append(("clearance", int(k[1]) + 1, float(clear_n[k]), int(k[0])))
         measure, leg, value, i = min(cand, key=lambda c: c[2])
         return {"u": float(u[i]), "measure": measure, "leg": leg, "normalised_margin": value}
 
@@ -296,6 +379,14 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
     if caps is not None:
         forces = leg_forces_batch(robot.geometry, poses, deltas, problem.load)
         ok &= np.all(np.abs(forces) <= caps, axis=1)
+    angles = None
+    if problem.joint_limits is not None:
+        angles = joint_angles_batch(robot.geometry, poses, deltas)
+        ok &= np.all(angles <= problem.joint_limits, axis=1)
+    clear = None
+    if robot.leg_diameter is not None:
+        clear = pair_distances_batch(robot.geometry, poses, deltas) - robot.leg_diameter
+        ok &= np.all(clear >= problem.margins.clearance, axis=1)
     return PoseCheck(
         legs=legs,
         det_hex_ratio=rh,
@@ -310,4 +401,9 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
         delta_bounds=(d_lo, d_hi),
         forces=forces,
         force_limits=caps,
+        joint_angles=angles,
+        joint_limits=problem.joint_limits,
+        clearances=clear,
+        clearance_margin=None if clear is None else problem.margins.clearance,
+        diameter=robot.leg_diameter,
     )

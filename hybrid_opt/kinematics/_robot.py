@@ -112,6 +112,12 @@ class Robot:
         The rigid bodies the robot moves itself: platform A with the tripod's fixed parts
         (frame ``"A"``) and platform E (frame ``"E"``); empty (the default) when the robot
         file gives none. The legs are massless.
+    joint_max_angle : np.ndarray, shape (18,), or None
+        Each joint's tilt limit from its home direction, rad, in (0, pi], in the order of
+        :data:`~hybrid_opt.kinematics.JOINT_NAMES`; None (the default): no joint condition.
+    leg_diameter : float or None
+        The legs' diameter, mm (each a cylinder about its axis); None (the default): no
+        clearance condition.
     """
 
     name: str
@@ -123,6 +129,8 @@ class Robot:
     j_max: np.ndarray | None = None
     f_max: np.ndarray | None = None
     bodies: tuple[Body, ...] = ()
+    joint_max_angle: np.ndarray | None = None
+    leg_diameter: float | None = None
     _home: dict = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self):
@@ -147,6 +155,17 @@ class Robot:
             except ValueError as exc:
                 raise InputError(f"Robot.bodies[{k}].inertia: {exc}") from None
         object.__setattr__(self, "bodies", tuple(bodies))
+        if self.joint_max_angle is not None:
+            arr = np.array(self.joint_max_angle, dtype=float)
+            if arr.shape != (18,) or not np.all((arr > 0) & (arr <= np.pi)):
+                raise InputError("Robot.joint_max_angle: must be 18 angles in (0, pi] rad")
+            arr.setflags(write=False)
+            object.__setattr__(self, "joint_max_angle", arr)
+        if self.leg_diameter is not None:
+            d = self.leg_diameter
+            if isinstance(d, bool) or not isinstance(d, int | float) or not 0 < d < np.inf:
+                raise InputError(f"Robot.leg_diameter: must be a number > 0 mm, got {d!r}")
+            object.__setattr__(self, "leg_diameter", float(d))
         geo = self.geometry
         for name, rows in (
             ("base_joints", 6),

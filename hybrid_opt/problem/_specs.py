@@ -23,6 +23,7 @@ from pydantic import (
     Tag,
     ValidationInfo,
     field_validator,
+    model_validator,
 )
 
 from hybrid_opt.kinematics import Body, Geometry, Robot, check_inertia
@@ -135,10 +136,12 @@ class TripodSpec(_Strict):
 
 
 class LegsSpec(_Strict):
-    """Stroke limits of legs 1..9, mm (one number or nine)."""
+    """Stroke limits of legs 1..9, mm (one number or nine), and the legs' diameter (mm; each
+    leg a cylinder about its axis, for the clearance condition)."""
 
     min: Annotated[tuple[float, ...], BeforeValidator(_one_or_nine), _above(0.0, " mm")]
     max: Nine
+    diameter: PositiveMM | None = Field(None, description="mm, optional")
 
     @field_validator("max")
     @classmethod
@@ -148,6 +151,41 @@ class LegsSpec(_Strict):
             if lo is not None and lo[k] >= hi:
                 raise ValueError(f"min >= max for leg {k + 1} ({lo[k]} >= {hi} mm)")
         return v
+
+
+#: a joint's tilt limit, deg: above 0, at most 90 (a joint tilting further is not a joint)
+JointAngle = Annotated[float, BeforeValidator(_finite), _above(0.0, " deg"), Field(le=90.0)]
+
+
+class JointsSpec(_Strict):
+    """Tilt limits of the joints from their home direction, deg: one value for all, or one
+    per joint set (a set's own value wins; a set with neither is not limited)."""
+
+    max_angle_deg: JointAngle | None = None
+    hexapod_base: JointAngle | None = None
+    hexapod_platform: JointAngle | None = None
+    tripod_lower: JointAngle | None = None
+    tripod_upper: JointAngle | None = None
+
+    @model_validator(mode="after")
+    def _some(self):
+        if all(getattr(self, k) is None for k in _JOINT_SETS + ("max_angle_deg",)):
+            raise ValueError("give max_angle_deg or a limit per joint set")
+        return self
+
+    def limits(self) -> np.ndarray:
+        """The 18 limits, rad, in the order of :data:`~hybrid_opt.kinematics.JOINT_NAMES`
+        (pi for a set without a limit: every angle is within it)."""
+        sizes = (6, 6, 3, 3)
+        out = []
+        for name, n in zip(_JOINT_SETS, sizes, strict=True):
+            deg = getattr(self, name)
+            deg = self.max_angle_deg if deg is None else deg
+            out += [np.pi if deg is None else np.deg2rad(deg)] * n
+        return np.asarray(out)
+
+
+_JOINT_SETS = ("hexapod_base", "hexapod_platform", "tripod_lower", "tripod_upper")
 
 
 class ActuatorSpec(_Strict):
@@ -212,6 +250,7 @@ class RobotSpec(_Strict):
     legs: LegsSpec
     actuators: ActuatorSpec
     bodies: BodiesSpec | None = None
+    joints: JointsSpec | None = None
 
     def build(self) -> Robot:
         geo = Geometry(
@@ -233,6 +272,8 @@ class RobotSpec(_Strict):
             j_max=None if self.actuators.j_max is None else np.asarray(self.actuators.j_max),
             f_max=None if self.actuators.f_max is None else np.asarray(self.actuators.f_max),
             bodies=() if self.bodies is None else self.bodies.bodies(),
+            joint_max_angle=None if self.joints is None else self.joints.limits(),
+            leg_diameter=self.legs.diameter,
         )
 
 
@@ -245,6 +286,7 @@ class MarginsSpec(_Strict):
     det_tri_ratio: NonNegative = 0.1
     stroke: NonNegativeMM = Field(0.0, description="mm")
     force: Fraction = Field(0.0, description="fraction of f_max in reserve")
+    clearance: NonNegativeMM = Field(0.0, description="mm, between two legs' surfaces")
 
 
 class DetourSpec(_Strict):

@@ -194,6 +194,20 @@ class Problem:
         return caps
 
     @property
+    def joint_limits(self) -> np.ndarray | None:
+        """The joints' tilt limits, shape (18,), rad (the robot's ``joint_max_angle``); None
+        when the robot file sets none (no joint condition)."""
+        return self.robot.joint_max_angle
+
+    @property
+    def clearance_limit(self) -> float | None:
+        """The least axis distance of two legs of one mechanism, mm: ``legs.diameter +
+        margins.clearance``; None when the robot file gives no diameter (no clearance
+        condition)."""
+        d = self.robot.leg_diameter
+        return None if d is None else d + self.margins.clearance
+
+    @property
     def via_u(self) -> tuple[float, ...]:
         """The u of the pass-through waypoints (``j / m`` for m pieces), empty for a plain
         problem."""
