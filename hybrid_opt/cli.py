@@ -62,6 +62,23 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
             f"|f| {size[j]:.1f} (leg {j + 1}), limit {chk.force_limits[j]:.1f} "
             f"(f_max less margins.force {problem.margins.force:g})"
         )
+    if chk.joint_angles is not None:
+        from hybrid_opt.certify import joint_label
+
+        share = chk.joint_angles[0] / chk.joint_limits
+        j = int(np.argmax(share))
+        lines.append(
+            f"  largest joint angle: {joint_label(j + 1)} {np.rad2deg(chk.joint_angles[0, j]):.2f} "
+            f"deg, limit {np.rad2deg(chk.joint_limits[j]):.4g} deg"
+        )
+    if chk.clearances is not None:
+        from hybrid_opt.certify import pair_label
+
+        j = int(np.argmin(chk.clearances[0]))
+        lines.append(
+            f"  smallest clearance: {pair_label(j + 1)} {chk.clearances[0, j]:.3f} mm (axis "
+            f"distance less the leg diameter), margin {chk.clearance_margin:g} mm"
+        )
     if chk.all_ok:
         lines.append("  singularity-free at this delta: yes")
     else:

@@ -78,6 +78,9 @@ class Certificate:
     skipped: str = ""
     max_force: list | None = None
     max_force_ratio: float | None = None
+    #: the optional bounds of the condition present (``force``, ``joint_angle``,
+    #: ``clearance``): the keys a certificate without a proof reports as None
+    extra_bounds: tuple = ()
 
     def force_figures(self) -> dict:
         """``max_force_ratio`` and ``max_force`` (N) for ``summary.json``; empty without force
@@ -133,8 +136,7 @@ class Certificate:
                 "bisections": 0,
                 "time_s": 0.0,
                 "min_lower_bound": dict.fromkeys(
-                    ("stroke", "det_hex_ratio", "det_tri_ratio", "offset")
-                    + (("force",) if self.max_force is not None else ())
+                    ("stroke", "det_hex_ratio", "det_tri_ratio", "offset", *self.extra_bounds)
                 ),
                 "skipped": self.skipped,
             }
@@ -204,6 +206,15 @@ def certify_path(
         proof=proof,
         delta_unproven=delta_unproven,
         skipped=skipped,
+        extra_bounds=tuple(
+            name
+            for name, given in (
+                ("force", chk.forces is not None),
+                ("joint_angle", chk.joint_angles is not None),
+                ("clearance", chk.clearances is not None),
+            )
+            if given
+        ),
         **forces,
     )
     return cert, chk
@@ -229,6 +240,8 @@ def _prove(problem: Problem, path: PlannedPath, u_edges, robot, m) -> PathProof:
         max_offset=problem.detour.max_offset + OFFSET_SLACK,  # as the dense check's bound
         force_caps=problem.force_limits,
         load=problem.load if problem.force_limits is not None else None,
+        joint_limits=problem.joint_limits,
+        clearance=problem.clearance_limit,
     )
 
 

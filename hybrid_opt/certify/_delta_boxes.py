@@ -14,9 +14,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_opt.certify._margins import _centred, _force_margins, _margins, _raw, model_enclosure
+from hybrid_opt.certify._joint_rows import (
+    closest_directions,
+    corner_projections,
+    cos_limits,
+    distance_lower,
+    distance_upper_at,
+    joint_cosines,
+    norm_up,
+)
+from hybrid_opt.certify._margins import (
+    _centred,
+    _force_margins,
+    _margins,
+    _raw,
+    force_enclosure,
+    kinematics_enclosure,
+)
 from hybrid_opt.errors import InputError
-from hybrid_opt.kinematics import DUAL_OPS, Dual, Interval, up
+from hybrid_opt.kinematics import DUAL_OPS, INTERVAL_OPS, Dual, Interval, down, up
 
 __all__: list[str] = []  # the Delta proofs' shared helpers, nothing public
 
@@ -81,9 +97,8 @@ def _evaluate_deltas(robot, pose_pts: tuple, lo: np.ndarray, hi: np.ndarray, lim
             )
             for j in range(3)
         )
-    load = limits.load
-    legs_p, rh_p, rt_p, f_p = model_enclosure(robot, pose_pts, delta_p, load=load)
-    legs_d, rh_d, rt_d, f_d = model_enclosure(robot, pose_pts, delta_d, DUAL_OPS, load=load)
+    kin_p, legs_p, rh_p, rt_p = kinematics_enclosure(robot, pose_pts, delta_p)
+    kin_d, legs_d, rh_d, rt_d = kinematics_enclosure(robot, pose_pts, delta_d, DUAL_OPS)
     legs = _centred(legs_p, legs_d, radius)
     rh = _centred(rh_p, rh_d, radius)
     rt = _centred(rt_p, rt_d, radius)
@@ -97,15 +112,20 @@ def _evaluate_deltas(robot, pose_pts: tuple, lo: np.ndarray, hi: np.ndarray, lim
             (rh_d.der.mag() * width)[None],
             (rt_d.der.mag() * width)[None],
         ]
-        if limits.forces:
-            # row 20 (the offset of a path) is always met at one pose; 21-38 the forces
-            f_lo, f_hi = _force_margins(_centred(f_p, f_d, radius), limits)
-            margins = _raw(
-                np.vstack([margins.lo, np.full((1, m), np.inf), f_lo]),
-                np.vstack([margins.hi, np.full((1, m), np.inf), f_hi]),
-            )
-            force_smear = f_d.der.mag() * width[None]
-            parts += [np.zeros((1, m, d)), force_smear, force_smear]
+        groups = limits.groups()
+        if groups:
+            # row 20 (the offset of a path) is always met at one pose; then the optional
+            # groups (forces, joint angles, clearance), 18 rows each
+            los, his = [margins.lo, np.full((1, m), np.inf)], [margins.hi, np.full((1, m), np.inf)]
+            parts.append(np.zeros((1, m, d)))
+            for measure in groups:
+                g_lo, g_hi, g_smear = _group_rows(
+                    measure, robot, limits, kin_p, kin_d, pose_pts, delta_p, delta_d, radius
+                )
+                los.append(g_lo)
+                his.append(g_hi)
+                parts.append(g_smear * width[None])
+            margins = _raw(np.vstack(los), np.vstack(his))
         smear = np.concatenate(parts)
     return _DeltaBatch(
         margins=margins,
@@ -116,6 +136,43 @@ def _evaluate_deltas(robot, pose_pts: tuple, lo: np.ndarray, hi: np.ndarray, lim
         smear=np.nan_to_num(smear, nan=np.inf),
         mid=mid,
     )
+
+
+def _group_rows(measure, robot, limits, kin_p, kin_d, pose_pts, delta_p, delta_d, radius):
+    """One optional group's 18 rows over the Delta boxes: lower and upper bounds of the
+    margins (18, M) and the magnitudes of their derivatives in Delta (18, M, d), from the
+    centred form about each box's midpoint."""
+    if measure == "force":
+        f_p = force_enclosure(robot, kin_p, pose_pts, limits.load)
+        f_d = force_enclosure(robot, kin_d, pose_pts, limits.load, DUAL_OPS)
+        lo, hi = _force_margins(_centred(f_p, f_d, radius), limits)
+        der = f_d.der.mag()
+        return lo, hi, np.concatenate([der, der])
+    if measure == "joint_angle":
+        cosl = cos_limits(limits.joint_limits)[:, None]
+        c = _centred(
+            joint_cosines(robot, kin_p, INTERVAL_OPS),
+            joint_cosines(robot, kin_d, DUAL_OPS),
+            radius,
+        )
+        return down(c.lo - cosl), up(c.hi - cosl), joint_cosines(robot, kin_d, DUAL_OPS).der.mag()
+    # clearance: the separating plane of each pair's closest points at the boxes' midpoints
+    mid_pose = tuple(0.5 * x.lo + 0.5 * x.hi for x in pose_pts)
+    mid_delta = tuple(0.5 * x.lo + 0.5 * x.hi for x in delta_p)
+    n, s_star, t_star = closest_directions(robot, mid_pose, mid_delta)
+    c_p = corner_projections(robot, kin_p, INTERVAL_OPS, n)
+    c_d = corner_projections(robot, kin_d, DUAL_OPS, n)
+    cen, der = [], None
+    for p, q in zip(c_p, c_d, strict=True):
+        if isinstance(q, Dual):
+            cen.append(_centred(p, q, radius))
+            mag = q.der.mag()
+            der = mag if der is None else np.maximum(der, mag)
+        else:
+            cen.append(p)
+    lo = down(distance_lower(cen, norm_up(n)) - limits.clearance)
+    hi = up(distance_upper_at(robot, kin_p, s_star, t_star) - limits.clearance)
+    return lo, hi, der
 
 
 def _split(lo: np.ndarray, hi: np.ndarray, dim: np.ndarray, parts: int):

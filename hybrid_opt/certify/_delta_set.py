@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_opt.certify._condition import joint_label, pair_label
 from hybrid_opt.certify._delta_boxes import (
     _PARTS,
     _budget,
@@ -131,6 +132,10 @@ def _describe_measure(measure: str, leg) -> str:
         return f"leg {leg} above its stroke limit"
     if measure == "force":
         return f"leg {leg} force above its limit"
+    if measure == "joint_angle":
+        return f"{joint_label(leg)} above its angle limit"
+    if measure == "clearance":
+        return f"{pair_label(leg)} clearance below its margin"
     return f"{measure} below its margin"
 
 
@@ -163,6 +168,8 @@ def delta_admissible_set(
     stop_when_feasible: bool = False,
     force_caps=None,
     load=None,
+    joint_limits=None,
+    clearance=None,
 ) -> DeltaSet:
     """The split factors that make ``pose`` singularity-free, by interval branch and bound.
 
@@ -194,6 +201,11 @@ def delta_admissible_set(
         ``[-cap, cap]`` join the condition; None: no force condition.
     load : Load, optional
         The load of the force condition.
+    joint_limits : array_like, shape (18,), optional
+        The joints' tilt limits, rad; None: no joint condition.
+    clearance : float, optional
+        The least axis distance of two legs, mm (diameter plus ``margins.clearance``);
+        None: no clearance condition.
 
     Returns
     -------
@@ -204,7 +216,16 @@ def delta_admissible_set(
     """
     t0 = time.perf_counter()
     check_float_environment()
-    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri, force_caps=force_caps, load=load)
+    limits = _Limits.make(
+        lo_legs,
+        hi_legs,
+        eps_hex,
+        eps_tri,
+        force_caps=force_caps,
+        load=load,
+        joint_limits=joint_limits,
+        clearance=clearance,
+    )
     bounds = _delta_bounds(delta_bounds, per_freedom)
     d = bounds.shape[0]
     resolution = _resolution(bounds, resolution)
@@ -234,7 +255,7 @@ def delta_admissible_set(
         for j in np.flatnonzero(dead):
             # the row that excludes the box by the widest margin
             rows = np.flatnonzero(dead_rows[:, j])
-            why.append(_row_name(int(rows[np.argmin(mg.hi[rows, j])])))
+            why.append(_row_name(int(rows[np.argmin(mg.hi[rows, j])]), limits))
         rest = ~(ok | dead)
         dim = _split_dim(batch, ~good_rows, lo, hi, resolution)
         und.append(boxes[rest & (dim < 0)])

@@ -20,7 +20,10 @@ is >= 0:
   the nine legs' static forces under the problem's load, ``cap = (1 - margins.force) f_max``.
   The forces are the model's Cramer solve (:func:`~hybrid_opt.kinematics.static_leg_forces`)
   on intervals: numerators in the division-free determinant, divided by ``det H`` (or
-  ``det J_T``) only where its enclosure excludes 0; elsewhere the bound is unbounded.
+  ``det J_T``) only where its enclosure excludes 0; elsewhere the bound is unbounded;
+- ``joint_angle``, where the robot has joint limits: ``cos(theta_k) - cos(max_angle_k)``
+  for the 18 joints; ``clearance``, where it has a leg diameter: ``distance_p - (diameter
+  + margins.clearance)`` (mm) for the 18 leg pairs (:mod:`hybrid_opt.certify._joint_rows`).
 
 A margin array has one row per margin (:func:`_row_name` names a row); the centred
 (mean-value) form :func:`_centred` is how every proof bounds a quantity over a box.
@@ -49,23 +52,40 @@ from hybrid_opt.kinematics import (
 __all__ = ["MEASURES", "force_enclosure", "kinematics_enclosure", "model_enclosure"]
 
 #: the measures of the singularity-free condition, in the order of the margin arrays
-MEASURES = ("stroke_min", "stroke_max", "det_hex_ratio", "det_tri_ratio", "offset", "force")
+MEASURES = (
+    "stroke_min",
+    "stroke_max",
+    "det_hex_ratio",
+    "det_tri_ratio",
+    "offset",
+    "force",
+    "joint_angle",
+    "clearance",
+)
 
 # rows of a margin array: 0-8 legs 1-9 above their lower limit, 9-17 below their upper limit,
 # 18 det_hex_ratio - eps_hex, 19 det_tri_ratio - eps_tri, 20 max_offset - |offset| (paths;
-# an always-met row at a single pose), and with force limits 21-29 cap - f of legs 1-9
-# (compression), 30-38 f + cap (tension)
+# an always-met row at a single pose); then, each where its data are given, 18 force rows
+# (cap - f of legs 1-9, compression; f + cap, tension), 18 joint rows (cos theta -
+# cos max_angle) and 18 clearance rows (distance - least distance, mm): _Limits.groups
 _HEX, _TRI, _OFF, _FORCE = 18, 19, 20, 21
 
 
-def _row_name(row: int) -> tuple[str, int | None]:
+def _row_name(row: int, limits: _Limits | None = None) -> tuple[str, int | None]:
+    """The measure of a margin row and its leg (stroke, force: 1..9), joint (1..18) or pair
+    (1..18); rows from 21 on follow ``limits``' groups (:meth:`_Limits.groups`)."""
     if row < 9:
         return "stroke_min", row + 1
     if row < 18:
         return "stroke_max", row - 8
-    if row >= _FORCE:
-        return "force", (row - _FORCE) % 9 + 1
-    return MEASURES[row - 16], None
+    if row < _FORCE:
+        return MEASURES[row - 16], None
+    groups = limits.groups() if limits is not None else {"force": _FORCE}
+    for measure, first in groups.items():
+        if first <= row < first + 18:
+            i = row - first
+            return measure, (i % 9 + 1 if measure == "force" else i + 1)
+    raise IndexError(f"no margin row {row}")
 
 
 # --- the model on intervals ------------------------------------------------------------------
@@ -195,10 +215,22 @@ class _Limits:
     force_caps: np.ndarray | None = None
     #: the load of the force condition (a :class:`~hybrid_opt.kinematics.Load`), or None
     load: object = None
+    #: (18,) rad: the joints' tilt limits, or None (no joint condition)
+    joint_limits: np.ndarray | None = None
+    #: mm: the least axis distance of two legs (diameter + margins.clearance), or None
+    clearance: float | None = None
 
     @staticmethod
     def make(
-        lo_legs, hi_legs, eps_hex, eps_tri, max_offset=np.inf, force_caps=None, load=None
+        lo_legs,
+        hi_legs,
+        eps_hex,
+        eps_tri,
+        max_offset=np.inf,
+        force_caps=None,
+        load=None,
+        joint_limits=None,
+        clearance=None,
     ) -> _Limits:
         lo = np.broadcast_to(np.asarray(lo_legs, dtype=float), (9,)).copy()
         hi = np.broadcast_to(np.asarray(hi_legs, dtype=float), (9,)).copy()
@@ -210,7 +242,40 @@ class _Limits:
             caps = np.broadcast_to(np.asarray(force_caps, dtype=float), (9,)).copy()
             if not np.all(caps > 0) or load is None:  # nan refused too
                 raise InputError("force caps must be > 0 N and come with a load")
-        return _Limits(lo, hi, vals[0], vals[1], vals[2], caps, load if caps is not None else None)
+        joints = None
+        if joint_limits is not None:
+            joints = np.broadcast_to(np.asarray(joint_limits, dtype=float), (18,)).copy()
+            if not np.all((joints > 0) & (joints <= np.pi)):  # nan refused too
+                raise InputError("joint limits must be in (0, pi] rad")
+        if clearance is not None:
+            clearance = float(clearance)
+            if not clearance > 0:
+                raise InputError("the clearance limit must be > 0 mm")
+        return _Limits(
+            lo,
+            hi,
+            vals[0],
+            vals[1],
+            vals[2],
+            caps,
+            load if caps is not None else None,
+            joints,
+            clearance,
+        )
+
+    def groups(self) -> dict[str, int]:
+        """The optional row groups present and their first rows (18 rows each, in this
+        order after the 21 fixed rows): ``force``, ``joint_angle``, ``clearance``."""
+        out, row = {}, _FORCE
+        for measure, on in (
+            ("force", self.forces),
+            ("joint_angle", self.joint_limits is not None),
+            ("clearance", self.clearance is not None),
+        ):
+            if on:
+                out[measure] = row
+                row += 18
+        return out
 
     @property
     def forces(self) -> bool:

@@ -13,18 +13,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_opt.certify._extra_rows import extra_rows
 from hybrid_opt.certify._margins import (
     _HEX,
     _TRI,
     _centred,
-    _force_margins,
     _Limits,
     _margins,
     _raw,
-    force_enclosure,
     kinematics_enclosure,
-    model_enclosure,
-    value_part,
 )
 from hybrid_opt.kinematics import (
     DUAL_OPS,
@@ -123,10 +120,10 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
         off_lower = off_upper_mid = np.full(len(a), np.inf)
     lower = [m_box.lo, off_lower[None]]
     upper_mid = [m_pt.hi, off_upper_mid[None]]
-    if limits.forces:
-        f_lower, f_upper = _force_bounds(robot, limits, comps, duals, kin_d, r)
-        lower.append(f_lower)
-        upper_mid.append(f_upper)
+    if limits.groups():  # forces, joint angles, clearance: where their data are given
+        x_lower, x_upper = extra_rows(robot, limits, comps, duals, kin_d, r)
+        lower.append(x_lower)
+        upper_mid.append(x_upper)
     return _Batch(
         lower=np.vstack(lower),
         upper_mid=np.vstack(upper_mid),
@@ -136,39 +133,6 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
         rt_hi_mid=rt_p.hi,
         mid=mid,
     )
-
-
-def _force_bounds(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: np.ndarray):
-    """The 18 force margins over the intervals (lower bounds, (18, M)) and at their midpoints
-    (upper bounds; over the interval where that proves the margin already), N.
-
-    The plain enclosure of the forces over each interval comes first: the Cramer solve on
-    the value parts of the dual kinematics (enclosures over the intervals), with no
-    derivatives. Only the intervals where it leaves a margin unproven get the centred form
-    (the forces at the midpoint and the duals' derivatives); both are enclosures, so the
-    larger lower bound (the smaller upper one) is kept.
-    """
-    pose_v = tuple(value_part(d) for d in duals[:6])
-    f_box = force_enclosure(robot, kin_d.map_scalars(value_part), pose_v, limits.load)
-    lower, upper = _force_margins(f_box, limits)
-    todo = np.flatnonzero(~np.all(lower >= 0.0, axis=0))
-    if len(todo) == 0:
-        return lower, upper
-    sub_p, sub_d = _subset(comps, todo), _subset(duals, todo)
-    f_p = model_enclosure(robot, tuple(sub_p[:6]), tuple(sub_p[6:]), load=limits.load)[3]
-    f_d = model_enclosure(robot, tuple(sub_d[:6]), tuple(sub_d[6:]), DUAL_OPS, limits.load)[3]
-    lo_c = _force_margins(_centred(f_p, f_d, radius[todo]), limits)[0]
-    hi_p = _force_margins(f_p, limits)[1]
-    lower[:, todo] = np.fmax(lower[:, todo], lo_c)  # fmax/fmin: a nan bound is no information
-    upper[:, todo] = np.fmin(upper[:, todo], hi_p)
-    return lower, upper
-
-
-def _subset(inputs: list, idx: np.ndarray) -> list:
-    """The model inputs at the intervals ``idx``, one object per distinct input (a scalar
-    Delta stays one quantity)."""
-    seen: dict[int, object] = {}
-    return [seen.setdefault(id(x), x[idx]) for x in inputs]
 
 
 def _failing(batch: _Batch) -> np.ndarray:

@@ -23,10 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_opt.certify._margins import _FORCE, _HEX, _OFF, _TRI, _Limits, _row_name
+from hybrid_opt.certify._condition import joint_label, pair_label, part_name
+from hybrid_opt.certify._joint_rows import angle_reserve, cos_limits
+from hybrid_opt.certify._margins import _HEX, _OFF, _TRI, _Limits, _row_name
 from hybrid_opt.certify._path_bounds import _broken_mid, _evaluate_path, _failing
 from hybrid_opt.errors import InputError
-from hybrid_opt.kinematics import check_float_environment
+from hybrid_opt.kinematics import check_float_environment, down
 from hybrid_opt.paths import PathEnclosure
 
 __all__ = ["PathProof", "UnprovenSpot", "prove_path"]
@@ -43,7 +45,9 @@ class UnprovenSpot:
     measure : str
         One of :data:`~hybrid_opt.certify._margins.MEASURES`.
     leg : int or None
-        Leg 1..9 for a stroke or force measure.
+        Leg 1..9 for a stroke or force measure; joint 1..18 for ``joint_angle``, pair 1..18
+        for ``clearance`` (the orders of :data:`~hybrid_opt.kinematics.JOINT_NAMES` and
+        :data:`~hybrid_opt.kinematics.PAIRS`).
     lower_bound : float
         The smallest proven lower bound of the margin on the run (mm or ratio; < 0, or a
         ratio not proven positive).
@@ -75,6 +79,10 @@ class UnprovenSpot:
             return f"leg {self.leg} stroke (upper limit)"
         if self.measure == "force":
             return f"leg {self.leg} force (N)"
+        if self.measure == "joint_angle":
+            return f"{joint_label(self.leg)} angle (cos theta - cos max_angle)"
+        if self.measure == "clearance":
+            return f"{pair_label(self.leg)} clearance (mm)"
         return self.measure
 
     def describe(self) -> str:
@@ -101,6 +109,7 @@ class UnprovenSpot:
             "u_hi": self.u_hi,
             "measure": self.measure,
             "leg": self.leg,
+            **part_name(self.measure, self.leg),
             "lower_bound": self.lower_bound,
             "violated": self.violated,
             "u_violated": self.u_violated,
@@ -129,7 +138,11 @@ class PathProof:
     min_lower_bound : dict
         ``stroke`` (mm), ``det_hex_ratio``, ``det_tri_ratio``, ``offset`` (mm): the smallest
         proven lower bound of each margin over the cover (>= 0 when proven); never above the
-        true minimum of the margin. ``stroke`` is over the nine legs and both limits.
+        true minimum of the margin. ``stroke`` is over the nine legs and both limits. Where
+        their data are given: ``force`` (N, the least reserve of a leg's static force to its
+        cap), ``joint_angle`` (rad, the least reserve of a joint's tilt to its limit) and
+        ``clearance`` (mm, the least reserve of a pair's axis distance over the legs'
+        diameter plus ``margins.clearance``).
     unproven : tuple of UnprovenSpot
         Violations first, then unproven runs, in order of u.
     u_range : tuple of float
@@ -196,6 +209,8 @@ def prove_path(
     max_offset: float = np.inf,
     force_caps=None,
     load=None,
+    joint_limits=None,
+    clearance=None,
     max_depth: int = 12,
     probe_points: int = 9,
 ) -> PathProof:
@@ -224,6 +239,11 @@ def prove_path(
         within ``[-cap, cap]`` too (rows ``force``); None: no force condition.
     load : Load, optional
         The load of the force condition (with ``force_caps``).
+    joint_limits : array_like, shape (18,), optional
+        The joints' tilt limits, rad (rows ``joint_angle``); None: no joint condition.
+    clearance : float, optional
+        The least axis distance of two legs of one mechanism, mm (diameter plus
+        ``margins.clearance``; rows ``clearance``); None: no clearance condition.
     max_depth : int
         Bisection levels of a starting interval at most (its parts shrink to
         ``2**-max_depth`` of it); two levels are done per vectorised step.
@@ -237,7 +257,9 @@ def prove_path(
     """
     t0 = time.perf_counter()
     check_float_environment()
-    limits = _Limits.make(lo_legs, hi_legs, eps_hex, eps_tri, max_offset, force_caps, load)
+    limits = _Limits.make(
+        lo_legs, hi_legs, eps_hex, eps_tri, max_offset, force_caps, load, joint_limits, clearance
+    )
     edges = _check_edges(u_edges)
     # cut at the pieces' breakpoints: every interval within one polynomial piece
     bp = path.breakpoints
@@ -307,8 +329,7 @@ def prove_path(
         "det_tri_ratio": float(np.min(lower[_TRI])),
         "offset": float(np.min(lower[_OFF])),
     }
-    if limits.forces:  # N: the least reserve of any leg's static force to its cap
-        mlb["force"] = float(np.min(lower[_FORCE:]))
+    mlb.update(_group_bounds(lower, limits))
     return PathProof(
         proven=not bool(unproven_leaf.any()),
         intervals=len(la),
@@ -319,6 +340,21 @@ def prove_path(
         u_range=(float(edges[0]), float(edges[-1])),
         max_depth=depth,
     )
+
+
+def _group_bounds(lower: np.ndarray, limits: _Limits) -> dict:
+    """``min_lower_bound``'s entries of the optional rows: ``force`` (N), ``joint_angle``
+    (rad: the cosine margins turned into angles, per joint, rounded outward) and
+    ``clearance`` (mm)."""
+    out = {}
+    for measure, first in limits.groups().items():
+        rows = lower[first : first + 18]
+        if measure == "joint_angle":
+            cos_lo = down(np.min(rows, axis=1) + cos_limits(limits.joint_limits))
+            out[measure] = float(np.min(angle_reserve(cos_lo, limits.joint_limits)))
+        else:
+            out[measure] = float(np.min(rows))
+    return out
 
 
 def _cut(a: np.ndarray, b: np.ndarray, mid: np.ndarray, levels: int):
@@ -372,7 +408,7 @@ def _spots(robot, path, limits, la, lb, lower, fail, broken, lmid, probe_points)
         the violated spot's own fields."""
         out = []
         for row in range(n_rows):
-            measure, leg = _row_name(row)
+            measure, leg = _row_name(row, limits)
             for run in _runs(np.flatnonzero(mask[row]), la, lb):
                 out.append(
                     UnprovenSpot(

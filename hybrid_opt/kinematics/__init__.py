@@ -32,6 +32,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "joint_angle_cosines",
             "pair_distance_enclosure",
             "pair_distances_sq",
+            "pair_vectors",
             "segment_distance_sq",
             "segment_enclosure_sq",
         ],

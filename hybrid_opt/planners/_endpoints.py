@@ -136,6 +136,7 @@ def check_endpoint(
     }
     if problem.force_limits is not None:
         limits.update(force_caps=problem.force_limits, load=problem.load)
+    limits.update(joint_limits=problem.joint_limits, clearance=problem.clearance_limit)
     dset = delta_admissible_set(
         robot,
         pose,

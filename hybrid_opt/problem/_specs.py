@@ -169,7 +169,7 @@ class JointsSpec(_Strict):
 
     @model_validator(mode="after")
     def _some(self):
-        if all(getattr(self, k) is None for k in _JOINT_SETS + ("max_angle_deg",)):
+        if all(getattr(self, k) is None for k in (*_JOINT_SETS, "max_angle_deg")):
             raise ValueError("give max_angle_deg or a limit per joint set")
         return self
 
