@@ -19,7 +19,7 @@ from hybrid_opt.certify._joint_rows import (
     corner_projections,
     cos_limits,
     distance_lower,
-    distance_upper_at,
+    distance_upper_over,
     joint_cosines,
     norm_up,
 )
@@ -171,7 +171,8 @@ def _group_rows(measure, robot, limits, kin_p, kin_d, pose_pts, delta_p, delta_d
         else:
             cen.append(p)
     lo = down(distance_lower(cen, norm_up(n)) - limits.clearance)
-    hi = up(distance_upper_at(robot, kin_p, s_star, t_star) - limits.clearance)
+    # an upper bound over the whole box (a box is proven inadmissible on it)
+    hi = up(distance_upper_over(robot, kin_p, kin_d, s_star, t_star, radius) - limits.clearance)
     return lo, hi, der
 
 

@@ -198,3 +198,24 @@ def distance_upper_at(robot, kin, s: np.ndarray, t: np.ndarray) -> np.ndarray:
         total = sq if total is None else total + sq
     hi = np.where(np.isnan(total.hi), np.inf, total.hi)
     return up(np.sqrt(hi))
+
+
+def distance_upper_over(robot, kin_p, kin_d, s, t, radius) -> np.ndarray:
+    """Upper bounds of the pairs' axis distances over boxes, mm (18, M): ``|w + s u - t v|``
+    at fixed parameters ``s, t`` (18, M) is at least the distance at every point of a box,
+    and is enclosed over it in the centred form (``kin_p`` at the midpoints, ``kin_d`` the
+    duals over the boxes, ``radius`` (M, d))."""
+    from hybrid_opt.certify._margins import _centred
+    from hybrid_opt.kinematics import DUAL_OPS, INTERVAL_OPS
+
+    w, u_p, v_p = _pair_frames(INTERVAL_OPS, robot, kin_p)
+    _, u_d, v_d = _pair_frames(DUAL_OPS, robot, kin_d)
+    total = None
+    for k in range(3):
+        r_p = u_p[k] * s - v_p[k] * t + w[k][:, None]
+        r_d = u_d[k] * s - v_d[k] * t + w[k][:, None]
+        r = _centred(r_p, r_d, radius)
+        sq = r * r
+        total = sq if total is None else total + sq
+    hi = np.where(np.isnan(total.hi), np.inf, total.hi)
+    return up(np.sqrt(hi))

@@ -277,6 +277,7 @@ def prove_path(
     )
     bisections = 0
     depth = 0
+    parent = np.full(len(a), -np.inf)  # each interval's parent's worst failing bound
     while len(a):
         batch = _evaluate_path(robot, path, limits, a, b)
         fail = _failing(batch)
@@ -285,6 +286,8 @@ def prove_path(
         stop = ~unproven | broken.any(axis=0) | (depth >= max_depth)
         mid = batch.mid
         stop |= (mid <= a) | (mid >= b)  # cannot be split further
+        worst = _worst_failing(batch.lower, fail)
+        stop |= _stalled(worst, parent)
         lower = batch.lower.copy()
         # a ratio row whose ratio is not proven > 0 has no lower bound >= 0 to report
         lower[_HEX] = np.where(batch.rh_lo > 0.0, lower[_HEX], np.minimum(lower[_HEX], 0.0))
@@ -302,6 +305,7 @@ def prove_path(
         # fixed cost of an evaluation is paid half as often) or, for the last level, into 2
         levels = 2 if max_depth - depth >= 2 else 1
         a, b = _cut(a[go], b[go], mid[go], levels)
+        parent = np.tile(worst[go], 2**levels)  # _cut's order: the parts block by block
         bisections += int(np.count_nonzero(go)) * (2**levels - 1)
         depth += levels
     la = np.concatenate(leaves_a)
@@ -340,6 +344,34 @@ def prove_path(
         u_range=(float(edges[0]), float(edges[-1])),
         max_depth=depth,
     )
+
+
+#: an interval whose failing margins are within this of 0 (in their units: mm, N, ratios)
+#: and whose bound its parent's bisection did not raise is left unproven, not bisected on:
+#: a margin that is exactly 0 along a stretch (a pair's distance set by two fixed joints, a
+#: limit set to a constant value) cannot be proven by rounding more finely, and bisecting
+#: it to the last level costs thousands of evaluations per interval
+STALL_BAND = 1e-6
+
+
+def _worst_failing(lower: np.ndarray, fail: np.ndarray) -> np.ndarray:
+    """The smallest lower bound of each interval's failing rows (inf where none fails;
+    -inf for a nan bound)."""
+    vals = np.where(np.isnan(lower), -np.inf, lower)
+    return np.min(np.where(fail, vals, np.inf), axis=0)
+
+
+def _stalled(worst: np.ndarray, parent: np.ndarray) -> np.ndarray:
+    """Intervals failing only within :data:`STALL_BAND` of 0 whose bound improved on their
+    parent's by less than a millionth of it."""
+    gain = worst - parent
+    with np.errstate(invalid="ignore"):
+        return (
+            np.isfinite(parent)
+            & (worst < 0.0)
+            & (worst > -STALL_BAND)
+            & (gain <= np.maximum(1e-15, 1e-6 * np.abs(parent)))
+        )
 
 
 def _group_bounds(lower: np.ndarray, limits: _Limits) -> dict:
