@@ -5,7 +5,10 @@ seeds it, runs it and certifies what it returns. After each solve the path is re
 densely (:func:`~hybrid_opt.certify.certify_path`); if it fails between points, the worst u of
 each broken run is added as a constraint point and the NLP re-solved, warm-started from the
 previous round's splines, at most ``optimal.max_rounds`` times. If IPOPT fails from the
-nominal seed, the planner tries again from the greedy path.
+nominal seed, the planner tries again from the greedy path. Where the robot has joint limits
+or a leg diameter, the NLP constrains the joints and leg pairs near their limits
+(:data:`ROW_BAND`) at the seed, and each round adds those the dense check finds near or
+broken; the certificate covers all 18 of each.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.certify import Certificate, certify_path, check_poses
+from hybrid_opt.certify import Certificate, PoseCheck, certify_path, check_poses
 from hybrid_opt.errors import InputError
 from hybrid_opt.paths import (
     BumpPiece,
@@ -98,6 +101,18 @@ class OptimalInfo(ObjectiveInfo):
     c_off: list = field(default_factory=list)
     #: with ``delta_per_freedom: auto``, what the scalar Delta gave before the per-freedom one
     scalar_attempt: str = ""
+    #: the joints (1..18, order of :data:`~hybrid_opt.kinematics.JOINT_NAMES`) and leg pairs
+    #: (1..18, order of :data:`~hybrid_opt.kinematics.PAIRS`) the last round's NLP constrained;
+    #: None (and left out of the summary) where the robot has no joint limits / leg diameter
+    joint_rows: list | None = None
+    clearance_rows: list | None = None
+
+    def to_dict(self) -> dict:
+        out = super().to_dict()
+        for name in ("joint_rows", "clearance_rows"):
+            if out.get(name) is None:
+                out.pop(name, None)
+        return out
 
 
 @dataclass(frozen=True)
@@ -111,6 +126,8 @@ class _Outcome:
     seed: Seed
     points: np.ndarray
     rounds: list[SolveRound]
+    #: the joint and leg-pair rows (0-based) of the last round's NLP
+    rows: tuple[tuple[int, ...], tuple[int, ...]] = ((), ())
 
 
 @rebuildable
@@ -234,6 +251,8 @@ def _plan(
         constraint_points=len(out.points),
         c_delta=np.asarray(out.seed.c_delta).tolist(),
         c_off=np.asarray(out.seed.c_off).tolist(),
+        joint_rows=None if problem.joint_limits is None else [k + 1 for k in out.rows[0]],
+        clearance_rows=(None if problem.clearance_limit is None else [k + 1 for k in out.rows[1]]),
     )
     elapsed = time.perf_counter() - t0
     return PlanResult(method, out.status, reason, out.path, out.certificate, elapsed, info)
@@ -311,6 +330,34 @@ def _initial_points(problem: Problem, objective: str) -> np.ndarray:
     return np.union1d(samples[::SUBSET_STRIDE], samples[[0, -1]])
 
 
+#: a joint (a leg pair) gets its rows in the NLP when its reserve at the seed's samples or at
+#: a round's dense check is at most this: the angle within 25 % of its limit (``1 - theta /
+#: max_angle``), the clearance within 25 % of the legs' diameter of its margin (the
+#: normalised margins of :meth:`~hybrid_opt.certify.PoseCheck.worst`); or when the dense
+#: check finds it broken. Rows are only added, round by round; the certificate checks all 36.
+ROW_BAND = 0.25
+
+
+def _rows_near(problem: Problem, chk: PoseCheck, violations=()) -> tuple[set[int], set[int]]:
+    """The joints and leg pairs (0-based) within :data:`ROW_BAND` of their limits somewhere
+    in ``chk`` (a value the model cannot give, nan, counts as at the limit), and those broken
+    in ``violations`` (of a certificate's dense check)."""
+    band = ROW_BAND
+    joints = {v.leg - 1 for v in violations if v.measure == "joint_angle"}
+    pairs = {v.leg - 1 for v in violations if v.measure == "clearance"}
+    if chk.joint_angles is not None:
+        limits = problem.joint_limits
+        angles = np.where(np.isnan(chk.joint_angles), np.inf, chk.joint_angles)
+        reserve = 1.0 - np.max(angles, axis=0) / limits
+        # a joint set without a limit has pi: every angle is within it
+        joints |= {int(k) for k in np.flatnonzero((reserve <= band) & (limits < np.pi))}
+    if chk.clearances is not None:
+        gap = np.where(np.isnan(chk.clearances), -np.inf, chk.clearances)
+        reserve = (np.min(gap, axis=0) - chk.clearance_margin) / chk.diameter
+        pairs |= {int(k) for k in np.flatnonzero(reserve <= band)}
+    return joints, pairs
+
+
 def _near(samples: np.ndarray, runs: list[tuple[float, float]]) -> np.ndarray:
     """The samples within one sample spacing of each run ``(u_from, u_to)``."""
     h = samples[1] - samples[0]
@@ -333,6 +380,12 @@ def _solve_rounds(
     fp = robot_fingerprint(problem.robot)
     rounds: list[SolveRound] = []
     warm = None
+    # the joint and clearance rows: those near their limits at the seed's samples
+    joints: set[int] = set()
+    pairs: set[int] = set()
+    if problem.joint_limits is not None or problem.clearance_limit is not None:
+        start = spline_path(problem, seed.c_delta, seed.c_off, method=method)
+        joints, pairs = _rows_near(problem, check_poses(problem, *start.curve(samples)))
 
     def solve(points, seed, warm):
         st = Structure(
@@ -346,6 +399,8 @@ def _solve_rounds(
             problem.via_u,
             warm=warm is not None,
             statics=() if problem.force_limits is None else problem.load.statics_key(),
+            joints=tuple(sorted(joints)),
+            pairs=tuple(sorted(pairs)),
         )
         nlp, cached = get_nlp(problem.robot, st)
         run = nlp.solve(problem, seed, warm)
@@ -360,10 +415,11 @@ def _solve_rounds(
             started_warm = False
         seed = run.seed
         path = spline_path(problem, seed.c_delta, seed.c_off, method=method)
-        cert, _ = certify_path(problem, path)
+        cert, dense = certify_path(problem, path)
         rounds.append(_round(points, run, build, cert.certified, started_warm))
+        rows = (tuple(sorted(joints)), tuple(sorted(pairs)))
         if cert.certified:
-            return _Outcome(Status.CERTIFIED, "", path, cert, seed, points, rounds)
+            return _Outcome(Status.CERTIFIED, "", path, cert, seed, points, rounds, rows)
         if not run.success:
             sample_chk = check_poses(problem, *path.curve(points))
             viol = "; ".join(v.describe() for v in sample_chk.violations(points)[:3])
@@ -372,7 +428,7 @@ def _solve_rounds(
                 + (f"; still violated: {viol}" if viol else "")
                 + ("; certification: " + cert.reason() if not cert.certified else "")
             )
-            return _Outcome(Status.FAILED, reason, path, cert, seed, points, rounds)
+            return _Outcome(Status.FAILED, reason, path, cert, seed, points, rounds, rows)
         # where the dense check broke, or where the proof failed between its points
         new = [v.u_worst for v in cert.violations] + cert.unproven_u()
         if subset:
@@ -382,7 +438,11 @@ def _solve_rounds(
             if k >= opt.max_rounds - 2:  # the last round has every sample
                 new += list(samples)
         added = np.unique(np.concatenate([points, np.round(new, 12)]))
-        if len(added) == len(points):
+        # the rows of the joints and pairs the dense check found broken or near their limits
+        near_joints, near_pairs = _rows_near(problem, dense, cert.violations)
+        more_rows = not (near_joints <= joints and near_pairs <= pairs)
+        joints, pairs = joints | near_joints, pairs | near_pairs
+        if len(added) == len(points) and not more_rows:
             # nothing to add (Delta's bounds unproven, say): the same NLP again would give
             # the same path
             break
@@ -392,7 +452,7 @@ def _solve_rounds(
         # example from 26 to 29 points; smooth 0 against 1, margin 0 against 6)
         warm = run if WARM_ROUNDS and objective != "fast" else None
     reason = "certification failed: " + cert.reason()
-    return _Outcome(Status.NOT_CERTIFIED, reason, path, cert, seed, points, rounds)
+    return _Outcome(Status.NOT_CERTIFIED, reason, path, cert, seed, points, rounds, rows)
 
 
 def _round(points, run, build: float, certified: bool, warm: bool) -> SolveRound:

@@ -18,7 +18,10 @@ and initial value (the pattern of CasADi's ``direct_multiple_shooting.py`` examp
 Constraints at each constraint point u_k: the nine legs within the stroke limits less the
 margin, ``det_hex_ratio >= eps_hex``, ``det_tri_ratio >= eps_tri`` and
 ``|offset| <= max_offset``, each tightened by :data:`BACKOFF` so that IPOPT's tolerance
-cannot leave a point on the wrong side.
+cannot leave a point on the wrong side. Where the robot has them, the chosen joints'
+``cos(theta_k) >= cos(max_angle_k)`` and the chosen leg pairs' axis distance ``>=
+clearance_limit`` (:attr:`Structure.joints`, :attr:`Structure.pairs`: one block per joint or
+pair; the joints share a per-point kernel, each pair has its own).
 
 Lifting makes each nonlinear constraint depend on one point's few inputs, so the constraint
 Jacobian and the *exact* Hessian of the Lagrangian (which IPOPT uses: a limited-memory
@@ -59,8 +62,16 @@ __all__ = [
     "robot_fingerprint",
 ]
 
-#: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm), force (N)
-BACKOFF = {"stroke": 1e-3, "ratio": 1e-4, "offset": 1e-3, "force": 1e-2}
+#: tightening of the constraints inside the NLP: stroke (mm), ratios, offset (mm), force (N),
+#: a joint angle's cosine (5e-5 rad at 12 deg) and a clearance (mm)
+BACKOFF = {
+    "stroke": 1e-3,
+    "ratio": 1e-4,
+    "offset": 1e-3,
+    "force": 1e-2,
+    "joint": 1e-5,
+    "clearance": 1e-3,
+}
 #: weights of the ``smooth`` objective
 W_OFFSET, W_DELTA_D1, W_DELTA_D2 = 10.0, 1.0, 1.0
 #: weight of the smoothness regulariser under the ``margin`` and ``fast`` objectives
@@ -124,6 +135,12 @@ class Structure:
     #: the force condition's load (:meth:`~hybrid_opt.kinematics.Load.statics_key`), or ()
     #: without one: the static leg forces are then lifted variables bounded by the caps
     statics: tuple[float, ...] = ()
+    #: the joints (0-based, order of :data:`~hybrid_opt.kinematics.JOINT_NAMES`) whose angle
+    #: rows the NLP holds, each ``cos(theta) >= cos(joint_limits)`` at every point
+    joints: tuple[int, ...] = ()
+    #: the leg pairs (0-based, order of :data:`~hybrid_opt.kinematics.PAIRS`) whose clearance
+    #: rows it holds, each ``distance >= clearance_limit`` (mm) at every point
+    pairs: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -176,6 +193,10 @@ class OptimalNLP:
         kernels = {"point": self._point_function(robot, self.nd)}
         if st.statics:
             kernels["statics"] = self._statics_function(robot, self.nd, st.statics)
+        if st.joints:
+            kernels["joint_cos"] = self._row_function(robot, self.nd, "joint")
+        for k in st.pairs:
+            kernels[f"clearance_{k + 1}"] = self._row_function(robot, self.nd, "clearance", k)
         if st.objective == "fast":
             kernels["rate"] = self._rate_function(robot, self.nd)
         #: how the per-point kernels were evaluated: ``compiled`` (C from the cache, or
@@ -229,6 +250,12 @@ class OptimalNLP:
 
         def offset_bound(problem: Problem) -> float:
             return problem.detour.max_offset
+
+        def joint_floor(k: int) -> Bound:
+            return lambda p: np.cos(p.joint_limits[k]) + BACKOFF["joint"]
+
+        def clearance_floor(problem: Problem) -> float:
+            return problem.clearance_limit + BACKOFF["clearance"]
 
         d = Declaration()
 
@@ -333,6 +360,13 @@ class OptimalNLP:
             )
             residual = kernels["statics"].map(n)(zz[: 3 + nd, :], nom, forces)
             d.constraint("statics", residual, constant(0.0), constant(0.0))
+        if st.joints:
+            cosines = kernels["joint_cos"].map(n)(zz[: 3 + nd, :], nom)  # (18, n)
+            for k in st.joints:
+                d.constraint(f"joint_{k + 1}", cosines[k, :], joint_floor(k), constant(INF))
+        for k in st.pairs:  # the pair's axis distance (1, n), mm
+            distance = kernels[f"clearance_{k + 1}"].map(n)(zz[: 3 + nd, :], nom)
+            d.constraint(f"clearance_{k + 1}", distance, clearance_floor, constant(INF))
         d.variable("Z", zz, constant(-INF), constant(INF), lifted_seed, True)  # bounded by links
 
         self.declaration = d
@@ -381,6 +415,29 @@ class OptimalNLP:
         q = OptimalNLP._lifted_q(z, nom, nd)
         fn = statics_function(robot.geometry, Load.from_statics_key(statics))
         return ca.Function("statics_point", [z, nom, f], [fn(q[0:6], q[6:9], f)])
+
+    @staticmethod
+    def _row_function(robot: Robot, nd: int, kind: str, k: int = 0) -> ca.Function:
+        """``(z[3 + nd], nominal pose[6]) -> cos(theta)[18]`` of the joints (``kind="joint"``,
+        dimensionless), or the axis distance of leg pair k (``"clearance"``, k 0-based, mm: the
+        square root of :func:`~hybrid_opt.kinematics.joints_function`'s ``distance_sq``, C1
+        where the two legs are not parallel).
+
+        Each kernel is compiled once per geometry. The 18 cosines share one (631 instructions
+        on the default robot, fewer than the point kernel's 816); each pair has its own,
+        CasADi keeping only what its one output needs (about 310 instructions, against 3500
+        for all 18 pairs), so the few pairs near their limit cost only their share (0.04
+        against 0.08 s for three pairs on paper.yaml with 51.2 mm legs, ``smooth``).
+        """
+        from hybrid_opt.kinematics import PAIRS, joints_function
+
+        z, nom = ca.SX.sym("z", 3 + nd), ca.SX.sym("nom", 6)
+        q = OptimalNLP._lifted_q(z, nom, nd)
+        cosines, distance_sq = joints_function(robot.geometry)(q[0:6], q[6:9])
+        if kind == "joint":
+            return ca.Function("joint_cos", [z, nom], [cosines])
+        i, j = PAIRS[k]
+        return ca.Function(f"clearance_{i}_{j}", [z, nom], [ca.sqrt(distance_sq[k])])
 
     @staticmethod
     def _rate_function(robot: Robot, nd: int) -> ca.Function:
