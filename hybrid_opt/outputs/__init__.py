@@ -22,6 +22,13 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "write_profile_csv",
             "write_summary",
         ],
+        "_joint_outputs": [
+            "CLEARANCE_COLUMN",
+            "JOINT_ANGLE_COLUMN",
+            "joint_columns",
+            "joint_figures",
+            "merge_joint_figures",
+        ],
         "_names": ["default_out_dir", "slug"],
         "_staging": ["write_staged"],
         "_table": ["comparison_rows", "comparison_table"],

@@ -10,7 +10,10 @@ problem's stroke margin), the end-effector trace so far, the whole timed path an
 nominal path. Where the problem has force limits and the profiles carry the legs' forces,
 the legs are coloured by ``|f| / f_max`` instead (red at or over the cap ``1 -
 margins.force``), with a switch back to the stroke margin, and the readout gives the frame's
-largest ``|f|``.
+largest ``|f|``. Where the robot has a leg diameter, the legs are also drawn as cylinders of
+that diameter about their axes (a mesh coloured as the legs are), the closest two legs of
+each frame are joined by a red segment between their axes' closest points, and the readout
+gives that pair and its clearance (axis distance less the diameter, mm).
 """
 
 from __future__ import annotations
@@ -23,15 +26,28 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.kinematics import PAIRS
 from hybrid_opt.outputs._animation_page import (
     COLOURING_CONTROL,
+    CYLINDER_LEGEND,
     FORCE_LEGEND,
     FORCE_PAGE_SCRIPT,
     PAGE_SCRIPT,
+    PAGE_SOURCE,
     PAGE_TEMPLATE,
     STROKE_LEGEND,
+    script_variant,
 )
-from hybrid_opt.outputs._scene import DEFAULT_FPS, MethodFrames, animated_methods, nominal_tool_path
+from hybrid_opt.outputs._scene import (
+    CYLINDER_SIDES,
+    DEFAULT_FPS,
+    MethodFrames,
+    animated_methods,
+    cylinder_faces,
+    cylinder_mesh,
+    leg_axes,
+    nominal_tool_path,
+)
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -43,6 +59,7 @@ __all__ = [
     "colour_scale",
     "figure_dict",
     "force_colour_scale",
+    "has_cylinders",
     "has_forces",
     "plotly_js",
     "write_animation",
@@ -65,6 +82,8 @@ TRACES = {
     "tool": 9,
     "ends": 10,
 }
+#: the traces after :data:`TRACES` where the robot has a leg diameter
+CYLINDER_TRACES = {"cylinders": 11, "closest": 12}
 METHOD_COLOURS = {
     "greedy": "#e08214",
     "optimal": "#2166ac",
@@ -146,6 +165,60 @@ def has_forces(problem: Problem, frames: dict[str, MethodFrames]) -> bool:
     """Whether the page colours the legs by force: the problem has force limits and some
     method's frames carry forces."""
     return problem.force_limits is not None and any(f.forces is not None for f in frames.values())
+
+
+def has_cylinders(problem: Problem) -> bool:
+    """Whether the page draws the legs as cylinders: the robot has a leg diameter."""
+    return problem.robot.leg_diameter is not None
+
+
+def _cylinder_traces(problem: Problem, first: MethodFrames, scale: dict) -> list[dict]:
+    """The legs' cylinders (one mesh, coloured by ``intensity`` on the legs' scale) and the
+    segment that joins the closest two legs, both at the first frame."""
+    starts, ends = leg_axes(first.points)
+    vertices = cylinder_mesh(starts[0], ends[0], problem.robot.leg_diameter)
+    faces = cylinder_faces(9)
+    closest = first.closest[0]
+    return [
+        {
+            "type": "mesh3d",
+            "name": f"legs (diameter {problem.robot.leg_diameter:g} mm)",
+            "showlegend": True,
+            "i": faces[:, 0].tolist(),
+            "j": faces[:, 1].tolist(),
+            "k": faces[:, 2].tolist(),
+            "intensity": [0.0] * len(vertices),
+            "intensitymode": "vertex",
+            "cmin": scale["cmin"],
+            "cmax": scale["cmax"],
+            "colorscale": scale["colorscale"],
+            "showscale": False,
+            "opacity": 0.55,
+            "hoverinfo": "skip",
+            **_xyz(vertices),
+        },
+        {
+            "type": "scatter3d",
+            "mode": "lines+markers",
+            "name": "closest legs",
+            "line": {"color": "#c00000", "width": 5},
+            "marker": {"size": 3, "color": "#c00000"},
+            "hoverinfo": "text",
+            "text": ["", ""],
+            **_xyz(closest),
+        },
+    ]
+
+
+def _clearance_data(f: MethodFrames) -> dict:
+    """A method's closest pair at its frames: ``clearance`` (F,), mm (axis distance less the
+    diameter), ``pair`` (F,), 1..18 of PAIRS, and ``closest`` (F, 6), the two closest points
+    of their axes, mm."""
+    return {
+        "clearance": np.round(np.min(f.clearances, axis=1), 3).tolist(),
+        "pair": (np.argmin(f.clearances, axis=1) + 1).tolist(),
+        "closest": np.round(f.closest.reshape(len(f.t), 6), 2).tolist(),
+    }
 
 
 def _stroke_colorbar(problem: Problem, scale: dict) -> dict:
@@ -330,6 +403,8 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
             **_xyz(ends),
         },
     ]
+    if has_cylinders(problem):
+        data += _cylinder_traces(problem, first, scale)
     axis = {"showbackground": True, "backgroundcolor": "#f4f4f4"}
     layout = {
         "margin": {"l": 0, "r": 0, "t": 10, "b": 0},
@@ -409,6 +484,17 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
             "cap_ratio": 1.0 - float(problem.margins.force),
         }
         payload["colouring"] = _colourings(problem)
+    cylinders = has_cylinders(problem)
+    if cylinders:
+        for m, f in frames.items():
+            methods[m].update(_clearance_data(f))
+        payload["traces"] = {**TRACES, **CYLINDER_TRACES}
+        payload["cylinders"] = {
+            "diameter": float(problem.robot.leg_diameter),
+            "sides": CYLINDER_SIDES,
+            "margin": float(problem.margins.clearance),
+            "pairs": [list(p) for p in PAIRS],
+        }
     blob = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     options = "".join(
         f'<option value="{html.escape(m)}">{html.escape(m)} ({f.duration_s:.2f} s)</option>'
@@ -426,6 +512,12 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
         )
     else:
         legend = STROKE_LEGEND.format(stroke=stroke)
+    script = FORCE_PAGE_SCRIPT if forces else PAGE_SCRIPT
+    if cylinders:
+        legend += CYLINDER_LEGEND.format(
+            diameter=f"{problem.robot.leg_diameter:g}", margin=f"{problem.margins.clearance:g}"
+        )
+        script = script_variant(PAGE_SOURCE, forces, cylinders=True)
     return PAGE_TEMPLATE.format(
         title=f"{name}: robot animation",
         name=name,
@@ -434,7 +526,7 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
         colouring=COLOURING_CONTROL if forces else "",
         notes=f"<ul class='notes'>{notes}</ul>" if notes else "",
         data=blob,
-        script=FORCE_PAGE_SCRIPT if forces else PAGE_SCRIPT,
+        script=script,
         legend=legend,
     )
 

@@ -1,20 +1,24 @@
 """The HTML page and the browser script of ``animation.html`` (plotly.js is inlined by
 :func:`~hybrid_opt.outputs._animation.page_html`, so the page works offline).
 
-The script has two variants cut from one source: :data:`PAGE_SCRIPT` colours the legs by
-their stroke margin; :data:`FORCE_PAGE_SCRIPT`, for a problem with force limits whose
-profiles carry forces, also by ``|f| / f_max`` (a switch, force by default) and reads the
-frame's largest ``|f|`` out. A source line tagged ``/*force*/`` belongs to the second
-variant only, one tagged ``/*plain*/`` to the first only.
+The script has variants cut from one source (:data:`PAGE_SOURCE`): :data:`PAGE_SCRIPT`
+colours the legs by their stroke margin; :data:`FORCE_PAGE_SCRIPT`, for a problem with force
+limits whose profiles carry forces, also by ``|f| / f_max`` (a switch, force by default) and
+reads the frame's largest ``|f|`` out. A source line tagged ``/*force*/`` belongs to the
+second variant only, one tagged ``/*plain*/`` to the first only. Either variant, where the
+robot has a leg diameter, also draws the legs as cylinders and marks each frame's closest
+pair: the lines tagged ``/*cyl*/`` (``/*force,cyl*/``: with forces and cylinders).
 """
 
 import re
 
 __all__ = [
     "COLOURING_CONTROL",
+    "CYLINDER_LEGEND",
     "FORCE_LEGEND",
     "FORCE_PAGE_SCRIPT",
     "PAGE_SCRIPT",
+    "PAGE_SOURCE",
     "PAGE_TEMPLATE",
     "STROKE_LEGEND",
     "script_variant",
@@ -77,6 +81,11 @@ within the required margin of {stroke} mm). Grey dashes: the nominal path; thin 
 method's timed path; thick line: the end-effector so far. Drag to turn the view, scroll to
 zoom."""
 
+#: added to the legend where the legs have a diameter: fields diameter and margin (mm)
+CYLINDER_LEGEND = """ Each leg is drawn as a cylinder of its {diameter} mm diameter about
+its axis; the red segment joins the axes of the frame's closest two legs (the smallest
+clearance, axis distance less the diameter; the required margin is {margin} mm)."""
+
 #: the switch of the legs' colouring (the page's ``colouring`` field where there are forces)
 COLOURING_CONTROL = """
  <label>legs by <select id="colouring"><option value="force" selected>force |f| / f_max</option>
@@ -124,6 +133,41 @@ _SCRIPT_SOURCE = r"""
     return o;
   }
   var BASE = D.figure.data[T.base];
+  /*cyl*/ var CYL = D.cylinders;
+  /*cyl*/ state.closest = null;
+  /*cyl*/ function unit(v) {
+  /*cyl*/   var n = Math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  /*cyl*/   return [v[0] / n, v[1] / n, v[2] / n];
+  /*cyl*/ }
+  /*cyl*/ function cross(a, b) {
+  /*cyl*/   return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+  /*cyl*/           a[0] * b[1] - a[1] * b[0]];
+  /*cyl*/ }
+  /*cyl*/ function cylinders(axes, r, n) {
+  /*cyl*/   var o = {x: [], y: [], z: []};
+  /*cyl*/   for (var g = 0; g < axes.length; g++) {
+  /*cyl*/     var a = axes[g][0], b = axes[g][1];
+  /*cyl*/     var d = unit([b[0] - a[0], b[1] - a[1], b[2] - a[2]]);
+  /*cyl*/     var n1 = unit(cross(d, Math.abs(d[2]) < 0.9 ? [0, 0, 1] : [1, 0, 0]));
+  /*cyl*/     var n2 = cross(d, n1);
+  /*cyl*/     for (var end = 0; end < 2; end++) {
+  /*cyl*/       var c = end ? b : a;
+  /*cyl*/       for (var j = 0; j < n; j++) {
+  /*cyl*/         var th = 2 * Math.PI * j / n, cs = r * Math.cos(th), sn = r * Math.sin(th);
+  /*cyl*/         o.x.push(c[0] + cs * n1[0] + sn * n2[0]);
+  /*cyl*/         o.y.push(c[1] + cs * n1[1] + sn * n2[1]);
+  /*cyl*/         o.z.push(c[2] + cs * n1[2] + sn * n2[2]);
+  /*cyl*/       }
+  /*cyl*/     }
+  /*cyl*/   }
+  /*cyl*/   return o;
+  /*cyl*/ }
+  /*cyl*/ function legAxes(p) {
+  /*cyl*/   var out = [];
+  /*cyl*/   for (var g = 0; g < 6; g++) out.push([[BASE.x[g], BASE.y[g], BASE.z[g]], pt(p, g)]);
+  /*cyl*/   for (var h = 0; h < 3; h++) out.push([pt(p, 6 + h), pt(p, 9 + h)]);
+  /*cyl*/   return out;
+  /*cyl*/ }
   function legText(i, lg, mg) {
     return "leg " + (i + 1) + ": " + lg[i].toFixed(2) + " mm, margin " + mg[i].toFixed(2) + " mm";
   }
@@ -173,6 +217,17 @@ _SCRIPT_SOURCE = r"""
       "line.color": [hc, tc, "#3a5f8f", "#54278f", "#444444", "#000000", m.colour],
       text: [ht, tt, "", "", "", "", ""]
     }, ids);
+    /*cyl*/ var cv = cylinders(legAxes(p), CYL.diameter / 2, CYL.sides), ci = [];
+    /*cyl*/ for (var g = 0; g < 9; g++) {
+    /*cyl*/   var cc = g < 6 ? hc[3 * g] : tc[3 * (g - 6)];
+    /*cyl*/   for (var v = 0; v < 2 * CYL.sides; v++) ci.push(cc);
+    /*cyl*/ }
+    /*cyl*/ var cl = m.closest[k], cg = m.clearance[k], cp = CYL.pairs[m.pair[k] - 1];
+    /*cyl*/ var ctext = "legs " + cp[0] + "-" + cp[1] + ": clearance " + cg.toFixed(2) + " mm";
+    /*cyl*/ Plotly.restyle(gd, {x: [cv.x], y: [cv.y], z: [cv.z], intensity: [ci]}, [T.cylinders]);
+    /*cyl*/ Plotly.restyle(gd, {x: [[cl[0], cl[3]]], y: [[cl[1], cl[4]]], z: [[cl[2], cl[5]]],
+    /*cyl*/                     text: [[ctext, ctext]]}, [T.closest]);
+    /*cyl*/ state.closest = {pair: m.pair[k], legs: cp, clearance: cg};
     var worst = 0;
     for (var w = 1; w < 9; w++) if (mg[w] < mg[worst]) worst = w;
     var warn = mg[worst] <= D.stroke_required;
@@ -198,6 +253,10 @@ _SCRIPT_SOURCE = r"""
     /*force*/   m.u[k].toFixed(3) + ", min stroke margin " + mg[worst].toFixed(2) + " mm (leg " +
     /*force*/   (worst + 1) + ")" + ftext +
     /*force*/   (warn ? "  WITHIN THE STROKE MARGIN" : "") + (over ? "  OVER THE FORCE CAP" : "");
+    /*cyl*/ var tight = cg < CYL.margin;
+    /*cyl*/ status.textContent += ", closest legs " + cp[0] + "-" + cp[1] + " (clearance " +
+    /*cyl*/   cg.toFixed(2) + " mm)" + (tight ? "  BELOW THE CLEARANCE MARGIN" : "");
+    /*cyl*/ if (tight) status.className = "warn";
     label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s";
   }
   function setTime(t) {
@@ -226,6 +285,8 @@ _SCRIPT_SOURCE = r"""
   /*force*/   }, [T.hex]);
   /*force*/   Plotly.restyle(gd, {"line.cmin": c.cmin, "line.cmax": c.cmax,
   /*force*/                       "line.colorscale": [c.colorscale]}, [T.tri]);
+  /*force,cyl*/   Plotly.restyle(gd, {cmin: c.cmin, cmax: c.cmax, colorscale: [c.colorscale]},
+  /*force,cyl*/                  [T.cylinders]);
   /*force*/   draw();
   /*force*/ }
   function tick(ts) {
@@ -259,27 +320,33 @@ _SCRIPT_SOURCE = r"""
   window.hybridView = {state: state, setTime: setTime, setMethod: setMethod, play: play,
                        pause: pause, data: D};
   /*force*/ window.hybridView.setColouring = setColouring;
+  /*cyl*/ window.hybridView.cylinders = function (p) {
+  /*cyl*/   return cylinders(legAxes(p), CYL.diameter / 2, CYL.sides);
+  /*cyl*/ };
 })();
 """
 
-_TAG = re.compile(r"^(\s*)/\*(force|plain)\*/ ?(.*)$")
+_TAG = re.compile(r"^(\s*)/\*((?:force|plain|cyl)(?:,(?:force|plain|cyl))*)\*/ ?(.*)$")
 
 
-def script_variant(source: str, forces: bool) -> str:
+def script_variant(source: str, forces: bool, cylinders: bool = False) -> str:
     """The script without forces (``forces`` False: the ``/*plain*/`` lines kept, the
-    ``/*force*/`` lines dropped) or with them (the other way round); tags are removed and
-    untagged lines kept as they are."""
-    keep = "force" if forces else "plain"
+    ``/*force*/`` lines dropped) or with them (the other way round), with the ``/*cyl*/``
+    lines only where ``cylinders``; a line of several tags (``/*force,cyl*/``) is kept where
+    each holds. Tags are removed and untagged lines kept as they are."""
+    holds = {"force": forces, "plain": not forces, "cyl": cylinders}
     out = []
     for line in source.split("\n"):
         tagged = _TAG.match(line)
         if tagged is None:
             out.append(line)
-        elif tagged.group(2) == keep:
+        elif all(holds[tag] for tag in tagged.group(2).split(",")):
             out.append(tagged.group(1) + tagged.group(3))
     return "\n".join(out)
 
 
+#: the player's whole source, every line tagged (:func:`script_variant` cuts the variants)
+PAGE_SOURCE = _SCRIPT_SOURCE
 #: the player in the browser: frames, slider, play/pause, method switch (``window.hybridView``)
 PAGE_SCRIPT = script_variant(_SCRIPT_SOURCE, forces=False)
 #: the player where there are forces: also the colouring switch (``#colouring``,

@@ -1,7 +1,8 @@
 """Writing results: ``summary.json`` and the CSV files of docs/model.md, each written atomically.
 
 Column units: u dimensionless in [0, 1]; x, y, z and l1..l9 in mm; alpha, beta, gamma in
-rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2.
+rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2; f in N; max_joint_angle_deg in
+deg; min_clearance in mm.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt._runtime.jsonable import jsonable
+from hybrid_opt.outputs._joint_outputs import joint_columns, joint_table
 
 if TYPE_CHECKING:
     from hybrid_opt.paths import PlannedPath
@@ -65,17 +67,23 @@ def csv_text(columns: list[str], rows: np.ndarray) -> str:
 
 def path_columns(problem: Problem) -> list[str]:
     """The columns of ``<method>_path.csv``: :data:`PATH_COLUMNS`, then :data:`FORCE_COLUMNS`
-    (static leg forces, N) where the robot has force limits."""
-    return PATH_COLUMNS + (FORCE_COLUMNS if problem.force_limits is not None else [])
+    (static leg forces, N) where the robot has force limits, then ``max_joint_angle_deg``
+    (deg) where it has joint limits and ``min_clearance`` (mm) where it has a leg diameter
+    (:func:`~hybrid_opt.outputs._joint_outputs.joint_columns`)."""
+    forces = FORCE_COLUMNS if problem.force_limits is not None else []
+    return PATH_COLUMNS + forces + joint_columns(problem)
 
 
 def path_table(problem: Problem, path: PlannedPath) -> np.ndarray:
     """The rows of ``<method>_path.csv`` for a planned path, shape (N, 21), or (N, 30) with
-    the static leg forces (N)."""
+    the static leg forces (N), then one more column for each of the row's largest joint
+    angle (deg) and smallest clearance (mm) where the robot has their data."""
     ev = problem.robot.evaluate(path.poses, path.deltas)
     parts = [path.u, path.poses, path.deltas, ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]]
     if problem.force_limits is not None:
         parts.append(problem.robot.leg_forces(path.poses, path.deltas, problem.load))
+    if joint_columns(problem):
+        parts.append(joint_table(problem, path.poses, path.deltas))
     return np.column_stack(parts)
 
 

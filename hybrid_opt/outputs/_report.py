@@ -33,6 +33,9 @@ FIGURES = {
     "delta.png": "The split factor Delta(u)",
     "forces.png": "Leg forces under the moving load against time, N; f_max in red, caps dashed",
 }
+#: the units of the certificate's lower bounds in the report (the others are dimensionless or
+#: in N)
+_BOUND_UNITS = {"stroke": " mm", "offset": " mm", "clearance": " mm", "joint_angle": " rad"}
 #: the method whose verdict decides the run (as for ``solve``'s exit code), when it was run
 DECISIVE = "optimal"
 
@@ -122,8 +125,56 @@ def _problem_html(problem: Problem) -> str:
         ("control rate (Hz)", f"{problem.timing.rate_hz:g}"),
         ("objective", _e(problem.objective)),
     ]
+    rows += _joint_problem_rows(problem)
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
     return f'<table id="problem">{body}</table>'
+
+
+def _joint_problem_rows(problem: Problem) -> list[tuple[str, str]]:
+    """The joint limits (deg) and the leg diameter and clearance margin (mm), where given."""
+    rows = []
+    if problem.joint_limits is not None:
+        rows.append(("joint angle limits (deg)", _vec(np.rad2deg(problem.joint_limits))))
+    if problem.robot.leg_diameter is not None:
+        rows.append(("leg diameter (mm)", f"{problem.robot.leg_diameter:g}"))
+        rows.append(("clearance margin (mm)", f"{problem.margins.clearance:g}"))
+    return rows
+
+
+def _joint_line(j: dict) -> str:
+    """``hexapod platform 1 (joint 7) at u = 0.990: 29.49 deg against its limit of 40.00
+    deg, 10.51 deg within it``."""
+    side = "over" if j["reserve_deg"] < 0 else "within"
+    return (
+        f"{_e(j['joint'])} (joint {_e(j['index'])}) at u = {_num(j['u'], 3)}: "
+        f"{_num(j['angle_deg'], 2)} deg against its limit of {_num(j['limit_deg'], 2)} deg, "
+        f"{_num(abs(j['reserve_deg']), 2)} deg {side} it"
+    )
+
+
+def _joint_html(method: str, s: dict) -> list[str]:
+    """The joint of the largest angle and, where another joint is nearer its own limit, that
+    limiting joint; the limiting pair (the smallest clearance, where in u): a method's dense
+    check, where given; red when over the limit."""
+    lines = []
+    top, low = s.get("max_joint_angle_at"), s.get("limiting_joint")
+    if top and low:
+        cls = "bad" if low["reserve_deg"] < 0 else "ok"
+        text = f"largest joint angle: {_joint_line(top)}"
+        if (low["index"], low["u"]) != (top["index"], top["u"]):
+            text += f"; nearest its limit: {_joint_line(low)}"
+        lines.append(f"<li id='limiting-joint-{_e(method)}' class='{cls}'>{text}</li>")
+    p = s.get("limiting_pair")
+    if p:
+        over = p["reserve"] < 0
+        side = "short of" if over else "above"
+        lines.append(
+            f"<li id='limiting-pair-{_e(method)}' class='{'bad' if over else 'ok'}'>"
+            f"closest legs: {_e(p['pair'])} at u = {_num(p['u'], 3)}: clearance "
+            f"{_num(p['clearance'], 3)} mm (axis distance less the leg diameter), "
+            f"{_num(abs(p['reserve']), 3)} mm {side} the margin of {_num(p['margin'], 3)} mm</li>"
+        )
+    return lines
 
 
 def _method_html(method: str, s: dict) -> str:
@@ -147,8 +198,7 @@ def _method_html(method: str, s: dict) -> str:
         )
         if lb:
             parts = ", ".join(
-                f"{_e(k)} {_num(v, 4)}{' mm' if k in ('stroke', 'offset') else ''}"
-                for k, v in lb.items()
+                f"{_e(k)} {_num(v, 4)}{_BOUND_UNITS.get(k, '')}" for k, v in lb.items()
             )
             lines.append(
                 f"<li>smallest proven margins (limit subtracted, >= 0 is safe): {parts}</li>"
@@ -164,6 +214,7 @@ def _method_html(method: str, s: dict) -> str:
             f"{' leg ' + _e(worst['leg']) if worst.get('leg') else ''} at u = "
             f"{_num(worst.get('u'), 3)}</li>"
         )
+    lines += _joint_html(method, s)
     lines.append(f"<li>split factor: {_e(s.get('delta_mode', 'scalar'))}</li>")
     if s.get("timing"):
         lines.append(f"<li>timing: {_e(s['timing'])}</li>")

@@ -4,7 +4,10 @@ Everything here is in the base frame, mm (docs/model.md): hexapod leg i joins ba
 to ``p_A + R_A a_i``; tripod leg j joins ``p_A + R_A c_j`` to ``p_A + R_A T_AE e_j``, with
 ``T_AE = Trans(0, 0, h_tri + z_T) Rx(alpha_T) Ry(beta_T)``. The split of a pose between
 hexapod and tripod is the model's own (:meth:`hybrid_opt.kinematics.Robot.split`), so the drawn
-legs have the lengths the planner certified.
+legs have the lengths the planner certified. Where the robot has a leg diameter, each leg is
+drawn as a cylinder of that diameter about its axis (:func:`cylinder_mesh`) and each frame's
+closest two legs are marked by the segment between their axes' closest points
+(:func:`closest_points`).
 """
 
 from __future__ import annotations
@@ -14,7 +17,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics import NUMPY_OPS, mat_array, matmul, rot_x, rot_y
+from hybrid_opt.kinematics import (
+    NUMPY_OPS,
+    PAIRS,
+    as_deltas,
+    mat_array,
+    matmul,
+    pair_distances_batch,
+    rot_x,
+    rot_y,
+)
 from hybrid_opt.paths import nominal_of
 
 if TYPE_CHECKING:
@@ -24,12 +36,17 @@ if TYPE_CHECKING:
     from hybrid_opt.results import RunResult
 
 __all__ = [
+    "CYLINDER_SIDES",
     "DEFAULT_FPS",
     "MAX_FRAMES",
     "MethodFrames",
     "RobotPoints",
     "animated_methods",
+    "closest_points",
+    "cylinder_faces",
+    "cylinder_mesh",
     "frame_indices",
+    "leg_axes",
     "nominal_tool_path",
     "robot_points",
     "timed_path",
@@ -40,6 +57,8 @@ __all__ = [
 DEFAULT_FPS = 25.0
 #: at most this many frames per method (a long profile is decimated further)
 MAX_FRAMES = 3000
+#: the sides of the polygon each leg's cylinder is drawn with
+CYLINDER_SIDES = 12
 
 
 @dataclass(frozen=True)
@@ -110,6 +129,98 @@ def robot_points(robot: Robot, poses: np.ndarray, deltas: np.ndarray) -> RobotPo
     return RobotPoints(base, top, lower, upper, p_a, centre_e, tool, legs)
 
 
+def leg_axes(points: RobotPoints) -> tuple[np.ndarray, np.ndarray]:
+    """The nine legs' axes: their joint centres at the start and at the end, each shape
+    (N, 9, 3), base frame, mm (hexapod legs from the base joints to A's, tripod legs from
+    A's joints to E's)."""
+    n = points.top.shape[0]
+    starts = np.concatenate([np.broadcast_to(points.base, (n, 6, 3)), points.lower], axis=1)
+    ends = np.concatenate([points.top, points.upper], axis=1)
+    return starts, ends
+
+
+def _perpendiculars(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (..., 3) perpendicular to the unit ``axis`` and to each other (the
+    page's script builds the same: z crossed in unless the axis is within 26 deg of z)."""
+    helper = np.where(np.abs(axis[..., 2:3]) < 0.9, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    n1 = np.cross(axis, helper)
+    n1 = n1 / np.linalg.norm(n1, axis=-1, keepdims=True)
+    return n1, np.cross(axis, n1)
+
+
+def cylinder_mesh(
+    starts: np.ndarray, ends: np.ndarray, diameter: float, sides: int = CYLINDER_SIDES
+) -> np.ndarray:
+    """The vertices of the legs drawn as cylinders of ``diameter`` (mm) about their axes.
+
+    Parameters
+    ----------
+    starts, ends : np.ndarray, shape (L, 3)
+        The L legs' joint centres, mm.
+    diameter : float
+        mm.
+    sides : int
+        Vertices of each of a cylinder's two rings.
+
+    Returns
+    -------
+    np.ndarray, shape (L * 2 * sides, 3)
+        Leg after leg: the ring about the start (vertex j at the angle ``2 pi j / sides``),
+        then the ring about the end, mm (the faces: :func:`cylinder_faces`).
+    """
+    starts, ends = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
+    axis = ends - starts
+    axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    n1, n2 = _perpendiculars(axis)
+    theta = 2.0 * np.pi * np.arange(sides) / sides
+    ring = (
+        0.5
+        * diameter
+        * (
+            np.cos(theta)[None, :, None] * n1[:, None, :]
+            + np.sin(theta)[None, :, None] * n2[:, None, :]
+        )
+    )
+    rings = np.stack([starts[:, None, :] + ring, ends[:, None, :] + ring], axis=1)
+    return rings.reshape(-1, 3)
+
+
+def cylinder_faces(legs: int, sides: int = CYLINDER_SIDES) -> np.ndarray:
+    """The triangles (``legs * 2 * sides``, 3) of :func:`cylinder_mesh`'s vertices (their
+    indices): two per side of each leg's tube, its ends open."""
+    j = np.arange(sides)
+    j2 = (j + 1) % sides
+    one = np.concatenate(
+        [np.column_stack([j, j2, sides + j]), np.column_stack([j2, sides + j2, sides + j])]
+    )
+    return np.concatenate([one + 2 * sides * leg for leg in range(legs)])
+
+
+def closest_points(
+    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points of segments ``p0 p1`` and ``q0 q1``, each (N, 3), mm: the points
+    of the two segments (not their lines) whose distance is the segments' distance.
+
+    The minimiser of ``|p0 + s u - q0 - t v|^2`` over ``0 <= s, t <= 1``: s of the lines'
+    closest points clipped to [0, 1] (0 for parallel segments), t the best for it, and
+    where t is clipped, s again the best for that t. Both segments have non-zero length.
+    """
+    u, v, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.einsum("ij,ij->i", u, u)
+    e = np.einsum("ij,ij->i", v, v)
+    b = np.einsum("ij,ij->i", u, v)
+    c = np.einsum("ij,ij->i", u, r)
+    f = np.einsum("ij,ij->i", v, r)
+    denom = a * e - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(denom > 1e-12 * a * e, np.clip((b * f - c * e) / denom, 0.0, 1.0), 0.0)
+    t = (b * s + f) / e
+    s = np.where(t < 0, np.clip(-c / a, 0.0, 1.0), np.where(t > 1, np.clip((b - c) / a, 0, 1), s))
+    t = np.clip(t, 0.0, 1.0)
+    return p0 + s[:, None] * u, q0 + t[:, None] * v
+
+
 def timed_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     """The curve a profile was timed along: the path itself, or for the greedy path (linear
     between samples) its C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
@@ -160,6 +271,12 @@ class MethodFrames:
         Each leg's force under the moving load at the frame times, N (compression
         positive): the profile's rows at those times; None when the problem has no force
         limits or the profile no forces.
+    clearances : np.ndarray, shape (F, 18), or None
+        Each pair's clearance at the frames (axis distance less the leg diameter, mm; the
+        pairs of :data:`~hybrid_opt.kinematics.PAIRS`); None without a leg diameter.
+    closest : np.ndarray, shape (F, 2, 3), or None
+        The closest points of the axes of each frame's closest pair (the smallest
+        clearance), base frame, mm.
     """
 
     method: str
@@ -170,6 +287,19 @@ class MethodFrames:
     trace: np.ndarray
     duration_s: float
     forces: np.ndarray | None = None
+    clearances: np.ndarray | None = None
+    closest: np.ndarray | None = None
+
+
+def _closest_pairs(points: RobotPoints, clearances: np.ndarray) -> np.ndarray:
+    """The closest points (F, 2, 3) of the axes of each frame's closest pair."""
+    starts, ends = leg_axes(points)
+    pair = np.argmin(clearances, axis=1)
+    rows = np.arange(len(pair))
+    a = np.array([PAIRS[k][0] - 1 for k in pair], dtype=int)
+    b = np.array([PAIRS[k][1] - 1 for k in pair], dtype=int)
+    p, q = closest_points(starts[rows, a], ends[rows, a], starts[rows, b], ends[rows, b])
+    return np.stack([p, q], axis=1)
 
 
 def animated_methods(
@@ -207,6 +337,12 @@ def animated_methods(
         forces = None
         if problem.force_limits is not None and prof.forces is not None:
             forces = np.asarray(prof.forces, dtype=float)[idx]
+        clearances = closest = None
+        if robot.leg_diameter is not None:
+            poses, deltas = path.curve(u)
+            deltas = as_deltas(deltas, len(u), bounded=False)
+            clearances = pair_distances_batch(robot.geometry, poses, deltas) - robot.leg_diameter
+            closest = _closest_pairs(pts, clearances)
         frames[method] = MethodFrames(
             method=method,
             t=np.asarray(prof.t, dtype=float)[idx],
@@ -216,6 +352,8 @@ def animated_methods(
             trace=trace,
             duration_s=float(prof.duration_s),
             forces=forces,
+            clearances=clearances,
+            closest=closest,
         )
     return frames, skipped
 

@@ -1,11 +1,14 @@
 """The side-by-side table of the methods that ``hybrid-opt solve`` prints and report.html shows.
 
 One row per figure of ``summary.json`` (units in the labels: mm, s, N); one column per
-method; the force rows only where the robot has force limits. A cell is one word (no
-spaces), so the text table and the HTML table hold the same cells.
+method; the force rows only where the robot has force limits, the joint-angle rows only where
+it has joint limits and the clearance rows only where it has a leg diameter. A cell is one word
+(no spaces), so the text table and the HTML table hold the same cells.
 """
 
 from __future__ import annotations
+
+import math
 
 __all__ = ["comparison_rows", "comparison_table"]
 
@@ -50,6 +53,35 @@ def _force_rows():
     ]
 
 
+def _bound(key: str, digits: int, scale: float = 1.0):
+    """The proof's least reserve ``certificate.min_lower_bound[key]`` times ``scale``."""
+
+    def cell(m: dict) -> str:
+        value = (m.get("certificate") or {}).get("min_lower_bound", {}).get(key)
+        return "-" if value is None else f"{value * scale:.{digits}f}"
+
+    return cell
+
+
+def _joint_rows():
+    """The largest joint angle over the dense check (deg) and the proof's least reserve to
+    the joint limits (``certificate.min_lower_bound.joint_angle``, rad, shown in deg)."""
+    return [
+        ("max joint angle (deg)", _number("max_joint_angle_deg", 2)),
+        ("joint angle reserve (deg)", _bound("joint_angle", 2, 180.0 / math.pi)),
+    ]
+
+
+def _clearance_rows():
+    """The smallest clearance over the dense check (axis distance less the leg diameter, mm)
+    and the proof's least reserve over ``margins.clearance`` (``min_lower_bound.clearance``,
+    mm)."""
+    return [
+        ("min clearance (mm)", _number("min_clearance", 3)),
+        ("clearance reserve (mm)", _bound("clearance", 3)),
+    ]
+
+
 def comparison_rows(summaries: dict[str, dict]) -> tuple[list[str], list[tuple[str, list[str]]]]:
     """The table's methods and rows: ``(methods, [(label, [cell per method]), ...])``.
 
@@ -59,6 +91,10 @@ def comparison_rows(summaries: dict[str, dict]) -> tuple[list[str], list[tuple[s
     rows = _rows()
     if any("max_force_ratio" in s for s in summaries.values()):
         rows += _force_rows()
+    if any("max_joint_angle_deg" in s for s in summaries.values()):
+        rows += _joint_rows()
+    if any("min_clearance" in s for s in summaries.values()):
+        rows += _clearance_rows()
     return methods, [(label, [cell(summaries[m]) for m in methods]) for label, cell in rows]
 
 

@@ -8,6 +8,7 @@ there. The command line, the examples and batch runs all go through here.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import sys
 from collections.abc import Callable, Iterable
@@ -18,10 +19,16 @@ from typing import TYPE_CHECKING
 from hybrid_opt._runtime import forked
 from hybrid_opt.certify import certify_path
 from hybrid_opt.errors import TimingError
-from hybrid_opt.outputs import write_path_csv, write_profile_csv, write_staged, write_summary
+from hybrid_opt.outputs import (
+    joint_figures,
+    write_path_csv,
+    write_profile_csv,
+    write_staged,
+    write_summary,
+)
 from hybrid_opt.paths import PlannedPath
 from hybrid_opt.planners import PLANNERS, methods_for, smoothed_greedy_path
-from hybrid_opt.results import MethodRun, PlanResult, RunResult, TimingOutcome
+from hybrid_opt.results import MethodRun, Metrics, PlanResult, RunResult, TimingOutcome
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -108,8 +115,21 @@ def _plan_group(problem: Problem, names: list[str], timing: bool) -> dict[str, M
     for name in names:
         result = PLANNERS[name](problem)
         timed = time_result(problem, result) if timing else TimingOutcome(False)
-        out[name] = MethodRun(result, result.metrics(problem), timed)
+        out[name] = MethodRun(result, _metrics_of(problem, result), timed)
     return out
+
+
+def _metrics_of(problem: Problem, result: PlanResult) -> Metrics:
+    """A result's metrics (:meth:`~hybrid_opt.results.PlanResult.metrics`) with, where the
+    robot has their data, the joint-angle and clearance figures of its dense check
+    (:func:`hybrid_opt.outputs.joint_figures`: ``max_joint_angle_deg``, ``limiting_joint``,
+    ``min_clearance``, ``limiting_pair``), written into ``summary.json`` after the force
+    figures."""
+    metrics = result.metrics(problem)
+    figures = joint_figures(problem, result.path)
+    if not figures:
+        return metrics
+    return dataclasses.replace(metrics, forces={**metrics.forces, **figures})
 
 
 def plan_and_time(

@@ -22,6 +22,7 @@ from hybrid_opt.outputs import (
     JERK_COLUMNS,
     PROFILE_COLUMNS,
     csv_text,
+    merge_joint_figures,
     path_columns,
     path_table,
     write_staged,
@@ -84,6 +85,9 @@ class TaskRun:
             }
             if all("max_dynamic_force_ratio" in p for p in parts):
                 forces["max_dynamic_force_ratio"] = largest("max_dynamic_force_ratio")
+        # the joint and clearance figures (where the robot has their data) and their bounds
+        forces.update(merge_joint_figures(parts))
+        bound_keys += tuple(k for k in ("joint_angle", "clearance") if k in lbs[0])
 
         return {
             "status": status,
