@@ -171,16 +171,24 @@ def leg_forces_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, load)
     :func:`~hybrid_opt.kinematics._loads.static_leg_forces`, evaluated in chunks)."""
     from hybrid_opt.kinematics._loads import static_leg_forces
 
+    def fill(out, kin, cols):
+        forces = static_leg_forces(NUMPY_OPS, geo, kin, cols, load)
+        for k in range(9):
+            out[:, k] = forces[k]
+
+    return _by_chunks(geo, poses, deltas, 9, fill)
+
+
+def _by_chunks(geo: Geometry, poses: np.ndarray, deltas: np.ndarray, width: int, fill):
+    """An (N, width) array filled chunk by chunk: ``fill(out_rows, kin, pose_columns)`` with
+    the model's kinematics of each chunk of poses (N, 6) and deltas (N, 3)."""
     n = poses.shape[0]
-    out = np.empty((n, 9))
+    out = np.empty((n, width))
     for lo in range(0, n, CHUNK):
         hi = min(n, lo + CHUNK)
         cols = tuple(poses[lo:hi, k] for k in range(6))
         dl = tuple(deltas[lo:hi, k] for k in range(3))
-        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
-        forces = static_leg_forces(NUMPY_OPS, geo, kin, cols, load)
-        for k in range(9):
-            out[lo:hi, k] = forces[k]
+        fill(out[lo:hi], inverse_kinematics(NUMPY_OPS, geo, cols, dl), cols)
     return out
 
 
@@ -196,13 +204,7 @@ def joint_angles_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> 
 
     home = home_directions(geo)
     homes = (home.hex_base, home.hex_platform, home.tri_lower, home.tri_upper)
-    n = poses.shape[0]
-    out = np.empty((n, 18))
-    for lo in range(0, n, CHUNK):
-        hi = min(n, lo + CHUNK)
-        cols = tuple(poses[lo:hi, k] for k in range(6))
-        dl = tuple(deltas[lo:hi, k] for k in range(3))
-        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+    def fill(out, kin, cols):
         first = 0
         for d, h in zip(joint_directions(NUMPY_OPS, geo, kin), homes, strict=True):
             m = h.shape[0]
@@ -212,9 +214,10 @@ def joint_angles_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> 
             cy = d[2] * hk[0] - d[0] * hk[2]
             cz = d[0] * hk[1] - d[1] * hk[0]
             angle = np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), dot)
-            out[lo:hi, first : first + m] = np.broadcast_to(angle, (m, hi - lo)).T
+            out[:, first : first + m] = np.broadcast_to(angle, (m, out.shape[0])).T
             first += m
-    return out
+
+    return _by_chunks(geo, poses, deltas, 18, fill)
 
 
 def pair_distances_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> np.ndarray:
@@ -225,14 +228,9 @@ def pair_distances_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -
     this less the leg diameter."""
     from hybrid_opt.kinematics._joints import NUMPY_SELECT, pair_distances_sq
 
-    n = poses.shape[0]
-    out = np.empty((n, 18))
-    for lo in range(0, n, CHUNK):
-        hi = min(n, lo + CHUNK)
-        cols = tuple(poses[lo:hi, k] for k in range(6))
-        dl = tuple(deltas[lo:hi, k] for k in range(3))
-        kin = inverse_kinematics(NUMPY_OPS, geo, cols, dl)
+    def fill(out, kin, cols):
         hexapod, tripod = pair_distances_sq(NUMPY_OPS, NUMPY_SELECT, geo, kin)
-        out[lo:hi, :15] = np.sqrt(hexapod).T
-        out[lo:hi, 15:] = np.sqrt(tripod).T
-    return out
+        out[:, :15] = np.sqrt(hexapod).T
+        out[:, 15:] = np.sqrt(tripod).T
+
+    return _by_chunks(geo, poses, deltas, 18, fill)

@@ -206,6 +206,21 @@ def _controllable_sets(st: _Stages) -> tuple[np.ndarray, int | None]:
     return k, None
 
 
+def refused_inputs(dl, ddl, v_max, a_max, s_cap, extra) -> ToppResult | None:
+    """The failure :func:`topp_ra` returns before any work (non-finite leg derivatives or
+    rows, limits not > 0), or None. Every engine refuses the same inputs with the same codes."""
+    finite = np.isfinite(dl).all(axis=1) & np.isfinite(ddl).all(axis=1)
+    if not finite.all():
+        return ToppResult(ToppCode.NOT_FINITE, stage=int(np.argmin(finite)))
+    limits = np.concatenate([np.ravel(v_max), np.ravel(a_max)]).astype(float)
+    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)) or not s_cap > 0:
+        return ToppResult(ToppCode.NOT_FINITE, stage=0)
+    if extra is not None:
+        if not all(np.all(np.isfinite(e)) for e in extra) or not np.all(extra[3] > 0):
+            return ToppResult(ToppCode.NOT_FINITE, stage=0)
+    return None
+
+
 def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf, extra=None) -> ToppResult:
     """The time-optimal rest-to-rest ds/dt on ``grid`` under the legs' speed and
     acceleration limits (TOPP-RA, interpolation discretisation).
@@ -232,16 +247,11 @@ def topp_ra(grid, dl, ddl, v_max, a_max, s_cap: float = np.inf, extra=None) -> T
     """
     grid = np.asarray(grid, dtype=float)
     dl, ddl = np.asarray(dl, dtype=float), np.asarray(ddl, dtype=float)
-    finite = np.isfinite(dl).all(axis=1) & np.isfinite(ddl).all(axis=1)
-    if not finite.all():
-        return ToppResult(ToppCode.NOT_FINITE, stage=int(np.argmin(finite)))
-    limits = np.concatenate([np.ravel(v_max), np.ravel(a_max)]).astype(float)
-    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)) or not s_cap > 0:
-        return ToppResult(ToppCode.NOT_FINITE, stage=0)
     if extra is not None:
         extra = tuple(np.asarray(e, dtype=float) for e in extra)
-        if not all(np.all(np.isfinite(e)) for e in extra) or not np.all(extra[3] > 0):
-            return ToppResult(ToppCode.NOT_FINITE, stage=0)
+    bad = refused_inputs(dl, ddl, v_max, a_max, s_cap, extra)
+    if bad is not None:
+        return bad
     st = _stages(grid, dl, ddl, v_max, a_max, s_cap, extra)
     if not np.all(np.isfinite(st.x_hi)):
         return ToppResult(ToppCode.UNBOUNDED, stage=int(np.argmin(np.isfinite(st.x_hi))))

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.errors import InputError
-from hybrid_opt.timing._topp import ToppCode, ToppResult
+from hybrid_opt.timing._topp import ToppCode, ToppResult, refused_inputs
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -176,15 +176,9 @@ def toppra_instance(
 
 def _refused(grid, dl, ddl, v_max, a_max, s_cap, extra) -> ToppResult | None:
     """The inputs that :func:`~hybrid_opt.timing._topp.topp_ra` refuses, with its codes."""
-    finite = np.isfinite(dl).all(axis=1) & np.isfinite(ddl).all(axis=1)
-    if not finite.all():
-        return ToppResult(ToppCode.NOT_FINITE, stage=int(np.argmin(finite)))
-    limits = np.concatenate([np.ravel(v_max), np.ravel(a_max)]).astype(float)
-    if not (np.all(np.isfinite(limits)) and np.all(limits > 0)) or not s_cap > 0:
-        return ToppResult(ToppCode.NOT_FINITE, stage=0)
-    if extra is not None:
-        if not all(np.all(np.isfinite(e)) for e in extra) or not np.all(extra[3] > 0):
-            return ToppResult(ToppCode.NOT_FINITE, stage=0)
+    bad = refused_inputs(dl, ddl, v_max, a_max, s_cap, extra)
+    if bad is not None:
+        return bad
     still = np.max(np.abs(dl) / np.asarray(v_max, dtype=float), axis=1) == 0
     if not np.isfinite(s_cap) and still.any():
         return ToppResult(ToppCode.UNBOUNDED, stage=int(np.argmax(still)))
