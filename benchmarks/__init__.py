@@ -59,6 +59,10 @@ def run_bench(args) -> int:
         from hybrid_opt_bench.forces import bench_forces
 
         bench_forces(problems, args.quick)
+    if which in ("joints", "all"):
+        from hybrid_opt_bench.joints import bench_joints
+
+        bench_joints(problems, args.quick)
     if which in ("jerk", "all"):
         from hybrid_opt_bench.jerk import bench_jerk
 

@@ -348,6 +348,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
             "kinematics",
             "certify",
             "forces",
+            "joints",
             "optimal",
             "timing",
             "jerk",

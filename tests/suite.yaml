@@ -10,3 +10,5 @@ start_out_of_stroke.yaml: {nominal: infeasible,    greedy: infeasible, optimal: 
 task_square.yaml:         {nominal: certified,     greedy: certified,  optimal: certified}
 payload.yaml:             {nominal: not_certified, greedy: certified,  optimal: certified}
 force_infeasible.yaml:    {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
+joint_limits.yaml:        {nominal: not_certified, greedy: certified,  optimal: certified}
+joint_infeasible.yaml:    {nominal: infeasible,    greedy: infeasible, optimal: infeasible}
