@@ -15,6 +15,16 @@ distances to their limits (less the stroke margin) divided by half the stroke ra
 of ``det_hex_ratio - eps_hex`` and ``det_tri_ratio - eps_tri`` (as
 :meth:`hybrid_opt.certify.PoseCheck.worst`); it is >= 0 where the pose is admissible.
 
+The robot's optional data add their parts, each only where given (and then in
+``workspace.json``'s margins): with ``actuators.f_max`` every static leg force within its
+cap (``force_caps_n``, N; margin ``1 - |f_k| / cap_k``); with joint limits every joint's
+tilt within its limit (``joint_limits_deg``, the order of
+:data:`hybrid_opt.kinematics.JOINT_NAMES`; margin ``1 - theta_k / limit_k``); with
+``legs.diameter`` every leg pair's axis distance less the diameter at least the problem's
+``margins.clearance`` (0 mm for a robot file; ``leg_diameter_mm``, ``clearance_mm`` and
+their sum ``clearance_min_mm``, the least axis distance; margin ``(gap - clearance) /
+diameter``). Without them the map is the plain condition's.
+
 **The Delta intervals are sampled**, not proven: ``delta_intervals`` joins runs of
 consecutive admissible grid values (``lo:hi`` are grid values; a true interval may reach
 up to one grid step further, and a window narrower than a step can be missed).
@@ -124,19 +134,36 @@ def _load_source(path: str | Path) -> tuple[Any, Margins, str]:
             float(m.stroke),
             tuple(float(b) for b in problem.delta_bounds),
             *_force_condition(problem.force_limits, problem.load),
+            **_joint_condition(problem.robot, float(m.clearance)),
         )
         return problem.robot, margins, "problem"
     robot = load_robot(path)
+    joints = _joint_condition(robot, 0.0)  # a problem's default clearance margin, 0 mm
     if robot.f_max is None:
-        return robot, Margins(), "robot"
+        return robot, Margins(**joints), "robot"
     from hybrid_opt.kinematics import Load
 
-    return robot, Margins(force_caps=tuple(robot.f_max), load=Load(robot.bodies)), "robot"
+    return (
+        robot,
+        Margins(force_caps=tuple(robot.f_max), load=Load(robot.bodies), **joints),
+        "robot",
+    )
 
 
 def _force_condition(caps, load) -> tuple:
     """``(force_caps, load)`` of :class:`Margins`: none without force limits."""
     return (None, None) if caps is None else (tuple(float(c) for c in caps), load)
+
+
+def _joint_condition(robot, clearance: float) -> dict[str, Any]:
+    """The joint and clearance fields of :class:`Margins`: the robot's tilt limits (rad), its
+    leg diameter (mm) and the clearance margin (mm); none where the robot has no such data."""
+    out: dict[str, Any] = {}
+    if robot.joint_max_angle is not None:
+        out["joint_limits"] = tuple(float(a) for a in robot.joint_max_angle)
+    if robot.leg_diameter is not None:
+        out.update(leg_diameter=float(robot.leg_diameter), clearance=clearance)
+    return out
 
 
 def run_workspace(
@@ -262,6 +289,7 @@ def run_workspace(
             "stroke_mm": margins.stroke,
             "delta_bounds": list(margins.delta_bounds),
             **({} if margins.force_caps is None else {"force_caps_n": list(margins.force_caps)}),
+            **_joint_meta(margins),
         },
         "grid": {
             a: {"lo": v[0], "hi": v[-1], "n": len(v)} for a, v in zip(AXES, g.axes, strict=True)
@@ -299,6 +327,20 @@ def run_workspace(
 
     write_staged(out, fill)
     return _replace_wall(result, time.perf_counter() - t_start)
+
+
+def _joint_meta(margins: Margins) -> dict[str, Any]:
+    """The json's joint limits (deg) and clearance (mm) entries, each only where given."""
+    out: dict[str, Any] = {}
+    if margins.joint_limits is not None:
+        out["joint_limits_deg"] = np.rad2deg(margins.joint_limits).tolist()
+    if margins.leg_diameter is not None:
+        out.update(
+            leg_diameter_mm=margins.leg_diameter,
+            clearance_mm=margins.clearance,
+            clearance_min_mm=margins.clearance_min,
+        )
+    return out
 
 
 def _replace_wall(result: WorkspaceResult, wall_s: float) -> WorkspaceResult:

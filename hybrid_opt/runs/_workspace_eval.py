@@ -1,6 +1,14 @@
 """The workspace kernel, run in the worker processes: the singularity-free condition
 and normalised margin of every pose (mm, rad) at every Delta, and a chunk of grid poses
-evaluated and formatted as rows of ``workspace.csv`` (CPU time in s)."""
+evaluated and formatted as rows of ``workspace.csv`` (CPU time in s).
+
+The joint angles (rad) and the legs' axis distances (mm) cost more than the rest of the
+condition (about 1.5 and 2.5 times the legs and ratios), so they are evaluated lazily: each
+only at the (pose, Delta) that pass every cheaper test, and then, for a pose with no
+admissible Delta, at the Deltas whose margin so far (an upper bound of the full one) could
+still be that pose's largest. The feasibility, the best Delta and its margin are those of
+evaluating everything everywhere.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from hybrid_opt.kinematics import leg_forces_batch
+from hybrid_opt.kinematics import joint_angles_batch, leg_forces_batch, pair_distances_batch
 from hybrid_opt.runs._workspace_grid import Grid, Margins
 
 __all__ = ["evaluate_chunk"]
@@ -57,6 +65,9 @@ def evaluate_chunk(
         Singularity-free (:func:`hybrid_opt.certify.check_poses`'s test).
     margin : np.ndarray, shape (P, K)
         The smallest normalised margin (>= 0 where ``ok``, up to the ratios' sign test).
+        With joint limits or a leg diameter it is exact where ``ok`` and, for a pose with no
+        ``ok`` entry, at its largest value; its other entries may be upper bounds (below
+        that largest value for such a pose; see :func:`_joint_terms`).
     """
     p, k = poses.shape[0], deltas.shape[0]
     flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
@@ -83,7 +94,91 @@ def evaluate_chunk(
         size = np.where(np.isnan(size), np.inf, size)
         ok &= np.all(size <= caps, axis=1)
         margin = np.minimum(margin, np.min(1.0 - size / caps, axis=1))
+    if margins.joint_limits is not None or margins.leg_diameter is not None:
+        ok, margin = _joint_terms(robot, margins, flat_poses, flat_deltas, ok, margin, k)
     return ok.reshape(p, k), margin.reshape(p, k)
+
+
+def _joint_tests(robot, margins: Margins) -> list:
+    """The joint-angle and clearance tests, cheaper first: each maps poses (n, 6) and deltas
+    (n, 3) to ``(ok (n,), normalised margin (n,))``."""
+    geo = robot.geometry
+    tests = []
+    if margins.joint_limits is not None:
+        limits = np.asarray(margins.joint_limits)
+
+        def angles(poses: np.ndarray, deltas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            a = joint_angles_batch(geo, poses, deltas)  # (n, 18) rad
+            ok = np.all(a <= limits, axis=1)
+            a = np.where(np.isnan(a), np.inf, a)
+            return ok, np.min(1.0 - a / limits, axis=1)
+
+        tests.append(angles)
+    if margins.leg_diameter is not None:
+        diameter, clearance = margins.leg_diameter, margins.clearance
+
+        def pairs(poses: np.ndarray, deltas: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            gap = pair_distances_batch(geo, poses, deltas) - diameter  # (n, 18) mm
+            ok = np.all(gap >= clearance, axis=1)
+            gap = np.where(np.isnan(gap), -np.inf, gap)
+            # the reserve over the clearance margin, as a fraction of the diameter
+            return ok, np.min((gap - clearance) / diameter, axis=1)
+
+        tests.append(pairs)
+    return tests
+
+
+def _joint_terms(
+    robot,
+    margins: Margins,
+    flat_poses: np.ndarray,
+    flat_deltas: np.ndarray,
+    ok: np.ndarray,
+    margin: np.ndarray,
+    k: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Add the joint-angle and clearance tests to ``ok`` and ``margin`` (both (P K,), pose
+    major), evaluating them only where they can change the map.
+
+    First each test runs where every earlier test passed: that makes ``ok`` exact. A pose
+    with no admissible Delta reports its largest margin; an entry not yet given every test
+    holds an upper bound of its margin, so the tests then run, for such poses, at the entries
+    whose bound reaches the largest exact margin of their pose (first one per pose, the
+    largest bound, then all that remain) until none does. Unevaluated entries then lie below
+    their pose's largest, which is the full evaluation's, as is its first index.
+    """
+    tests = _joint_tests(robot, margins)
+    ok, margin = ok.copy(), margin.copy()
+    done = np.zeros((len(tests), ok.size), dtype=bool)
+
+    def apply(t: int, idx: np.ndarray) -> None:
+        if idx.size:
+            t_ok, t_margin = tests[t](flat_poses[idx], flat_deltas[idx])
+            ok[idx] &= t_ok
+            margin[idx] = np.minimum(margin[idx], t_margin)
+            done[t, idx] = True
+
+    for t in range(len(tests)):  # the cheap filter: only where every earlier test passed
+        apply(t, np.flatnonzero(ok))
+    first = True
+    while True:
+        exact = done.all(axis=0).reshape(-1, k)
+        m = margin.reshape(-1, k)
+        infeasible = ~ok.reshape(-1, k).any(axis=1)
+        best = np.where(exact, m, -np.inf).max(axis=1)
+        pending = infeasible[:, None] & ~exact & (m >= best[:, None])
+        if not pending.any():
+            return ok, margin
+        if first:  # the largest bound of each pose is most often its largest margin
+            rows = np.flatnonzero(pending.any(axis=1))
+            cols = np.argmax(np.where(pending[rows], m[rows], -np.inf), axis=1)
+            idx = (rows * k + cols)[pending[rows, cols]]
+            first = False
+        else:
+            idx = np.flatnonzero(pending)
+        for t in range(len(tests)):  # skip entries a test has lowered below their pose's best
+            idx = idx[margin[idx] >= best[idx // k]]
+            apply(t, idx[~done[t, idx]])
 
 
 def _chunk(lo: int, hi: int) -> dict[str, Any]:

@@ -24,7 +24,10 @@ _POS_LIMIT, _ANG_LIMIT = 10_000.0, 2 * math.pi
 class Margins:
     """The singularity-free condition's margins: ratios (dimensionless), stroke (mm), and
     the bounds of Delta; with force limits, the caps (N) and the load whose static leg forces
-    must keep within them."""
+    must keep within them; with joint limits, the 18 joints' tilt limits (rad, the order of
+    :data:`~hybrid_opt.kinematics.JOINT_NAMES`); with a leg diameter (mm), the clearance
+    margin (mm) every pair's axis distance less the diameter must keep (the order of
+    :data:`~hybrid_opt.kinematics.PAIRS`)."""
 
     det_hex_ratio: float = 0.1
     det_tri_ratio: float = 0.1
@@ -32,6 +35,15 @@ class Margins:
     delta_bounds: tuple[float, float] = (0.0, 1.0)
     force_caps: tuple[float, ...] | None = None
     load: object = None
+    joint_limits: tuple[float, ...] | None = None
+    leg_diameter: float | None = None
+    clearance: float = 0.0
+
+    @property
+    def clearance_min(self) -> float | None:
+        """The least axis distance of two legs, mm (``leg_diameter + clearance``); None
+        without a leg diameter (no clearance condition)."""
+        return None if self.leg_diameter is None else self.leg_diameter + self.clearance
 
 
 @dataclass(frozen=True)
