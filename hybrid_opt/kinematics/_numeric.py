@@ -204,6 +204,7 @@ def joint_angles_batch(geo: Geometry, poses: np.ndarray, deltas: np.ndarray) -> 
 
     home = home_directions(geo)
     homes = (home.hex_base, home.hex_platform, home.tri_lower, home.tri_upper)
+
     def fill(out, kin, cols):
         first = 0
         for d, h in zip(joint_directions(NUMPY_OPS, geo, kin), homes, strict=True):
