@@ -20,7 +20,7 @@ from .paths import PlannedPath, nominal_poses, sample_u, septic
 from .planners import check_endpoints, nominal_path, plan_greedy, plan_nominal, plan_optimal
 from .problem import Problem, load_problem, load_robot
 from .results import MethodRun, Metrics, PlanResult, RunResult, Status, TimingOutcome
-from .runs import run, timing_path
+from .runs import VerifyReport, run, timing_path, verify
 from .timing import Profile, time_optimal_profile
 
 __version__: str

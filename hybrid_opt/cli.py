@@ -1,7 +1,8 @@
 """The ``hybrid-opt`` command line: ``check``, ``solve`` and ``bench``.
 
-Exit codes (docs/model.md): 0 a certified path (or, for ``check``, valid input); 3 no certified
-path (infeasible or failed; files are still written); 2 bad input or usage; 1 internal error.
+Exit codes (docs/model.md): 0 a certified path (or, for ``check``, valid input; for
+``verify``, a file that passed); 3 no certified path (infeasible or failed; files are still
+written; for ``verify``, a file that failed); 2 bad input or usage; 1 internal error.
 An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
 """
 
@@ -222,6 +223,14 @@ def _solve_task(args, task) -> int:
     return EXIT_OK if outcome.certified(decisive) else EXIT_NOT_CERTIFIED
 
 
+def cmd_verify(args) -> int:
+    from hybrid_opt.runs import verify
+
+    report = verify(args.problem, args.file, path_csv=args.path, factor=args.factor)
+    print("\n".join(report.lines()))
+    return report.exit_code
+
+
 def cmd_view(args) -> int:
     from hybrid_opt.outputs import open_report
 
@@ -363,11 +372,24 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         help="folder of the problem suite (default: the copy installed with the benchmarks)",
     )
     b.set_defaults(func=cmd_bench)
+    vf = sub.add_parser(
+        "verify", help="re-check a path or profile CSV before it goes to the machine"
+    )
+    vf.add_argument("problem", help="problem YAML file the CSV is for")
+    vf.add_argument("file", help="a path or profile CSV (hybrid_opt's columns, any source)")
+    vf.add_argument(
+        "--path", help="a profile's planned path CSV (default: <method>_path.csv beside it)"
+    )
+    vf.add_argument(
+        "--factor", type=int, default=10, help="points checked in each gap between rows, + 1"
+    )
+    vf.set_defaults(func=cmd_verify)
     v = sub.add_parser("view", help="open a finished run's report.html (no re-planning)")
     v.add_argument("outdir", help="a solve's output folder")
     v.add_argument("--no-browser", action="store_true", help="only print the report's path")
     v.set_defaults(func=cmd_view)
-    return p, {"check": c, "solve": s, "bench": b, "view": v, **_add_batch_parsers(sub)}
+    commands = {"check": c, "solve": s, "bench": b, "verify": vf, "view": v}
+    return p, {**commands, **_add_batch_parsers(sub)}
 
 
 #: set by :func:`main` in ``os.environ`` (unless already set; so the processes it starts

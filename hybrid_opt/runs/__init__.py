@@ -1,5 +1,6 @@
 """Runs: the pipeline from a problem to its files (plan, certify, time, write), task runs,
-batches of problems (in this process or on Dask) and workspace maps.
+batches of problems (in this process or on Dask), workspace maps, and the verification of
+a path or profile CSV before it goes to the machine.
 """
 
 import lazy_loader as _lazy
@@ -10,6 +11,8 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_batch": ["run_batch"],
         "_pipeline": ["run", "timing_path"],
         "_task_run": ["run_task", "task_profile"],
+        "_verifier": ["verify"],
+        "_verifier_report": ["VerifyCheck", "VerifyFailure", "VerifyReport"],
         "_workspace": ["run_workspace"],
     },
 )
