@@ -112,25 +112,39 @@ def _read_csv(source: str, file: str, base_dir: Path | None) -> list[dict]:
         )
     out = []
     for i, row in enumerate(rows[1:]):
+        where = f"{file} line {i + 2}"  # the header is line 1
         if len(row) != len(head):
-            raise ProblemFileError(source, f"waypoints[{i}]", f"{file}: needs {len(head)} values")
-        try:
-            pose = [float(x) for x in row[:6]]
-        except ValueError:
-            raise ProblemFileError(source, f"waypoints[{i}].pose", f"{file}: not numbers") from None
+            raise ProblemFileError(
+                source,
+                f"waypoints[{i}]",
+                f"{where}: {len(row)} values, the header has {len(head)} ({','.join(head)})",
+            )
+        pose = []
+        for name, value in zip(pose_cols, row[:6], strict=True):
+            try:
+                pose.append(float(value))
+            except ValueError:
+                raise ProblemFileError(
+                    source,
+                    f"waypoints[{i}].pose",
+                    f"{where}, column {name}: {value.strip()[:40]!r} is not a number",
+                ) from None
         entry: dict = {"pose": pose}
         for name, value in zip(head[6:], row[6:], strict=True):
             value = value.strip()
+            shown = f"{where}, column {name}: {value[:40]!r}"
             if name == "stop":
                 if value.lower() not in ("true", "false", "1", "0"):
-                    raise ProblemFileError(source, f"waypoints[{i}].stop", "must be true or false")
+                    raise ProblemFileError(
+                        source, f"waypoints[{i}].stop", f"{shown} must be true or false"
+                    )
                 entry["stop"] = value.lower() in ("true", "1")
             else:
                 try:
                     entry["dwell"] = float(value)
                 except ValueError:
                     raise ProblemFileError(
-                        source, f"waypoints[{i}].dwell", "must be a number"
+                        source, f"waypoints[{i}].dwell", f"{shown} is not a number"
                     ) from None
         out.append(entry)
     return out

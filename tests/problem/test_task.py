@@ -178,6 +178,34 @@ def test_waypoints_from_a_csv(tmp_path):
     assert task.dwells == (0.0, 1.5)
 
 
+@pytest.mark.parametrize(
+    ("rows", "field", "words"),
+    [
+        ("0,0,20,0,0,0\n40,0,2x5,0,0,0\n", "waypoints[1].pose", "w.csv line 3, column z: '2x5'"),
+        ("0,0,20,0,0,0\n40,0,25,0\n", "waypoints[1]", "w.csv line 3: 4 values, the header has 6"),
+        ("0,0,20,0,0,abc\n", "waypoints[0].pose", "w.csv line 2, column gamma: 'abc'"),
+    ],
+)
+def test_a_bad_csv_waypoint_names_its_line_column_and_value(tmp_path, rows, field, words):
+    """A bad row of a CSV waypoints file: the error names the file, its line (the header is
+    line 1), the column and the value it could not read."""
+    (tmp_path / "w.csv").write_text("x,y,z,alpha,beta,gamma\n" + rows)
+    with pytest.raises(ho.ProblemFileError) as info:
+        task_from_dict({"robot": ROBOT, "waypoints": {"csv": "w.csv"}}, "t.yaml", base_dir=tmp_path)
+    assert info.value.field == field
+    assert words in info.value.message, info.value.message
+
+
+def test_a_bad_stop_or_dwell_in_a_csv_names_its_line_and_value(tmp_path):
+    (tmp_path / "w.csv").write_text(
+        "x,y,z,alpha,beta,gamma,stop,dwell\n0,0,20,0,0,0,true,0\n40,0,25,0,0,0,maybe,0\n"
+    )
+    with pytest.raises(ho.ProblemFileError) as info:
+        task_from_dict({"robot": ROBOT, "waypoints": {"csv": "w.csv"}}, "t.yaml", base_dir=tmp_path)
+    assert info.value.field == "waypoints[1].stop"
+    assert "w.csv line 3, column stop: 'maybe' must be true or false" in info.value.message
+
+
 def _poses(csv: dict) -> np.ndarray:
     return np.column_stack([csv[k] for k in POSE])
 
