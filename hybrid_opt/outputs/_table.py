@@ -32,10 +32,20 @@ def _rows():
         ("max delta step", lambda m: f"{m['max_delta_step']:.4f}"),
         ("max leg step (mm)", lambda m: f"{max(m['max_leg_step']):.3f}"),
         ("solve time (s)", lambda m: f"{m['solve_time_s']:.3f}"),
+        ("objective", lambda m: m.get("objective") or "-"),
         ("duration (s)", _number("duration_s", 3)),
+        ("time law", _time_law),
         ("naive duration (s)", _number("duration_naive_s", 3)),
         ("lower bound (s)", _number("duration_lower_bound_s", 3)),
     ]
+
+
+def _time_law(m: dict) -> str:
+    """How the written profile was timed: ``jerk-limited`` (the jerk stage), ``TOPP-RA``
+    (speed and acceleration limits), ``-`` when not timed."""
+    if m.get("duration_s") is None:
+        return "-"
+    return "jerk-limited" if "duration_jerk_free_s" in m else "TOPP-RA"
 
 
 def _force_rows():
