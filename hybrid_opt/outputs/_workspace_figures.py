@@ -13,7 +13,9 @@ __all__ = ["plot_workspace"]
 _MAX_SLICES = 6
 
 
-def plot_workspace(folder: Path, grid, feasible, margin_best, deltas, per_delta, diag, n) -> None:
+def plot_workspace(
+    folder: Path, grid, feasible, margin_best, deltas, per_delta, diag, n, title: str = ""
+) -> None:
     """Write ``workspace_slices.png`` and ``workspace_volume.png`` into ``folder``.
 
     Parameters
@@ -30,6 +32,8 @@ def plot_workspace(folder: Path, grid, feasible, margin_best, deltas, per_delta,
         Indices of the scalar Deltas (z = alpha = beta) in ``deltas``.
     n : int
         Grid poses.
+    title : str
+        The figures' title (the robot, the source file, the feasible count).
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -63,6 +67,8 @@ def plot_workspace(folder: Path, grid, feasible, margin_best, deltas, per_delta,
         ax.set_ylabel("y (mm)")
     if im is not None:
         fig.colorbar(im, ax=fig.axes, label="best normalised margin (blank: no Delta works)")
+    if title:
+        fig.suptitle(f"{title}: best margin over x-y at each z")
     _save(fig, folder / "workspace_slices.png")
     # the volume fraction reachable at each scalar Delta, and with any Delta of the grid
     fig = Figure(figsize=(6, 3.8), layout="constrained")
@@ -77,6 +83,8 @@ def plot_workspace(folder: Path, grid, feasible, margin_best, deltas, per_delta,
     ax.set_ylabel("fraction of the grid singularity-free")
     ax.set_ylim(0, 1.02)
     ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     _save(fig, folder / "workspace_volume.png")
 
 

@@ -87,6 +87,10 @@ class WorkspaceResult:
     cpu_s : float
         CPU time the workers spent in the kernel (evaluation and formatting), s.
     workers : int
+        Worker processes used (1: this process).
+    requested : int or None
+        Workers asked for, where that differs from ``workers`` (a map of one chunk is
+        computed in this process: a pool would only add its start-up).
     """
 
     out: Path
@@ -98,6 +102,7 @@ class WorkspaceResult:
     wall_s: float
     cpu_s: float
     workers: int
+    requested: int | None = None
 
     @property
     def poses_per_s_per_core(self) -> float:
@@ -109,10 +114,17 @@ class WorkspaceResult:
         return (
             f"workspace: {self.poses} poses x {self.deltas} Deltas = {self.evaluations} "
             f"evaluations; {self.feasible} feasible ({self.feasible / self.poses:.1%}); "
-            f"{self.compute_s:.1f} s on {self.workers} worker(s) "
+            f"{self.compute_s:.1f} s on {self.workers} worker(s){self._why_fewer()} "
             f"({self.poses_per_s_per_core:,.0f} poses/s per core), {self.wall_s:.1f} s in all; "
             f"results in {self.out}"
         )
+
+    def _why_fewer(self) -> str:
+        if self.requested is None or self.requested == self.workers:
+            return ""
+        if self.workers == 1 and self.requested > 1:
+            return f" (of {self.requested} asked for: the map is one chunk, computed here)"
+        return f" (of {self.requested} asked for: one per chunk of the map)"
 
 
 def _load_source(path: str | Path) -> tuple[Any, Margins, str]:
@@ -278,6 +290,7 @@ def run_workspace(
         wall_s=0.0,
         cpu_s=cpu_s,
         workers=used,
+        requested=None if workers is None or n_workers == 0 else n_workers,
     )
     meta = {
         "source": str(source),
@@ -322,7 +335,13 @@ def run_workspace(
         if plots:
             from hybrid_opt.outputs import plot_workspace
 
-            plot_workspace(folder, g, feasible, margin_best, deltas, per_delta, diag, n)
+            title = (
+                f"{robot.name} ({Path(str(source)).name}): {int(feasible.sum())} of {n} poses "
+                f"singularity-free for some Delta"
+            )
+            plot_workspace(
+                folder, g, feasible, margin_best, deltas, per_delta, diag, n, title=title
+            )
         write_atomic(folder / "workspace.json", json.dumps(meta, indent=2) + "\n")
 
     write_staged(out, fill)
