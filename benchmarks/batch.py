@@ -93,7 +93,7 @@ def bench_batch(problems: Path, quick: bool = False) -> dict:
 
 def bench_workspace(problems: Path, quick: bool = False) -> dict:
     """Workspace poses per second per core: one core (in this process), then all cores, and
-    the issue's 10^6 poses x 21 Deltas (not in quick mode)."""
+    the target case of 10^6 poses x 21 Deltas (not in quick mode)."""
     from hybrid_opt.runs._workspace import run_workspace
 
     robot = problems / "robots" / "default.yaml"
@@ -114,7 +114,7 @@ def bench_workspace(problems: Path, quick: bool = False) -> dict:
             big = ["x=-150:150:101", "y=-150:150:101", "z=0:150:98"]
             r = run_workspace(robot, big, Path(tmp) / "big")
             print(
-                f"workspace, {r.poses:,} poses x {r.deltas} Deltas (the issue's case): "
+                f"workspace, {r.poses:,} poses x {r.deltas} Deltas (the target case): "
                 f"{r.compute_s:.1f} s computing, {r.wall_s:.1f} s with files and figures on "
                 f"{r.workers} workers (target < 60 s)"
             )

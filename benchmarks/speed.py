@@ -1,4 +1,4 @@
-"""Issue 9's before/after figures, each as a ratio measured in this one run.
+"""Interactive speed: before/after figures, each as a ratio measured in this one run.
 
 - compiled per-point kernels against CasADi's SX virtual machine (the same NLP, the same
   iterates), and the kernels' compile (cold cache) against their load (warm cache);

@@ -1,9 +1,35 @@
-"""The ``hybrid-opt`` command line: ``check``, ``solve`` and ``bench``.
+"""The ``hybrid-opt`` command line: ``check``, ``solve``, ``verify``, ``view``, ``batch``,
+``workspace`` and ``bench``.
 
-Exit codes (docs/model.md): 0 a certified path (or, for ``check``, valid input; for
-``verify``, a file that passed); 3 no certified path (infeasible or failed; files are still
-written; for ``verify``, a file that failed); 2 bad input or usage; 1 internal error.
-An exception of :mod:`hybrid_opt.errors` exits with its ``exit_code``.
+Exit codes, the same table as README.md's:
+
+=====  ==================================================================================
+code   meaning
+=====  ==================================================================================
+0      done: ``solve``: the decisive method's path is certified and, unless
+       ``--no-timing``, timed; ``check``: valid input, not proven infeasible; ``verify``:
+       every check holds; ``batch``: every problem ran, certified and timed;
+       ``view``, ``workspace``, ``bench``: done
+1      internal error (``batch``: some problem had one; its row says which)
+2      bad input or usage, one line naming the file and field (``batch``: some file did
+       not load; the others ran)
+3      not certified: ``solve``: the decisive method has no certified path (infeasible or
+       failed; the files are still written); ``check``: proven infeasible (no Delta makes
+       an end singularity-free, or a ratio changes sign between them); ``verify``: a check
+       fails; ``batch``: some problem has no certified path
+4      certified but not timed: ``solve``: timing was asked for and the decisive method's
+       certified path has no profile (the terminal and ``summary.json``'s ``timing`` say
+       why); ``batch``: some certified problem has no timed path (``results.csv``'s
+       ``timing`` column says why)
+130    stopped by SIGINT (143 SIGTERM, 129 SIGHUP); the earlier outputs are as they were
+141    the reader of stdout went away, quietly
+=====  ==================================================================================
+
+``batch`` reports the first of 1, 2, 3, 4 that applies (a problem is certified when any of
+its methods is, timed when any of its certified methods is). The decisive method of
+``solve`` is the first of :data:`DECISIVE` that ran (``all``: ``optimal``). ``--method`` is one
+grammar for ``solve`` and ``batch`` (:func:`parse_methods`). An exception of
+:mod:`hybrid_opt.errors` exits with its ``exit_code``.
 """
 
 from __future__ import annotations
@@ -26,7 +52,54 @@ if TYPE_CHECKING:
     from hybrid_opt.planners import EndpointReport
     from hybrid_opt.problem import Problem
 
-EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED = 0, 1, 2, 3
+EXIT_OK, EXIT_INTERNAL, EXIT_INPUT, EXIT_NOT_CERTIFIED, EXIT_NOT_TIMED = 0, 1, 2, 3, 4
+
+#: the method whose result gives ``solve`` its exit code: the first of these that ran
+DECISIVE = ("optimal", "optimal_fast", "greedy", "nominal")
+#: ``--method``'s help: the names of :data:`hybrid_opt.planners.PLANNERS` and ``all``
+METHOD_HELP = (
+    "a method: nominal, greedy, optimal, optimal_fast (the optimal planner with objective "
+    "fast) or all (every one of them), or a comma list such as greedy,optimal"
+)
+
+
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``--method``'s value, for ``solve`` and ``batch``: a method name or a comma list.
+
+    Parameters
+    ----------
+    text : str
+        ``nominal``, ``greedy``, ``optimal``, ``optimal_fast`` (the names of
+        :data:`hybrid_opt.planners.PLANNERS`) or ``all``; or several, comma separated
+        (spaces around a name are ignored).
+
+    Returns
+    -------
+    tuple of str
+        The names, in order, each once (``all`` is expanded per problem by
+        :func:`hybrid_opt.planners.methods_for`).
+
+    Raises
+    ------
+    UnknownMethodError
+        An empty item or a name that is not a method: one line naming it.
+    """
+    from hybrid_opt.planners import PLANNERS, UnknownMethodError
+
+    names = [name.strip() for name in str(text).split(",")]
+    known = ", ".join([*PLANNERS, "all"])
+    for name in names:
+        if not name:
+            raise UnknownMethodError(f"--method: empty name in {text!r} (known: {known})")
+        if name != "all" and name not in PLANNERS:
+            raise UnknownMethodError(f"--method: unknown method {name!r} (known: {known})")
+    return tuple(dict.fromkeys(names))
+
+
+def _decisive(names) -> str:
+    """The method of ``names`` (those that ran) that gives ``solve`` its exit code."""
+    names = list(names)
+    return next((m for m in DECISIVE if m in names), names[0])
 
 
 def _fmt(v, nd=3) -> str:
@@ -95,7 +168,9 @@ def _report_endpoint(problem: Problem, end: EndpointReport) -> list[str]:
 
 def _check_task(task) -> int:
     """``check`` of a task: every waypoint (the admissible Delta set proven at each) and
-    each segment's nominal path."""
+    each segment's nominal path; 3 when a waypoint is proven to break the condition for
+    every Delta the planners may use (per freedom too, unless ``delta_per_freedom`` is
+    false)."""
     from hybrid_opt.certify import certify_path
     from hybrid_opt.planners import check_endpoint, nominal_path
 
@@ -104,15 +179,38 @@ def _check_task(task) -> int:
         f"task {task.name} ({task.source}), robot {first.robot.name}, {len(task.waypoints)} "
         f"waypoints, {len(task.segments)} segments"
     )
+    infeasible = []
     for i, w in enumerate(task.waypoints):
         kind = f"stop, dwell {w.dwell:g} s" if w.stop else "pass-through"
         end = check_endpoint(first, f"waypoint {i} ({kind})", w.pose)
+        if _proven_out(end) and first.optimal.delta_per_freedom is not False:
+            end = check_endpoint(first, end.name, w.pose, per_freedom=True)
         print("\n".join(_report_endpoint(first, end)))
+        if _proven_out(end):
+            infeasible.append(i)
     for k, seg in enumerate(task.segments):
         cert, _ = certify_path(seg, nominal_path(seg))
         verdict = "singularity-free" if cert.certified else "NOT singularity-free: " + cert.reason()
         print(f"{task.segment_label(k)}, nominal path: {verdict}")
+    if infeasible:
+        which = ", ".join(map(str, infeasible))
+        print(
+            f"proven infeasible: waypoint {which} breaks the singularity-free condition for "
+            "every Delta"
+            if len(infeasible) == 1
+            else f"proven infeasible: waypoints {which} break the singularity-free condition "
+            "for every Delta"
+        )
+        return EXIT_NOT_CERTIFIED
     return EXIT_OK
+
+
+def _proven_out(end) -> bool:
+    """An end proven to break the condition for every Delta of its scope (its admissible
+    set proven empty, or a ratio proven negative: beyond a singularity)."""
+    return end.admissible.proven_empty or any(
+        end.sign(m) < 0 for m in ("det_hex_ratio", "det_tri_ratio")
+    )
 
 
 def cmd_check(args) -> int:
@@ -162,6 +260,7 @@ def cmd_check(args) -> int:
             print(f"  {cert.reason()}")
     if feas.proven_infeasible:
         print(f"proven infeasible: {feas.reason}")
+        return EXIT_NOT_CERTIFIED
     return EXIT_OK
 
 
@@ -169,9 +268,10 @@ def cmd_solve(args) -> int:
     from hybrid_opt import runs
     from hybrid_opt.problem import load_task
 
+    methods = parse_methods(args.method)
     task = load_task(args.problem)
     if not task.is_single:
-        return _solve_task(args, task)
+        return _solve_task(args, task, methods)
     problem = task.segments[0]
     if args.objective:
         problem = problem.replace(objective=args.objective)
@@ -182,25 +282,28 @@ def cmd_solve(args) -> int:
     except OSError as exc:  # a name too long, a link loop...
         raise InputError(f"--out {str(out)[:200]}: unusable: {exc.strerror or exc}") from None
     outcome = runs.run(
-        problem, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
+        problem, methods, timing=not args.no_timing, out=out, plots=not args.no_plots
     )
     summaries = outcome.summaries()
     print(f"problem {problem.name}: results in {out}")
     print(comparison_table(summaries))
-    for m, r in outcome.runs.items():
-        if not r.result.certified:
-            print(f"{m}: {r.result.status}: {r.result.reason}")
-        elif r.timing.attempted and r.timing.profile is None:
-            print(f"{m}: {r.timing.note}")
+    from hybrid_opt.outputs import reason_lines  # each reason once, with its methods
+
+    for line in reason_lines(summaries):
+        print(line)
     if args.video:  # after the run is written: a slow extra that never loses it
         from hybrid_opt.outputs import write_video
 
         print(write_video(outcome, out)[1])
-    decisive = "optimal" if args.method == "all" else args.method
-    return EXIT_OK if outcome.runs[decisive].result.certified else EXIT_NOT_CERTIFIED
+    decisive = outcome.runs[_decisive(outcome.runs)]
+    if not decisive.result.certified:
+        return EXIT_NOT_CERTIFIED
+    if decisive.timing.attempted and decisive.timing.profile is None:
+        return EXIT_NOT_TIMED
+    return EXIT_OK
 
 
-def _solve_task(args, task) -> int:
+def _solve_task(args, task, methods: tuple[str, ...]) -> int:
     """``solve`` of a task of several segments (or with dwells): one motion, one folder."""
     import dataclasses
 
@@ -210,17 +313,25 @@ def _solve_task(args, task) -> int:
         segs = tuple(s.replace(objective=args.objective) for s in task.segments)
         task = dataclasses.replace(task, segments=segs)
     out = Path(args.out) if args.out else default_out_dir(task.name)
-    outcome = run_task(
-        task, args.method, timing=not args.no_timing, out=out, plots=not args.no_plots
-    )
+    outcome = run_task(task, methods, timing=not args.no_timing, out=out, plots=not args.no_plots)
     summaries = outcome.summaries()
     print(f"task {task.name}: {len(task.segments)} segments, results in {out}")
     print(comparison_table(summaries))
+    untimed = {}
     for m, s in summaries.items():
         if not s["certified"]:
             print(f"{m}: {s['status']}: {s['reason']}")
-    decisive = "optimal" if args.method == "all" else args.method
-    return EXIT_OK if outcome.certified(decisive) else EXIT_NOT_CERTIFIED
+        elif not args.no_timing and s["duration_s"] is None:
+            untimed[m] = next(
+                f"{task.segment_label(k)}: {p.get('timing')}"
+                for k, p in enumerate(s["segments"])
+                if p.get("duration_s") is None
+            )
+            print(f"{m}: {untimed[m]}")
+    decisive = _decisive(summaries)
+    if not summaries[decisive]["certified"]:
+        return EXIT_NOT_CERTIFIED
+    return EXIT_NOT_TIMED if decisive in untimed else EXIT_OK
 
 
 def cmd_verify(args) -> int:
@@ -252,7 +363,7 @@ def cmd_bench(args) -> int:
 def cmd_batch(args) -> int:
     from hybrid_opt.runs import run_batch  # imports Dask only when a cluster is used
 
-    methods = [m.strip() for m in args.method.split(",") if m.strip()]
+    methods = parse_methods(args.method)
     summary = run_batch(
         args.inputs,
         args.out,
@@ -287,34 +398,78 @@ def cmd_workspace(args) -> int:
 def _add_batch_parsers(sub) -> dict[str, argparse.ArgumentParser]:
     bt = sub.add_parser("batch", help="plan many problems (Dask; results.csv, summary.json)")
     bt.add_argument("inputs", nargs="+", help="problem files, folders of them or glob patterns")
-    bt.add_argument("--out", required=True, help="batch folder (DIR/<name>/ per problem)")
-    bt.add_argument(
-        "--method", default="all", help="nominal, greedy, optimal, optimal_fast or all; a,b,..."
-    )
+    bt.add_argument("--out", required=True, help="batch folder, DIR/<name>/ per problem (required)")
+    bt.add_argument("--method", default="all", help=METHOD_HELP + " (default: %(default)s)")
     who = bt.add_mutually_exclusive_group()
     who.add_argument(
-        "--workers", type=int, help="local worker processes (default: cores; 0: in this process)"
+        "--workers",
+        type=int,
+        help="local worker processes; 0: in this process, without Dask (default: the cores)",
     )
     who.add_argument(
-        "--scheduler", help="address of a Dask scheduler (default $DASK_SCHEDULER_ADDRESS)"
+        "--scheduler",
+        help="address of a Dask scheduler (default: $DASK_SCHEDULER_ADDRESS when --workers "
+        "is not given, else a local cluster)",
     )
-    bt.add_argument("--no-timing", action="store_true", help="skip the TOPP-RA profiles")
-    bt.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
-    bt.add_argument("--resume", action="store_true", help="skip the problems results.csv holds")
+    bt.add_argument(
+        "--no-timing", action="store_true", help="skip the TOPP-RA profiles (default: timed)"
+    )
+    bt.add_argument(
+        "--no-plots", action="store_true", help="do not write PNG figures (default: written)"
+    )
+    bt.add_argument(
+        "--resume",
+        action="store_true",
+        help="skip the problems results.csv holds (default: an existing results.csv is refused)",
+    )
     bt.set_defaults(func=cmd_batch)
     ws = sub.add_parser("workspace", help="map the singularity-free workspace over a pose grid")
     ws.add_argument("source", help="robot or problem YAML file (margins from a problem)")
     ws.add_argument(
-        "--grid", nargs="+", required=True, help="axis=lo:hi:n (x, y, z mm; alpha, beta, gamma)"
+        "--grid",
+        nargs="+",
+        required=True,
+        help="axis=lo:hi:n per axis (x, y, z in mm; alpha, beta, gamma in rad; required)",
     )
-    ws.add_argument("--orientation", default="0,0,0", help="alpha,beta,gamma in rad (0,0,0)")
-    ws.add_argument("--delta", choices=["scalar", "per-freedom"], default="scalar")
-    ws.add_argument("--deltas", type=int, help="Delta grid values (scalar 21; per freedom 6 each)")
-    ws.add_argument("--workers", type=int, help="processes (default: cores; 0: this one)")
-    ws.add_argument("--out", required=True, help="output folder")
-    ws.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
+    ws.add_argument(
+        "--orientation",
+        default="0,0,0",
+        help="alpha,beta,gamma (rad) of the poses whose axes are not in --grid "
+        "(default: %(default)s)",
+    )
+    ws.add_argument(
+        "--delta",
+        choices=["scalar", "per-freedom"],
+        default="scalar",
+        help="the split factor searched at each pose (default: %(default)s)",
+    )
+    ws.add_argument(
+        "--deltas",
+        type=int,
+        help="Delta grid values (default: 21 for scalar; 6 per freedom for per-freedom)",
+    )
+    ws.add_argument("--workers", type=int, help="processes; 0: this one (default: the cores)")
+    ws.add_argument("--out", required=True, help="output folder (required)")
+    ws.add_argument(
+        "--no-plots", action="store_true", help="do not write PNG figures (default: written)"
+    )
     ws.set_defaults(func=cmd_workspace)
     return {"batch": bt, "workspace": ws}
+
+
+#: the benchmarks ``bench`` can name (the BENCHMARKS of the benchmarks package), then ``all``
+BENCH_CHOICES = (
+    "kinematics",
+    "certify",
+    "optimal",
+    "timing",
+    "forces",
+    "joints",
+    "jerk",
+    "speed",
+    "batch",
+    "all",
+)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
@@ -322,51 +477,66 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
     p = argparse.ArgumentParser(
         prog="hybrid-opt",
         description="Singularity-free, time-optimal path planning for a hexapod carrying a tripod.",
+        epilog="exit codes: 0 done; 1 internal error; 2 bad input; 3 not certified (check: "
+        "proven infeasible; verify: FAIL); 4 certified but not timed; 130 interrupted "
+        "(README.md, 'Exit codes')",
     )
     p.add_argument("--version", action="version", version=f"hybrid-opt {__version__}")
-    p.add_argument("--debug", action="store_true", help="show the traceback of an internal error")
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        help="show the traceback of an internal error (default: one line)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser(
         "check", help="validate a problem and report its start, goal and nominal path"
     )
-    c.add_argument("problem", help="problem YAML file")
+    c.add_argument("problem", help="problem or task YAML file")
     c.set_defaults(func=cmd_check)
     s = sub.add_parser("solve", help="plan, certify and time a path")
-    s.add_argument("problem", help="problem YAML file")
-    s.add_argument("--method", default="all", choices=["nominal", "greedy", "optimal", "all"])
-    s.add_argument("--out", help="output directory (default out/<a safe slug of the problem name>)")
+    s.add_argument("problem", help="problem or task YAML file")
+    s.add_argument(
+        "--method",
+        default="all",
+        help=METHOD_HELP + "; the exit code follows the first of optimal, optimal_fast, "
+        "greedy, nominal that ran (default: %(default)s)",
+    )
+    s.add_argument(
+        "--out", help="output directory (default: out/<a safe slug of the problem name>)"
+    )
     s.add_argument(
         "--objective",
         choices=["smooth", "margin", "fast"],
-        help="override the problem's objective (optimal planner)",
-    )
-    s.add_argument("--no-plots", action="store_true", help="do not write PNG figures")
-    s.add_argument(
-        "--no-timing", action="store_true", help="skip the TOPP-RA profiles (figures are kept)"
+        help="override the problem's objective, for the optimal planner (default: the "
+        "problem's own, smooth unless it says otherwise)",
     )
     s.add_argument(
-        "--video", action="store_true", help="also write animation.mp4 (or .gif), optimal path"
+        "--no-plots", action="store_true", help="do not write PNG figures (default: written)"
+    )
+    s.add_argument(
+        "--no-timing",
+        action="store_true",
+        help="skip the TOPP-RA profiles; figures are kept (default: timed)",
+    )
+    s.add_argument(
+        "--video",
+        action="store_true",
+        help="also write animation.mp4 (or .gif) of the optimal path (default: off)",
     )
     s.set_defaults(func=cmd_solve)
     b = sub.add_parser("bench", help="benchmarks and their speed targets")
     b.add_argument(
         "which",
         nargs="?",
-        default="kinematics",
-        choices=[
-            "kinematics",
-            "certify",
-            "forces",
-            "joints",
-            "optimal",
-            "timing",
-            "jerk",
-            "speed",
-            "batch",
-            "all",
-        ],
+        default=None,
+        choices=BENCH_CHOICES,
+        help="one benchmark at full size, or all of them (default: every benchmark at quick sizes)",
     )
-    b.add_argument("--quick", action="store_true", help="smaller sizes, for CI smoke runs")
+    b.add_argument(
+        "--quick",
+        action="store_true",
+        help="smaller sizes, for CI smoke runs (default: off when a benchmark is named)",
+    )
     b.add_argument(
         "--problems",
         help="folder of the problem suite (default: the copy installed with the benchmarks)",
@@ -381,12 +551,19 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
         "--path", help="a profile's planned path CSV (default: <method>_path.csv beside it)"
     )
     vf.add_argument(
-        "--factor", type=int, default=10, help="points checked in each gap between rows, + 1"
+        "--factor",
+        type=int,
+        default=10,
+        help="points checked in each gap between rows, + 1 (default: %(default)s)",
     )
     vf.set_defaults(func=cmd_verify)
     v = sub.add_parser("view", help="open a finished run's report.html (no re-planning)")
     v.add_argument("outdir", help="a solve's output folder")
-    v.add_argument("--no-browser", action="store_true", help="only print the report's path")
+    v.add_argument(
+        "--no-browser",
+        action="store_true",
+        help="only print the report's path (default: open it in the browser)",
+    )
     v.set_defaults(func=cmd_view)
     commands = {"check": c, "solve": s, "bench": b, "verify": vf, "view": v}
     return p, {**commands, **_add_batch_parsers(sub)}

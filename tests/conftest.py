@@ -34,7 +34,8 @@ def read_reference(name: str) -> dict[str, np.ndarray]:
 
 def solve(tmp_path: Path, name: str, method: str) -> tuple[int, dict, dict]:
     """``hybrid-opt solve`` of a suite problem with one method, no figures, no profiles:
-    the exit code, the method's summary and its path CSV."""
+    the exit code, the method's summary and its path CSV (``path_file``: uncertified paths
+    are ``<method>_path_uncertified.csv``)."""
     out = tmp_path / f"{Path(name).stem}-{method}"
     rc = main(
         [
@@ -49,7 +50,7 @@ def solve(tmp_path: Path, name: str, method: str) -> tuple[int, dict, dict]:
         ]
     )
     summary = json.loads((out / "summary.json").read_text())["results"][method]
-    return rc, summary, read_path_csv(out / f"{method}_path.csv")
+    return rc, summary, read_path_csv(out / summary["path_file"])
 
 
 @pytest.fixture(scope="session")

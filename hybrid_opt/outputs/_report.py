@@ -3,8 +3,10 @@
 It holds the problem (start, goal, margins, limits), the verdict, the comparison table of
 the methods (the one ``hybrid-opt solve`` prints, :func:`hybrid_opt.outputs.comparison_table`), each
 method's certificate (proven or not, its smallest proven lower bounds) and the reason of a
-failure, the timing checks, the figures that exist in the folder (embedded as base64 PNG),
-a link to ``animation.html`` and any view that could not be drawn. No script, no network.
+failure, the timing checks, links to each method's files (``summary.json``'s ``path_file`` and
+``profile_file``: a path that is not certified marked as no plan), the figures that exist in
+the folder (embedded as base64 PNG), a link to ``animation.html`` and any view that could
+not be drawn. No script, no network.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hybrid_opt._runtime.atomic import write_atomic
+from hybrid_opt.outputs._animation import ANIMATION_FILE
 from hybrid_opt.outputs._table import comparison_rows
 
 if TYPE_CHECKING:
@@ -177,6 +180,22 @@ def _joint_html(method: str, s: dict) -> list[str]:
     return lines
 
 
+def _files_html(method: str, s: dict, certified: bool) -> list[str]:
+    """Links to the method's path and profile files (``path_file``, ``profile_file``), the
+    path of a method that is not certified marked as no plan."""
+    if not s.get("path_file"):
+        return []
+    link = f'<a href="{_e(s["path_file"])}">{_e(s["path_file"])}</a>'
+    if certified:
+        text = f"path: {link}"
+    else:
+        text = f"path (not certified, not a plan: do not run it): {link}"
+    if s.get("profile_file"):
+        text += f'; profile: <a href="{_e(s["profile_file"])}">{_e(s["profile_file"])}</a>'
+    cls = "" if certified else " class='bad'"
+    return [f"<li id='files-{_e(method)}'{cls}>{text}</li>"]
+
+
 def _method_html(method: str, s: dict) -> str:
     cert = s.get("certificate") or {}
     lb = cert.get("min_lower_bound") or {}
@@ -216,6 +235,7 @@ def _method_html(method: str, s: dict) -> str:
         )
     lines += _joint_html(method, s)
     lines.append(f"<li>split factor: {_e(s.get('delta_mode', 'scalar'))}</li>")
+    lines += _files_html(method, s, ok)
     if s.get("timing"):
         lines.append(f"<li>timing: {_e(s['timing'])}</li>")
     if s.get("duration_s") is not None:
@@ -276,6 +296,8 @@ def report_html(
         f'<p><a id="animation-link" href="{_e(animation)}">Open the 3D animation</a> '
         "(the robot along each timed path, legs coloured by stroke margin).</p>"
         if animation
+        else "<p>No animation: it could not be drawn (below).</p>"
+        if any(p.startswith(ANIMATION_FILE) for p in problems)
         else "<p>No animation: no method has a timed path.</p>"
     )
     issues = ""

@@ -55,7 +55,13 @@ _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 
 
-def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float = 60.0) -> Path:
+def write_staged(
+    out: str | Path,
+    fill: Callable[[Path], None],
+    *,
+    wait_s: float = 60.0,
+    replaces: Callable[[str], bool] | None = None,
+) -> Path:
     """Write a folder of outputs atomically: ``fill(staging)`` writes the files, then they
     replace ``out``'s as one switch.
 
@@ -67,6 +73,11 @@ def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float
         Writes the run's files into the staging folder it is given.
     wait_s : float
         How long to wait for another run writing the same folder, s.
+    replaces : callable, optional
+        ``replaces(name)``: the earlier run's files of that name are this run's to replace,
+        so one it does not write is dropped, not kept (a plan file of a method this run did
+        not certify must not stay beside its summary). Other files of the earlier run are
+        kept.
 
     Raises
     ------
@@ -87,9 +98,9 @@ def write_staged(out: str | Path, fill: Callable[[Path], None], *, wait_s: float
         lock_path = out / LOCK_INSIDE if inside else out.parent / f".{out.name}.lock"
         with _locked(lock_path, out, wait_s):
             if inside:
-                _write_inside(out, fill)
+                _write_inside(out, fill, replaces)
             else:
-                _write_sibling(out, fill)
+                _write_sibling(out, fill, replaces)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
     return out
@@ -158,12 +169,15 @@ def _new_staging(directory: Path, prefix: str) -> Path:
     return staging
 
 
-def _carry_over(old: Path, new: Path) -> None:
-    """Hard-link the earlier run's files that the new one did not write into it (a swapped
-    folder holds regular files only, see :func:`_swappable`)."""
+def _carry_over(old: Path, new: Path, replaces=None) -> None:
+    """Hard-link the earlier run's files that the new one did not write into it, except
+    those it ``replaces`` (a swapped folder holds regular files only, see
+    :func:`_swappable`)."""
     for entry in old.iterdir():
         target = new / entry.name
         if entry.name in (MARKER, LOCK_INSIDE) or target.exists() or target.is_symlink():
+            continue
+        if replaces is not None and replaces(entry.name):
             continue
         if entry.is_file() and not entry.is_symlink():
             _link_or_copy(entry, target)
@@ -218,13 +232,13 @@ def _recover_sibling(out: Path) -> None:
         _remove(leftover)
 
 
-def _write_sibling(out: Path, fill: Callable[[Path], None]) -> None:
+def _write_sibling(out: Path, fill: Callable[[Path], None], replaces=None) -> None:
     _recover_sibling(out)
     staging = _new_staging(out.parent, f".{out.name}.staging-")
     try:
         fill(staging)
         if out.is_dir():
-            _carry_over(out, staging)
+            _carry_over(out, staging, replaces)
         (staging / MARKER).touch()
         fsync_folder(staging)
         with blocked():
@@ -284,12 +298,15 @@ def _recover_inside(out: Path) -> None:
                 src = staging / f
                 if src.exists() or src.is_symlink():
                     os.replace(src, out / f)
+            for f in plan.get("remove", []):
+                if _plain_name(f) and (out / f).is_file():
+                    (out / f).unlink()
         journal.unlink()
     for leftover in out.glob(".staging-*"):
         _remove(leftover)
 
 
-def _write_inside(out: Path, fill: Callable[[Path], None]) -> None:
+def _write_inside(out: Path, fill: Callable[[Path], None], replaces=None) -> None:
     _recover_inside(out)
     staging = _new_staging(out, ".staging-")
     try:
@@ -298,12 +315,24 @@ def _write_inside(out: Path, fill: Callable[[Path], None]) -> None:
         for name in files:  # a folder of ours would be a file of an earlier run: not moved over
             if (out / name).is_dir() and not (out / name).is_symlink():
                 raise InputError(f"--out {out}: {name} is a folder; this run writes a file there")
-        plan = json.dumps({"staging": staging.name, "files": files})
+        # the earlier run's files this one replaces without writing them: removed in the switch
+        stale = sorted(
+            p.name
+            for p in out.iterdir()
+            if replaces is not None
+            and p.name not in files
+            and p.is_file()
+            and not p.is_symlink()
+            and replaces(p.name)
+        )
+        plan = json.dumps({"staging": staging.name, "files": files, "remove": stale})
         fsync_folder(staging)
         with blocked():
             write_atomic(out / JOURNAL, plan)  # from here on the switch is completed, if killed
             for f in files:
                 os.replace(staging / f, out / f)
+            for f in stale:
+                (out / f).unlink()
             (out / JOURNAL).unlink()
             fsync_folder(out)
     finally:

@@ -2,8 +2,10 @@
 
 :func:`write_views` is what :func:`hybrid_opt.runs._pipeline.write` calls after the figures (not
 with ``plots=False``): it writes the animation (:mod:`~hybrid_opt.outputs._animation`) and the
-report (:mod:`~hybrid_opt.outputs._report`) into the run's staging folder. A view that cannot
-be drawn never loses the run: it is named in the report and on stderr, one line each.
+report (:mod:`~hybrid_opt.outputs._report`) into the run's staging folder and says what became
+of each (``summary.json``'s ``views``). A view that cannot exist (the animation of a run with
+no timed path) is skipped without a word: its placeholder and the report say so. A view that
+fails to draw never loses the run: it is named in the report and on stderr, one line each.
 :func:`~hybrid_opt.outputs.write_video` (``solve --video``) and :func:`open_report`
 (``hybrid-opt view OUTDIR``) are the other two entry points. plotly, imageio and
 imageio-ffmpeg are imported only when a view is drawn.
@@ -18,6 +20,7 @@ from typing import TYPE_CHECKING
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
 from hybrid_opt.outputs._animation import ANIMATION_FILE, AnimationError, write_animation
+from hybrid_opt.outputs._files import run_files
 from hybrid_opt.outputs._report import REPORT_FILE, write_report
 from hybrid_opt.outputs._scene import DEFAULT_FPS
 
@@ -45,9 +48,13 @@ _PLACEHOLDER = """<!DOCTYPE html>
 """
 
 
+#: the animation's state in ``summary.json``'s ``views`` when no method has a timed path
+NO_TIMED_PATH = "skipped: no timed path"
+
+
 def write_views(
     directory: str | Path, outcome: RunResult, *, fps: float = DEFAULT_FPS
-) -> list[str]:
+) -> dict[str, str]:
     """Write ``animation.html`` and ``report.html`` of a run into ``directory``.
 
     Parameters
@@ -60,36 +67,46 @@ def write_views(
 
     Returns
     -------
-    list of str
-        The views that could not be drawn, one line each (also printed on stderr and listed
-        in the report); empty when all were. Never raises for a view that fails.
+    dict
+        Each view's file name -> ``"written"``, ``"skipped: no timed path"`` (the animation
+        of a run in which no method is timed: not printed) or ``"not drawn: <error>"`` (a
+        view that failed: printed on stderr, one line, and listed in the report). Never
+        raises for a view that fails.
     """
     import html
 
     directory = Path(directory)
+    views: dict[str, str] = {}
     problems: list[str] = []
     animation = None
-    try:
-        path, _ = write_animation(directory, outcome, fps)
-        animation = path.name
-    except Exception as exc:
-        kind = "" if isinstance(exc, AnimationError) else f"{type(exc).__name__}: "
-        problems.append(f"{ANIMATION_FILE}: {kind}{' '.join(str(exc).split())[:300]}")
+    if outcome.profiles:
+        try:
+            path, _ = write_animation(directory, outcome, fps)
+            animation = path.name
+            views[ANIMATION_FILE] = "written"
+        except Exception as exc:
+            kind = "" if isinstance(exc, AnimationError) else f"{type(exc).__name__}: "
+            problems.append(f"{ANIMATION_FILE}: {kind}{' '.join(str(exc).split())[:300]}")
+            views[ANIMATION_FILE] = f"not drawn: {problems[-1].split(': ', 1)[1]}"
+    else:
+        views[ANIMATION_FILE] = NO_TIMED_PATH
+    if animation is None:
+        why = problems[-1] if problems else "no method has a timed path"
         try:  # never leave an earlier run's animation beside this run's report
-            write_atomic(
-                directory / ANIMATION_FILE, _PLACEHOLDER.format(why=html.escape(problems[-1]))
-            )
+            write_atomic(directory / ANIMATION_FILE, _PLACEHOLDER.format(why=html.escape(why)))
         except OSError:
             pass
     try:
-        write_report(
-            directory, outcome.problem, outcome.summaries(), animation=animation, problems=problems
-        )
+        files = run_files(outcome)
+        summaries = {m: {**s, **files[m]} for m, s in outcome.summaries().items()}
+        write_report(directory, outcome.problem, summaries, animation=animation, problems=problems)
+        views[REPORT_FILE] = "written"
     except Exception as exc:
         problems.append(f"{REPORT_FILE}: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
+        views[REPORT_FILE] = f"not drawn: {problems[-1].split(': ', 1)[1]}"
     for line in problems:
         _say(f"hybrid-opt: view not drawn: {line}")
-    return problems
+    return views
 
 
 def open_report(outdir: str | Path, *, browser: bool = True) -> tuple[Path, bool]:

@@ -43,6 +43,7 @@ from hybrid_opt.runs._batch_csv import (
     _append,
     _by_problem,
     _csv_text,
+    _untimed,
     _verdict,
     read_results,
 )
@@ -66,6 +67,9 @@ class BatchSummary:
         Run now; done by an earlier run (``--resume``).
     certified, not_certified, input_errors, internal_errors : int
         Over every problem of ``results.csv`` (those skipped too).
+    not_timed : int
+        Of the ``certified``: those none of whose certified paths is timed, though timing
+        was asked for (``results.csv``'s ``timing`` says why).
     wall_s : float
         Wall time of this run, s (cluster start included).
     engine : str
@@ -85,19 +89,27 @@ class BatchSummary:
     wall_s: float
     engine: str
     workers: int
+    not_timed: int = 0
 
     @property
     def exit_code(self) -> int:
-        """1 with any internal error, else 2 with any file that did not load, else 0."""
+        """The first that applies: 1 some problem had an internal error; 2 some file did
+        not load; 3 some problem has no certified path; 4 some certified problem has no
+        timed path; else 0 (the table of :mod:`hybrid_opt.cli`)."""
         if self.internal_errors:
             return 1
-        return 2 if self.input_errors else 0
+        if self.input_errors:
+            return 2
+        if self.not_certified:
+            return 3
+        return 4 if self.not_timed else 0
 
     def line(self) -> str:
         """One line for the terminal."""
         return (
             f"batch: {self.problems} problems ({self.ran} run, {self.skipped} skipped): "
-            f"{self.certified} certified, {self.not_certified} not certified, "
+            f"{self.certified} certified ({self.not_timed} of them not timed), "
+            f"{self.not_certified} not certified, "
             f"{self.input_errors} input errors, {self.internal_errors} internal errors; "
             f"{self.wall_s:.1f} s on {self.workers} worker(s) ({self.engine}); "
             f"results in {self.out / RESULTS}"
@@ -284,6 +296,7 @@ def _run(files, out, methods, timing, plots, previous, progress, on_outcome, cli
             not_certified=verdicts.count("not_certified"),
             input_errors=verdicts.count("input_error"),
             internal_errors=verdicts.count("error"),
+            not_timed=sum(_untimed(rs) for rs in by.values()),
             wall_s=time.perf_counter() - t0,
             engine=engine,
             workers=seen_workers if engine != "in-process" else 1,
@@ -305,6 +318,7 @@ def _run(files, out, methods, timing, plots, previous, progress, on_outcome, cli
                     "skipped",
                     "certified",
                     "not_certified",
+                    "not_timed",
                     "input_errors",
                     "internal_errors",
                     "wall_s",

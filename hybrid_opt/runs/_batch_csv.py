@@ -14,7 +14,15 @@ from typing import Any
 
 from hybrid_opt.errors import InputError
 
-__all__ = ["ERROR_STATUSES", "RESULTS", "RESULT_COLUMNS", "SUMMARY", "read_results"]
+__all__ = [
+    "ERROR_STATUSES",
+    "RESULTS",
+    "RESULT_COLUMNS",
+    "SUMMARY",
+    "TIMED",
+    "TIMING_OFF",
+    "read_results",
+]
 
 #: the columns of ``results.csv``, one row per problem and method (mm, s)
 RESULT_COLUMNS = (
@@ -30,9 +38,17 @@ RESULT_COLUMNS = (
     "max_offset",
     "solve_time_s",
     "duration_s",
+    "timing",
     "delta_mode",
     "wall_s",
 )
+#: columns a ``results.csv`` may lack (their cells read as None): ``--resume`` continues a
+#: batch whose file was written without them
+OPTIONAL_COLUMNS = frozenset({"timing"})
+#: the ``timing`` cell of a row with a profile, and of a row run with ``--no-timing``;
+#: otherwise the cell is why the row is not timed (``not timed: ...``, one line), and empty
+#: for a problem that did not run (``input_error``, ``error``)
+TIMED, TIMING_OFF = "timed", "not asked (--no-timing)"
 #: statuses of a problem that did not run; ``--resume`` runs such problems again
 ERROR_STATUSES = frozenset({"input_error", "error"})
 RESULTS, SUMMARY = "results.csv", "summary.json"
@@ -77,7 +93,7 @@ def _parse_cell(column: str, text: str) -> Any:
         return None
     if column == "certified":
         return text == "true"
-    if column in {"name", "source", "method", "status", "reason", "delta_mode"}:
+    if column in {"name", "source", "method", "status", "reason", "timing", "delta_mode"}:
         return text
     try:
         return float(text)
@@ -88,7 +104,8 @@ def _parse_cell(column: str, text: str) -> Any:
 def read_results(path: str | Path) -> list[dict]:
     """The rows of a batch's ``results.csv`` (typed: floats, bools, None for empty).
 
-    A last line without its newline (a write cut short by a power loss) is dropped.
+    A last line without its newline (a write cut short by a power loss) is dropped. A
+    file without a column of :data:`OPTIONAL_COLUMNS` is read with that column None.
 
     Raises
     ------
@@ -106,14 +123,18 @@ def read_results(path: str | Path) -> list[dict]:
     header = next(reader, None)
     if header is None:
         return []
-    if tuple(header) != RESULT_COLUMNS:
+    present = tuple(c for c in RESULT_COLUMNS if c in header or c not in OPTIONAL_COLUMNS)
+    if tuple(header) != present:
         raise InputError(
             f"{path}: not the results.csv of a batch (columns {', '.join(header)[:120]})"
         )
     return [
-        {c: _parse_cell(c, v) for c, v in zip(RESULT_COLUMNS, line, strict=True)}
+        {
+            **dict.fromkeys(RESULT_COLUMNS),
+            **{c: _parse_cell(c, v) for c, v in zip(present, line, strict=True)},
+        }
         for line in reader
-        if len(line) == len(RESULT_COLUMNS)
+        if len(line) == len(present)
     ]
 
 
@@ -129,3 +150,12 @@ def _verdict(rows: Sequence[dict]) -> str:
         if any(r["status"] == status for r in rows):
             return status
     return "certified" if any(r["certified"] for r in rows) else "not_certified"
+
+
+def _untimed(rows: Sequence[dict]) -> bool:
+    """A certified problem none of whose certified rows is timed, though timing was asked
+    for (some certified row's ``timing`` says why it is not)."""
+    certified = [r for r in rows if r["certified"]]
+    if not certified or any(r.get("timing") == TIMED for r in certified):
+        return False
+    return any(r.get("timing") not in (None, TIMING_OFF) for r in certified)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hybrid_opt.errors import InputError
 from hybrid_opt.outputs import slug
-from hybrid_opt.runs._batch_csv import RESULT_COLUMNS, RESULTS, SUMMARY
+from hybrid_opt.runs._batch_csv import RESULT_COLUMNS, RESULTS, SUMMARY, TIMED, TIMING_OFF
 
 __all__ = ["BatchJob", "ProblemOutcome", "prepare_jobs", "run_problem"]
 
@@ -63,7 +63,8 @@ class ProblemOutcome:
     ----------
     name, source : str
     rows : tuple of dict
-        One per method (or one ``input_error`` / ``error`` row), keys :data:`RESULT_COLUMNS`.
+        One per method (or one ``input_error`` / ``error`` row), keys :data:`RESULT_COLUMNS`;
+        ``timing`` is ``timed``, why not (``not timed: ...``) or ``not asked (--no-timing)``.
     verdict : {"certified", "not_certified", "input_error", "error"}
         ``certified`` when any method's path is certified.
     wall_s : float
@@ -226,6 +227,23 @@ def prepare_jobs(
 # --- the worker's side ------------------------------------------------------------------------
 
 
+def _timing_cell(s: dict) -> str:
+    """``results.csv``'s ``timing`` for a method's summary: :data:`TIMED`, why it is not
+    timed (a task: the first segment without a profile, ``segment k: not timed: ...``), or
+    :data:`TIMING_OFF` when timing was not asked for. A result that is not certified is not
+    timed (a task whose segments are timed but whose legs jump at a stop, too)."""
+    if s.get("duration_s") is not None:
+        return TIMED if s.get("certified") else "not timed: the path is not certified"
+    note = s.get("timing")
+    if note is None:
+        parts = s.get("segments") or ()
+        k, part = next(
+            ((k, p) for k, p in enumerate(parts) if p.get("duration_s") is None), (0, {})
+        )
+        note = part.get("timing") and f"segment {k}: {part['timing']}"
+    return _one_line(note) if note else TIMING_OFF
+
+
 def _method_row(name: str, source: str, method: str, s: dict, wall_s: float) -> dict:
     row = dict.fromkeys(RESULT_COLUMNS)
     row.update({k: s.get(k) for k in RESULT_COLUMNS if k in s})
@@ -235,6 +253,7 @@ def _method_row(name: str, source: str, method: str, s: dict, wall_s: float) -> 
         method=method,
         certified=bool(s.get("certified")),
         reason=_one_line(s.get("reason") or ""),
+        timing=_timing_cell(s),
         wall_s=wall_s,
     )
     return row

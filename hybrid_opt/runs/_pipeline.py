@@ -20,7 +20,9 @@ from hybrid_opt._runtime import forked
 from hybrid_opt.certify import certify_path
 from hybrid_opt.errors import TimingError
 from hybrid_opt.outputs import (
+    is_plan_file,
     joint_figures,
+    run_files,
     write_path_csv,
     write_profile_csv,
     write_staged,
@@ -250,9 +252,13 @@ def write(
     plots: bool = True,
     wait_s: float = 60.0,
 ) -> Path:
-    """Write a run's files into ``out``: ``summary.json``, ``<method>_path.csv``,
-    ``<method>_profile.csv`` and (``plots``) the figures (two processors: delta.png and
-    profiles.png drawn by a forked child, :func:`hybrid_opt.outputs.plot_results`).
+    """Write a run's files into ``out``: ``summary.json``, each method's path
+    (``<method>_path.csv``, or ``<method>_path_uncertified.csv`` when it is not certified),
+    ``<method>_profile.csv`` of each timed (so certified) method and (``plots``) the figures
+    (two processors: delta.png and profiles.png drawn by a forked child,
+    :func:`hybrid_opt.outputs.plot_results`) and the views. ``summary.json`` records the
+    file each method's path and profile went to (``path_file``, ``profile_file``) and what
+    became of each view (``views``).
 
     The files are staged on ``out``'s own file system and switched in at once
     (:func:`hybrid_opt.outputs.write_staged`): a failure, an interrupt or a kill at any
@@ -263,21 +269,36 @@ def write(
     ------
     InputError
         ``out`` exists and is not a directory, cannot be written, or is busy.
+    HybridOptError
+        A method that is not certified carries a profile (:func:`hybrid_opt.outputs.run_files`):
+        nothing is written.
     """
-    return write_staged(out, lambda staging: _write_into(staging, outcome, plots), wait_s=wait_s)
+    return write_staged(
+        out,
+        lambda staging: _write_into(staging, outcome, plots),
+        wait_s=wait_s,
+        replaces=is_plan_file,  # an earlier run's paths and profiles never outlive it
+    )
+
+
+#: ``summary.json``'s ``views`` of a run written without figures (``plots=False``)
+NO_VIEWS = {"animation.html": "skipped: no plots", "report.html": "skipped: no plots"}
 
 
 def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
     problem = outcome.problem
-    for res in outcome.results.values():
-        write_path_csv(directory, problem, res.path)
-    for method, prof in outcome.profiles.items():
-        write_profile_csv(directory, method, prof)
-    write_summary(directory, problem.name, outcome.summaries())
+    files = run_files(outcome)  # refuses a profile of a path that is not certified
+    for method, run in outcome.runs.items():
+        write_path_csv(directory, problem, run.result.path, certified=run.result.certified)
+        if files[method]["profile_file"] is not None:
+            write_profile_csv(directory, method, run.timing.profile)
+    views = dict(NO_VIEWS)
     if plots:
         from hybrid_opt.outputs import plot_results
 
         plot_results(directory, problem, outcome.results, outcome.profiles)
         from hybrid_opt.outputs import write_views  # animation.html, report.html (never raises)
 
-        write_views(directory, outcome)
+        views = write_views(directory, outcome)
+    summaries = {m: {**s, **files[m]} for m, s in outcome.summaries().items()}
+    write_summary(directory, problem.name, summaries, views=views)

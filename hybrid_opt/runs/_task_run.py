@@ -22,9 +22,12 @@ from hybrid_opt.outputs import (
     JERK_COLUMNS,
     PROFILE_COLUMNS,
     csv_text,
+    is_plan_file,
     merge_joint_figures,
     path_columns,
+    path_file_name,
     path_table,
+    profile_file_name,
     write_staged,
     write_summary,
 )
@@ -266,32 +269,45 @@ def _with_waypoint_rows(table: np.ndarray, segment, result) -> np.ndarray:
 
 def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path:
     """Write a task's files (staged and switched in at once, as for a problem):
-    ``summary.json``, ``<method>_path.csv`` and ``<method>_profile.csv`` with a ``segment``
-    column first, and (``plots``) the figures of the whole task."""
+    ``summary.json``, each method's path with a ``segment`` column first
+    (``<method>_path.csv``, or ``<method>_path_uncertified.csv`` when the task is not
+    certified for it) and, for a certified method whose every segment is timed,
+    ``<method>_profile.csv``, and (``plots``) the figures of the whole task. A method's
+    profile is never written when the task is not certified for it (a segment, or a jump
+    of the legs at a stop); ``summary.json`` records each method's ``path_file`` and
+    ``profile_file`` (None when none)."""
 
     def fill(directory: Path) -> None:
         task = outcome.task
         profiles = {m: task_profile(outcome, m) for m in outcome.methods}
+        summaries = outcome.summaries()
         for m in outcome.methods:
+            certified = summaries[m]["certified"]
+            if not certified:
+                profiles[m] = None
             tables = []
             for k, seg in enumerate(outcome.segments):
                 table = path_table(task.segments[k], seg.runs[m].result.path)
                 tables.append(np.column_stack([np.full(len(table), k), table]))
             write_atomic(
-                directory / f"{m}_path.csv",
+                directory / path_file_name(m, certified),
                 csv_text(["segment", *path_columns(task.segments[0])], np.vstack(tables)),
             )
             prof = profiles[m]
+            summaries[m]["path_file"] = path_file_name(m, certified)
+            summaries[m]["profile_file"] = None if prof is None else profile_file_name(m)
             if prof is not None:
                 forces = task.segments[0].force_limits is not None
                 extra = prof.shape[1] - 1 - len(PROFILE_COLUMNS) - (9 if forces else 0)
                 columns = PROFILE_COLUMNS + (JERK_COLUMNS if extra == 9 else [])
                 columns = columns + (FORCE_COLUMNS if forces else [])
-                write_atomic(directory / f"{m}_profile.csv", csv_text(["segment", *columns], prof))
-        write_summary(directory, task.name, outcome.summaries())
+                write_atomic(
+                    directory / profile_file_name(m), csv_text(["segment", *columns], prof)
+                )
+        write_summary(directory, task.name, summaries)
         if plots:
             from hybrid_opt.outputs import plot_task
 
             plot_task(directory, outcome, profiles)
 
-    return write_staged(out, fill)
+    return write_staged(out, fill, replaces=is_plan_file)

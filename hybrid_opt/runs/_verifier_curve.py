@@ -27,9 +27,14 @@ METHODS = ("nominal", "greedy", "optimal", "optimal_fast")
 
 
 def _method_of(file: Path, kind: str) -> str | None:
-    tail = "_path" if kind == "path" else "_profile"
+    """The method a file of the project is named after (``optimal_path.csv``,
+    ``nominal_path_uncertified.csv``, ``optimal_profile.csv``), or None."""
+    tails = ("_path", "_path_uncertified") if kind == "path" else ("_profile",)
     stem = file.stem
-    return stem[: -len(tail)] if stem.endswith(tail) and stem[: -len(tail)] in METHODS else None
+    for tail in tails:
+        if stem.endswith(tail) and stem[: -len(tail)] in METHODS:
+            return stem[: -len(tail)]
+    return None
 
 
 def _summary_entry(directory: Path, method: str, log: _Log) -> dict | None:

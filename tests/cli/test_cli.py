@@ -47,7 +47,9 @@ def test_solve_nominal_writes_files(tmp_path, robot):
     assert res["certified"] is False and res["status"] == "not_certified"
     assert "leg 5 above its stroke limit" in res["reason"]
     assert res["min_stroke_margin"] < -15
-    path = read_path_csv(out / "nominal_path.csv")
+    assert res["path_file"] == "nominal_path_uncertified.csv"
+    assert not (out / "nominal_path.csv").exists()
+    path = read_path_csv(out / "nominal_path_uncertified.csv")
     assert list(path) == PATH_COLUMNS
     assert len(path["u"]) == 101
     poses = np.column_stack([path[k] for k in ("x", "y", "z", "alpha", "beta", "gamma")])

@@ -235,7 +235,7 @@ def test_a_tiny_v_max_is_refused_before_timing(tmp_path, capsys, bounded):
     out = tmp_path / "o"
     t0 = time.perf_counter()
     rc = main(["solve", str(f), "--method", "nominal", "--out", str(out), "--no-plots"])
-    assert rc == 0 and time.perf_counter() - t0 < 10
+    assert rc == 4 and time.perf_counter() - t0 < 10  # certified, not timed
     s = json.loads((out / "summary.json").read_text())["results"]["nominal"]
     assert s["duration_s"] is None
     assert "rows" in s["timing"] and "over the limit of 50,000" in s["timing"]
@@ -275,6 +275,30 @@ def test_switch_keeps_other_files_and_replaces_written_ones(tmp_path, bounded):
     assert _snapshot(out) == {"a.csv": b"old", "note.txt": b"mine", "summary.json": b"2"}
     assert oct(out.stat().st_mode & 0o777) == oct(0o777 & ~_umask())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]  # no lock, no staging left
+
+
+@pytest.mark.parametrize("inside", [False, True], ids=["sibling", "inside"])
+def test_an_earlier_runs_plan_files_do_not_outlive_it(tmp_path, monkeypatch, bounded, inside):
+    """A run that certifies optimal, then one that does not: the first run's
+    optimal_path.csv and optimal_profile.csv must not stay beside the second's
+    optimal_path_uncertified.csv (a script globbing *_path.csv would take them for the
+    plan); the user's own files stay."""
+    from hybrid_opt.outputs import is_plan_file
+
+    out = tmp_path / "o"
+    out.mkdir()
+    if inside:
+        monkeypatch.setattr(staging, "_is_mount_point", lambda folder: True)
+    first = {"summary.json": "1", "optimal_path.csv": "p", "optimal_profile.csv": "q"}
+    staging.write_staged(out, _fill(first), replaces=is_plan_file)
+    (out / "note.txt").write_text("mine")
+    second = {"summary.json": "2", "optimal_path_uncertified.csv": "u"}
+    staging.write_staged(out, _fill(second), replaces=is_plan_file)
+    assert _snapshot(out) == {
+        "note.txt": b"mine",
+        "optimal_path_uncertified.csv": b"u",
+        "summary.json": b"2",
+    }
 
 
 def _umask() -> int:

@@ -111,11 +111,10 @@ def test_untimed_run_gets_a_report_and_no_stale_animation(tmp_path, capsys):
     (out).mkdir()
     (out / "animation.html").write_text("an earlier run's animation")
     ho.run(problem, ["nominal"], timing=False, out=out)
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "view not drawn: animation.html: no timed path" in err
+    assert capsys.readouterr().err == ""  # no animation can exist: skipped without a word
     assert "earlier run" not in (out / "animation.html").read_text()
     page = (out / "report.html").read_text()
-    assert "No animation" in page and "view-problems" in page
+    assert "No animation" in page and "view-problems" not in page
     assert 'class="safe"' in page and "not timed" in page
 
 

@@ -118,7 +118,8 @@ def test_corrupt_file_is_a_row_and_resume_skips_done(tmp_path, twelve):
     seen.clear()
     s2 = run_batch(inputs, out, workers=0, resume=True, on_outcome=seen.append, **FAST)
     assert [o.name for o in seen] == ["fixed"]  # only the file that had failed runs again
-    assert (s2.skipped, s2.ran, s2.input_errors, s2.exit_code) == (2, 1, 0, 0)
+    # every file ran; p11 has no certified path (exit 3)
+    assert (s2.skipped, s2.ran, s2.input_errors, s2.exit_code) == (2, 1, 0, 3)
     rows2 = read_results(out / "results.csv")
     assert len(rows2) == 6 and not any(r["status"] == "input_error" for r in rows2)
 
@@ -142,7 +143,7 @@ def test_crash_is_an_error_row_and_exit_1(tmp_path, twelve, monkeypatch):
 
 def test_results_csv_cut_line_dropped_and_foreign_header_refused(tmp_path):
     path = tmp_path / "results.csv"
-    good = ",".join(["n", "/s", "nominal", "certified", "true"] + [""] * 8 + ["1.5"])
+    good = ",".join(["n", "/s", "nominal", "certified", "true"] + [""] * 9 + ["1.5"])
     path.write_text(",".join(RESULT_COLUMNS) + "\n" + good + "\nn2,/s2,nomi")
     rows = read_results(path)
     assert len(rows) == 1 and rows[0]["certified"] is True and rows[0]["wall_s"] == 1.5
@@ -180,13 +181,13 @@ def test_progress_plain_lines(tmp_path):
 @pytest.mark.slow
 def test_same_statuses_in_process_and_on_1_and_2_workers(tmp_path, twelve):
     ref = run_batch([str(twelve)], tmp_path / "inproc", workers=0, **FAST)
-    assert (ref.problems, ref.exit_code) == (12, 0)
+    assert (ref.problems, ref.exit_code) == (12, 3)  # p11 is proven infeasible
     want = _statuses(tmp_path / "inproc" / "results.csv")
     assert len(want) == 24
     assert {s for s, _ in want.values()} >= {"certified", "infeasible"}
     for n in (1, 2):
         s = run_batch([str(twelve)], tmp_path / f"w{n}", workers=n, **FAST)
-        assert (s.exit_code, s.workers, s.engine) == (0, n, "local-cluster")
+        assert (s.exit_code, s.workers, s.engine) == (3, n, "local-cluster")
         assert _statuses(tmp_path / f"w{n}" / "results.csv") == want
     # the certified paths themselves agree (the greedy planner is deterministic)
     a = (tmp_path / "inproc" / "p03" / "greedy_path.csv").read_text()
@@ -227,7 +228,7 @@ def test_real_scheduler_and_worker_on_loopback(tmp_path, twelve):
             s = run_batch(inputs, tmp_path / "out", **FAST)
         finally:
             del os.environ["DASK_SCHEDULER_ADDRESS"]
-        assert (s.engine, s.exit_code, s.problems) == (address, 0, 3)
+        assert (s.engine, s.exit_code, s.problems) == (address, 3, 3)  # p11: infeasible
         st = _statuses(tmp_path / "out" / "results.csv")
         assert st[("p00", "greedy")] == ("certified", True)
         assert st[("p11", "nominal")][0] == "infeasible"

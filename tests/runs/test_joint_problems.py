@@ -131,7 +131,7 @@ def test_joint_infeasible_goal_breaks_a_joint_for_every_delta():
 
 
 def test_joint_infeasible_is_proven_by_check_and_solve(tmp_path, capsys):
-    assert main(["check", str(PROBLEMS / "joint_infeasible.yaml")]) == 0
+    assert main(["check", str(PROBLEMS / "joint_infeasible.yaml")]) == 3
     text = capsys.readouterr().out
     scalar = (
         "breaks the singularity-free condition for every scalar Delta in [0, 1] (proven): joint "

@@ -126,7 +126,7 @@ def test_path_csv_forces_are_the_robots_static_forces(payload_run):
     outcome, out, summary = payload_run
     robot, load = PAYLOAD.robot, PAYLOAD.load
     for method, res in outcome.results.items():
-        file = out / f"{method}_path.csv"
+        file = out / summary[method]["path_file"]
         header, _ = _csv(file)
         assert header == OLD_PATH + FORCE, method
         csv = read_path_csv(file)

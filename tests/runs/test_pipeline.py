@@ -31,7 +31,10 @@ def test_run_writes_what_it_returns(paper_run, paper):
         assert r.result.method == method
         written = json.loads(json.dumps(r.summary(), default=str))
         assert summary[method]["status"] == written["status"] == str(r.result.status)
-        assert (out / f"{method}_path.csv").is_file()
+        # a path that is not certified is kept, never under a plan's name
+        name = f"{method}_path.csv" if r.result.certified else f"{method}_path_uncertified.csv"
+        assert summary[method]["path_file"] == name and (out / name).is_file()
+        assert (out / f"{method}_path.csv").is_file() is r.result.certified
         timed = r.timing.profile is not None
         assert (out / f"{method}_profile.csv").is_file() is timed
         assert summary[method]["timing"] == ("ok" if timed else r.timing.note)

@@ -68,8 +68,11 @@ def test_every_file_a_run_writes_passes_and_the_uncertified_nominal_fails_where_
     summary = json.loads((out / "summary.json").read_text())["results"]
     files = sorted(out.glob("*.csv"))
     assert len(files) >= 6
+    # which method each file is of, as summary.json records it
+    written = {s[k]: m for m, s in summary.items() for k in ("path_file", "profile_file")}
+    assert set(written) - {None} == {f.name for f in files}
     for file in files:
-        method = file.stem.rsplit("_", 1)[0]
+        method = written[file.name]
         report = ho.verify(problem, file)
         if file.stem.endswith("_profile"):
             assert report.kind == "profile" and report.passed, report.lines()
