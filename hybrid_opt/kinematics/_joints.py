@@ -197,7 +197,11 @@ def joint_directions(ops: Ops, geo: Geometry, kin: Kinematics) -> tuple:
     sp = kin.split
     s = tuple(kin.hex_rows[:3])  # L_i / l_i, base frame
     platform = _matvec(_transpose(sp.r_a), s)
-    v, _ = tripod_leg_vectors(ops, geo, sp.q_tri)
+    v = (
+        kin.tri_vectors
+        if kin.tri_vectors is not None
+        else tripod_leg_vectors(ops, geo, sp.q_tri)[0]
+    )
     inv = 1.0 / kin.tri_legs
     lower = (v[0] * inv, v[1] * inv, v[2] * inv)
     upper = _matvec(_transpose(sp.r_ae), lower)
@@ -248,8 +252,12 @@ def pair_vectors(ops: Ops, geo: Geometry, kin: Kinematics) -> tuple:
         (each component over the 15 pairs), tripod pairs in A's frame (over the 3).
     """
     sp = kin.split
-    hex_vec, _ = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)
-    tri_vec, _ = tripod_leg_vectors(ops, geo, sp.q_tri)
+    hex_vec = kin.hex_vectors
+    if hex_vec is None:
+        hex_vec = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)[0]
+    tri_vec = kin.tri_vectors
+    if tri_vec is None:
+        tri_vec = tripod_leg_vectors(ops, geo, sp.q_tri)[0]
     out = []
     for pairs, first, vec, lower in (
         (_HEX_PAIRS, 1, hex_vec, geo.base_joints),

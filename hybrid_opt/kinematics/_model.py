@@ -264,6 +264,10 @@ class Kinematics:
         The six rows of H, each over the six legs: column i of H is ``[s_i ; (R_A a_i) x s_i]``.
     tri_columns : list
         The three columns of ``J_T = d(l7, l8, l9) / d(z_T, alpha_T, beta_T)``, each over legs.
+    hex_vectors, tri_vectors : Vec or None
+        The leg vectors ``L_i = p_A + R_A a_i - b_i`` (base frame) and ``v_j = T_AE e_j - c_j``
+        (A's frame), mm, each component over its legs: kept for the joint angles and the
+        leg pairs (None where a Kinematics is built by hand).
     """
 
     split: Split
@@ -272,6 +276,8 @@ class Kinematics:
     hex_rows: list
     tri_columns: list
     stacked: bool = False  # the back-end's :attr:`Ops.stacked`
+    hex_vectors: Vec | None = None
+    tri_vectors: Vec | None = None
 
     def det_hex(self) -> Scalar:
         """``det H``, mm^3 (the three moment rows of H are in mm); computed once (the
@@ -309,6 +315,8 @@ class Kinematics:
             hex_rows=f(self.hex_rows),
             tri_columns=f(self.tri_columns),
             stacked=self.stacked,
+            hex_vectors=None if self.hex_vectors is None else f(self.hex_vectors),
+            tri_vectors=None if self.tri_vectors is None else f(self.tri_vectors),
         )
         for name in ("_det_hex", "_det_tri"):
             if name in self.__dict__:
@@ -342,6 +350,8 @@ def inverse_kinematics(ops: Ops, geo: Geometry, pose: tuple, delta: Vec) -> Kine
         hex_rows=[*s, *m],
         tri_columns=cols,
         stacked=ops.stacked,
+        hex_vectors=vec,
+        tri_vectors=v,
     )
 
 
