@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import os
+import re
 import signal
 import sys
 import traceback
@@ -46,7 +47,7 @@ from typing import TYPE_CHECKING
 from hybrid_opt import __version__
 from hybrid_opt._runtime.interrupts import handle_signals, pending
 from hybrid_opt.errors import HybridOptError, InputError, Interrupted
-from hybrid_opt.outputs import comparison_table, default_out_dir
+from hybrid_opt.outputs import check_out, comparison_table, default_out_dir
 
 if TYPE_CHECKING:
     from hybrid_opt.planners import EndpointReport
@@ -276,11 +277,7 @@ def cmd_solve(args) -> int:
     if args.objective:
         problem = problem.replace(objective=args.objective)
     out = Path(args.out) if args.out else default_out_dir(problem.name)
-    try:
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out {out}: exists and is not a directory")
-    except OSError as exc:  # a name too long, a link loop...
-        raise InputError(f"--out {str(out)[:200]}: unusable: {exc.strerror or exc}") from None
+    check_out(out)  # before planning: an unwritable --out is told at once
     outcome = runs.run(
         problem, methods, timing=not args.no_timing, out=out, plots=not args.no_plots
     )
@@ -309,10 +306,13 @@ def _solve_task(args, task, methods: tuple[str, ...]) -> int:
 
     from hybrid_opt.runs import run_task
 
+    if args.video:  # refused before the run: a task has no animation to film yet
+        raise InputError("--video: a task (several segments or a dwell) has no video yet")
     if args.objective:
         segs = tuple(s.replace(objective=args.objective) for s in task.segments)
         task = dataclasses.replace(task, segments=segs)
     out = Path(args.out) if args.out else default_out_dir(task.name)
+    check_out(out)
     outcome = run_task(task, methods, timing=not args.no_timing, out=out, plots=not args.no_plots)
     summaries = outcome.summaries()
     print(f"task {task.name}: {len(task.segments)} segments, results in {out}")
@@ -345,9 +345,29 @@ def cmd_verify(args) -> int:
 def cmd_view(args) -> int:
     from hybrid_opt.outputs import open_report
 
+    _refuse_task_view(Path(args.outdir))
     report, opened = open_report(args.outdir, browser=not args.no_browser)
     print(f"opened {report}" if opened else str(report))
     return EXIT_OK
+
+
+def _refuse_task_view(out: Path) -> None:
+    """A task's folder without ``report.html``: say that tasks have none yet (not that the
+    run lacks its plots)."""
+    import json
+
+    try:
+        if (out / "report.html").is_file():
+            return
+        results = json.loads((out / "summary.json").read_text()).get("results") or {}
+    except (OSError, ValueError, AttributeError):
+        return  # not a run's folder: open_report says so
+    entries = results.values() if isinstance(results, dict) else ()
+    if any(isinstance(r, dict) and "segments" in r for r in entries):
+        raise InputError(
+            f"view: {str(out)[:200]}: a task's folder; tasks have no report.html or "
+            "animation.html yet (see task.png and profiles.png there)"
+        )
 
 
 def cmd_bench(args) -> int:
@@ -364,6 +384,7 @@ def cmd_batch(args) -> int:
     from hybrid_opt.runs import run_batch  # imports Dask only when a cluster is used
 
     methods = parse_methods(args.method)
+    check_out(args.out, inside=True)  # results.csv and summary.json go into the folder
     summary = run_batch(
         args.inputs,
         args.out,
@@ -381,6 +402,7 @@ def cmd_batch(args) -> int:
 def cmd_workspace(args) -> int:
     from hybrid_opt.runs import run_workspace
 
+    check_out(args.out)
     result = run_workspace(
         args.source,
         args.grid,
@@ -578,10 +600,44 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argument
 BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1"}
 
 
+#: a value of comma-separated numbers whose first is negative: ``-0.1,0,0``, ``-.5``, ``-3``
+_NEGATIVE_VALUE = re.compile(
+    r"-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?(,\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?)*"
+)
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """``argv`` with each ``--option VALUE`` whose VALUE starts with ``-`` and reads as
+    comma-separated numbers (``--orientation -0.1,0,0``) joined into ``--option=VALUE``:
+    argparse would take such a VALUE for an option and report "expected one argument".
+    Nothing after a ``--`` is changed."""
+    out: list[str] = []
+    k = 0
+    while k < len(argv):
+        token = argv[k]
+        if token == "--":
+            out.extend(argv[k:])
+            break
+        nxt = argv[k + 1] if k + 1 < len(argv) else None
+        if (
+            token.startswith("--")
+            and "=" not in token
+            and nxt is not None
+            and _NEGATIVE_VALUE.fullmatch(nxt)
+        ):
+            out.append(f"{token}={nxt}")
+            k += 2
+            continue
+        out.append(token)
+        k += 1
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     for key, value in BLAS_THREADS.items():
         os.environ.setdefault(key, value)
     parser, commands = build_parser()
+    argv = join_negative_values(sys.argv[1:] if argv is None else list(argv))
     args, extra = parser.parse_known_args(argv)
     if extra:  # the command's own usage, not the top level's
         commands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")

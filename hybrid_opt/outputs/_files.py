@@ -7,7 +7,9 @@ for a certified path (:func:`run_files` refuses a run that would write another).
 
 Column units: u dimensionless in [0, 1]; x, y, z and l1..l9 in mm; alpha, beta, gamma in
 rad; ratios dimensionless; t in s; v in mm/s; a in mm/s^2; f in N; max_joint_angle_deg in
-deg; min_clearance in mm.
+deg; min_clearance in mm. :data:`UNITS` holds them for every column name a CSV of the tool
+carries: ``summary.json``'s ``columns`` gives each written CSV's columns with their units
+(:func:`column_units`), its ``units`` those of its numeric keys (:func:`summary_units`).
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ __all__ = [
     "JERK_COLUMNS",
     "PATH_COLUMNS",
     "PROFILE_COLUMNS",
+    "SUMMARY_UNITS",
     "UNCERTIFIED_PATH_SUFFIX",
+    "UNITS",
+    "column_units",
+    "csv_header",
     "csv_text",
     "is_plan_file",
     "path_columns",
@@ -45,6 +51,7 @@ __all__ = [
     "profile_file_name",
     "read_path_csv",
     "run_files",
+    "summary_units",
     "write_path_csv",
     "write_profile_csv",
     "write_summary",
@@ -68,6 +75,136 @@ FORCE_COLUMNS = [f"f{i}" for i in range(1, 10)]
 JERK_COLUMNS = [f"j{i}" for i in range(1, 10)]
 #: how the file name of a path that is not certified ends (after the method's name)
 UNCERTIFIED_PATH_SUFFIX = "_path_uncertified.csv"
+
+#: the unit of every column name a CSV of hybrid_opt carries (``-``: dimensionless, a count,
+#: a flag or text), for the ``columns`` map of a folder's JSON (:func:`column_units`)
+UNITS: dict[str, str] = {
+    "segment": "-",
+    "t": "s",
+    "u": "-",
+    **dict.fromkeys(["x", "y", "z"], "mm"),
+    **dict.fromkeys(["alpha", "beta", "gamma"], "rad"),
+    **dict.fromkeys(["delta_z", "delta_alpha", "delta_beta"], "-"),
+    **{f"l{i}": "mm" for i in range(1, 10)},
+    **{f"v{i}": "mm/s" for i in range(1, 10)},
+    **{f"a{i}": "mm/s^2" for i in range(1, 10)},
+    **{f"j{i}": "mm/s^3" for i in range(1, 10)},
+    **{f"f{i}": "N" for i in range(1, 10)},
+    "det_hex_ratio": "-",
+    "det_tri_ratio": "-",
+    "max_joint_angle_deg": "deg",
+    "min_clearance": "mm",
+    # workspace.csv
+    "feasible": "-",
+    **dict.fromkeys(["delta_best", "delta_z_best", "delta_alpha_best", "delta_beta_best"], "-"),
+    "margin_best": "-",
+    "admissible_fraction": "-",
+    "delta_intervals": "-",
+    # a batch's results.csv
+    **dict.fromkeys(["name", "source", "method", "status", "certified", "reason"], "-"),
+    **dict.fromkeys(["timing", "delta_mode"], "-"),
+    "min_stroke_margin": "mm",
+    **dict.fromkeys(["min_det_hex_ratio", "min_det_tri_ratio"], "-"),
+    "max_offset": "mm",
+    **dict.fromkeys(["solve_time_s", "duration_s", "wall_s"], "s"),
+}
+
+#: the unit of every numeric key of a method's entry in ``summary.json`` (and of a task
+#: segment's), for its ``units`` map (:func:`summary_units`); lists (``max_leg_step``,
+#: ``max_force``, ``c_off``...) have one unit for all their numbers
+SUMMARY_UNITS: dict[str, str] = {
+    "min_stroke_margin": "mm",
+    "min_det_hex_ratio": "-",
+    "min_det_tri_ratio": "-",
+    "max_offset": "mm",
+    "max_delta_step": "-",
+    "max_leg_step": "mm",
+    "solve_time_s": "s",
+    "samples": "-",
+    "dense_points_checked": "-",
+    "max_force_ratio": "-",
+    "max_force": "N",
+    "max_dynamic_force_ratio": "-",
+    "force_stretch": "-",
+    "max_joint_angle_deg": "deg",
+    "min_clearance": "mm",
+    "duration_s": "s",
+    "duration_naive_s": "s",
+    "duration_lower_bound_s": "s",
+    "duration_toppra_s": "s",
+    "duration_jerk_free_s": "s",
+    "toppra_time_s": "s",
+    "time_stretch": "-",
+    "max_speed_ratio": "-",
+    "max_accel_ratio": "-",
+    "max_jerk_ratio": "-",
+    "max_leg_error_mm": "mm",
+    "replay_position_error_mm": "mm",
+    "replay_angle_error_rad": "rad",
+    "profile_rows": "-",
+    "corrected_intervals": "-",
+    "correction_rounds": "-",
+    "constraint_points": "-",
+    "iterations": "-",
+    "c_delta": "-",
+    "c_off": "mm",
+    "detour_samples": "-",
+    "first_detour_u": "-",
+    "first_repair_u": "-",
+    "proof_rejections": "-",
+    "serial_repairs": "-",
+    "dwell_s": "s",
+}
+
+
+def column_units(files: dict[str, list[str]]) -> dict[str, dict[str, str]]:
+    """The ``columns`` map of a folder's JSON: ``{file: {column: unit}}`` for the columns of
+    each CSV written (units from :data:`UNITS`; ``-`` dimensionless).
+
+    Parameters
+    ----------
+    files : dict of str to list of str
+        Each CSV's file name and its header's column names, in order.
+
+    Raises
+    ------
+    HybridOptError
+        A column without a unit in :data:`UNITS`.
+    """
+    out: dict[str, dict[str, str]] = {}
+    for name, columns in files.items():
+        missing = [c for c in columns if c not in UNITS]
+        if missing:
+            raise HybridOptError(f"{name}: columns without a unit: {', '.join(missing)}")
+        out[name] = {c: UNITS[c] for c in columns}
+    return out
+
+
+def _is_numeric(v: object) -> bool:
+    if isinstance(v, list | tuple):
+        return len(v) > 0 and all(_is_numeric(x) for x in v)
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def summary_units(results: dict[str, dict]) -> dict[str, str]:
+    """The ``units`` map of ``summary.json``: ``{key: unit}`` for each key of
+    :data:`SUMMARY_UNITS` that a method's entry (or one of a task's ``segments``) holds as
+    a number, a list of numbers or null."""
+    keys: set[str] = set()
+    for entry in results.values():
+        for item in [entry, *entry.get("segments", [])]:
+            if not isinstance(item, dict):
+                continue
+            keys.update(
+                k for k, v in item.items() if k in SUMMARY_UNITS and (v is None or _is_numeric(v))
+            )
+    return {k: SUMMARY_UNITS[k] for k in sorted(keys)}
+
+
+def csv_header(file: Path) -> list[str]:
+    """The column names of a CSV file's first line."""
+    with open(file, newline="") as fh:
+        return next(csv.reader(fh), [])
 
 
 def path_file_name(method: str, certified: bool) -> str:
@@ -115,12 +252,19 @@ def run_files(outcome: RunResult) -> dict[str, dict[str, str | None]]:
     return files
 
 
+#: the columns that hold whole numbers (a task's segment index): written as integers
+INTEGER_COLUMNS = frozenset({"segment"})
+
+
 def csv_text(columns: list[str], rows: np.ndarray) -> str:
+    """The CSV text of ``rows`` under the header ``columns``: each number as its shortest
+    exact ``repr``, the :data:`INTEGER_COLUMNS` as integers (``0``, not ``0.0``)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
+    whole = [name in INTEGER_COLUMNS for name in columns]
     for row in np.asarray(rows, dtype=float):
-        w.writerow([repr(float(x)) for x in row])
+        w.writerow([str(int(x)) if i else repr(float(x)) for x, i in zip(row, whole, strict=True)])
     return buf.getvalue()
 
 
@@ -185,10 +329,22 @@ def write_summary(
     views: dict[str, str] | None = None,
 ) -> Path:
     """Write ``summary.json``: ``{"problem": name, "results": {method: {...}}}``, then
-    ``"views": {file: "written" | "skipped: <why>" | "not drawn: <error>"}`` when given."""
+    ``"views": {file: "written" | "skipped: <why>" | "not drawn: <error>"}`` when given,
+    ``"columns"`` (the unit of each column of each CSV a method's ``path_file`` and
+    ``profile_file`` name, read from the files written in ``directory``,
+    :func:`column_units`) and ``"units"`` (the unit of each numeric key of the results,
+    :func:`summary_units`)."""
     target = Path(directory) / "summary.json"
     body: dict = {"problem": problem_name, "results": results}
     if views is not None:
         body["views"] = views
+    written = {
+        name: csv_header(Path(directory) / name)
+        for entry in results.values()
+        for name in (entry.get("path_file"), entry.get("profile_file"))
+        if name and (Path(directory) / name).is_file()
+    }
+    body["columns"] = column_units(written)
+    body["units"] = summary_units(results)
     write_atomic(target, json.dumps(jsonable(body), indent=2) + "\n")
     return target

@@ -196,7 +196,27 @@ def _files_html(method: str, s: dict, certified: bool) -> list[str]:
     return [f"<li id='files-{_e(method)}'{cls}>{text}</li>"]
 
 
-def _method_html(method: str, s: dict) -> str:
+def _violation_text(v: Any) -> str:
+    """A summary's violation (``{measure, leg, u_from, u_to, u_worst, value, limit}``, joint
+    or pair names beside) in words: :meth:`hybrid_opt.certify.Violation.describe`."""
+    from hybrid_opt.certify import Violation
+
+    try:
+        keys = ("measure", "leg", "u_from", "u_to", "u_worst", "value", "limit")
+        return Violation(**{k: v[k] for k in keys}).describe()
+    except (KeyError, TypeError, ValueError, IndexError):  # not a violation's record
+        return str(v)
+
+
+def _offset_line(s: dict, max_offset: float | None) -> list[str]:
+    """The largest offset from the nominal path (mm) and its limit, ``detour.max_offset``."""
+    if s.get("max_offset") is None:
+        return []
+    limit = "" if max_offset is None else f" (limit {max_offset:g} mm)"
+    return [f"<li>largest offset from the nominal path {_num(s['max_offset'], 3)} mm{limit}</li>"]
+
+
+def _method_html(method: str, s: dict, max_offset: float | None = None) -> str:
     cert = s.get("certificate") or {}
     lb = cert.get("min_lower_bound") or {}
     ok = bool(s.get("certified"))
@@ -217,7 +237,9 @@ def _method_html(method: str, s: dict) -> str:
         )
         if lb:
             parts = ", ".join(
-                f"{_e(k)} {_num(v, 4)}{_BOUND_UNITS.get(k, '')}" for k, v in lb.items()
+                f"{_e(k)}{' reserve' if k == 'offset' else ''} {_num(v, 4)}"
+                f"{_BOUND_UNITS.get(k, '')}"
+                for k, v in lb.items()
             )
             lines.append(
                 f"<li>smallest proven margins (limit subtracted, >= 0 is safe): {parts}</li>"
@@ -225,7 +247,7 @@ def _method_html(method: str, s: dict) -> str:
         for u in cert.get("unproven") or []:
             lines.append(f"<li class='bad'>unproven: {_e(u)}</li>")
     for v in (s.get("violations") or [])[:5]:
-        lines.append(f"<li class='bad'>violation: {_e(v)}</li>")
+        lines.append(f"<li class='bad'>violation: {_e(_violation_text(v))}</li>")
     worst = s.get("worst") or {}
     if worst:
         lines.append(
@@ -233,6 +255,7 @@ def _method_html(method: str, s: dict) -> str:
             f"{' leg ' + _e(worst['leg']) if worst.get('leg') else ''} at u = "
             f"{_num(worst.get('u'), 3)}</li>"
         )
+    lines += _offset_line(s, max_offset)
     lines += _joint_html(method, s)
     lines.append(f"<li>split factor: {_e(s.get('delta_mode', 'scalar'))}</li>")
     lines += _files_html(method, s, ok)
@@ -304,7 +327,8 @@ def report_html(
     if problems:
         items = "".join(f"<li>{_e(p)}</li>" for p in problems)
         issues = f'<h2>Views not drawn</h2><ul id="view-problems">{items}</ul>'
-    methods = "".join(_method_html(m, s) for m, s in summaries.items())
+    max_offset = problem.detour.max_offset
+    methods = "".join(_method_html(m, s, max_offset) for m, s in summaries.items())
     return _PAGE.format(
         name=_e(problem.name),
         verdict_class="safe" if safe else "unsafe",

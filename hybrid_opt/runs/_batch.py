@@ -35,6 +35,7 @@ from typing import Any
 
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
+from hybrid_opt.outputs import column_units, csv_header
 from hybrid_opt.runs._batch_csv import (
     ERROR_STATUSES,
     RESULT_COLUMNS,
@@ -144,7 +145,10 @@ def _write_summary(out: Path, meta: dict, rows: list[dict]) -> None:
                 for r in rs
             },
         }
-    text = json.dumps({"batch": meta, "problems": problems}, indent=2, allow_nan=False)
+    written = {RESULTS: csv_header(out / RESULTS)} if (out / RESULTS).is_file() else {}
+    columns = column_units(written)  # the unit of each column of results.csv
+    body = {"batch": meta, "problems": problems, "columns": columns}
+    text = json.dumps(body, indent=2, allow_nan=False)
     write_atomic(out / SUMMARY, text + "\n")
 
 

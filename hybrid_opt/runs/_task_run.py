@@ -4,7 +4,10 @@ Each segment goes through :func:`hybrid_opt.runs.run` (segments are independent 
 their stops). A method's task result is certified only if every segment's is; its reason
 names the first segment that is not (and the u within it, from the segment's reason). The
 profile is the segments' profiles (each at rest at its stops, moving through pass-through
-waypoints) with the dwell at each stop held between them, on one continuous time axis.
+waypoints) with the dwell at each stop held between them, on one control clock: every row
+at ``t = k / rate_hz``. The stops land on the clock: the robot rests until the next tick
+(less than one period, so every limit holds and no segment is re-timed), and a dwell is
+held for whole periods (rounded up).
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ from hybrid_opt.runs._pipeline import run
 
 __all__ = ["TaskRun", "run_task", "task_profile", "write_task"]
 
+#: how far (in control periods) a time may be from a tick and still be on it
+CLOCK_TOL = 1e-6
+
 
 @dataclass(frozen=True)
 class TaskRun:
@@ -65,6 +71,8 @@ class TaskRun:
             status = parts[bad]["status"]
             reason = f"{self.task.segment_label(bad)}: {parts[bad]['reason']}"
         durations = [p.get("duration_s") for p in parts]
+        rate = self.task.segments[0].timing.rate_hz
+        dwell_ticks = sum(_clock_ticks(d, rate) for d in self.task.dwells)
         timed = all(d is not None for d in durations)
         certs = [p["certificate"] for p in parts]
         lbs = [c["min_lower_bound"] for c in certs]
@@ -92,6 +100,16 @@ class TaskRun:
         forces.update(merge_joint_figures(parts))
         bound_keys += tuple(k for k in ("joint_angle", "clearance") if k in lbs[0])
 
+        # the reference durations (s): the segments' own, summed, plus the dwells as held;
+        # each only where every segment has it (as the comparison table reads them)
+        reference: dict[str, Any] = {}
+        for key in ("duration_jerk_free_s", "duration_naive_s", "duration_lower_bound_s"):
+            if all(p.get(key) is not None for p in parts):
+                reference[key] = sum(p[key] for p in parts) + dwell_ticks / rate
+        objectives = {p.get("objective") for p in parts}
+        if len(objectives) == 1 and None not in objectives:
+            reference["objective"] = objectives.pop()
+
         return {
             "status": status,
             "certified": status == "certified",
@@ -103,13 +121,15 @@ class TaskRun:
             "max_delta_step": max(p["max_delta_step"] for p in parts),
             "max_leg_step": np.max([p["max_leg_step"] for p in parts], axis=0).tolist(),
             "solve_time_s": sum(p["solve_time_s"] for p in parts),
-            "duration_s": sum(durations) + sum(self.task.dwells) if timed else None,
-            "duration_jerk_free_s": (
-                sum(p["duration_jerk_free_s"] for p in parts) + sum(self.task.dwells)
-                if all(p.get("duration_jerk_free_s") is not None for p in parts)
+            # on the control clock, as the profile runs: each segment to the tick its stop
+            # lands on, each dwell in whole periods (rounded up)
+            "duration_s": (
+                (sum(_clock_ticks(d, rate) for d in durations) + dwell_ticks) / rate
+                if timed
                 else None
             ),
-            "dwell_s": sum(self.task.dwells),
+            "dwell_s": dwell_ticks / rate,
+            **reference,
             **forces,
             "delta_mode": (
                 "per_freedom" if any(p["delta_mode"] == "per_freedom" for p in parts) else "scalar"
@@ -184,12 +204,17 @@ def run_task(
 
 def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
     """The task's profile table (rows: ``segment, t, u, l1..l9, v1..v9, a1..a9`` [``,
-    j1..j9``] [``, f1..f9``]): each segment's, then the dwell at the stop after it held at
-    the control rate (at rest: zero rates, the static forces); None when a segment is not
-    timed."""
+    j1..j9``] [``, f1..f9``]), every row on the control clock ``t = k / rate_hz``: each
+    segment's rows at control periods from its start, its stop landed on the next tick
+    (the robot rests there for less than one period: a row at rest with the stop's legs),
+    then the dwell at that stop held for whole periods (rounded up), at rest (zero rates,
+    the static forces). None when a segment is not timed.
+
+    A pass-through waypoint has no row of its own (it falls between two ticks); the path
+    CSV holds it exactly.
+    """
     task = outcome.task
     rate = task.segments[0].timing.rate_hz
-    rows, t0 = [], 0.0
     profiles = [seg.runs[method].timing.profile for seg in outcome.segments]
     if any(p is None for p in profiles):
         return None
@@ -197,74 +222,67 @@ def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
     # f (9, N) where the robot has force limits: at a stop they are the static ones
     forced = task.segments[0].force_limits is not None
     n_rates = min(p.table().shape[1] for p in profiles) - 11 - (9 if forced else 0)
+    rows: list[np.ndarray] = []
+    tick = 0  # the task clock, in whole periods
 
-    def at_rest(k: int, u: float) -> np.ndarray:
-        """The columns after the legs of a row at rest at u of segment k."""
+    def at_rest(k: int, u: float, legs: np.ndarray, ticks: np.ndarray) -> np.ndarray:
+        """Rows of segment k at rest at u with ``legs``, at the given ticks."""
         rates = np.zeros(n_rates)
-        if not forced:
-            return rates
-        seg = task.segments[k]
-        poses, deltas = outcome.segments[k].runs[method].result.path.curve(np.array([u]))
-        return np.concatenate([rates, seg.robot.leg_forces(poses, deltas, seg.load)[0]])
-
-    def hold(legs: np.ndarray, u: float, seg: int, dwell: float):
-        nonlocal t0
-        if dwell <= 0:
-            return
-        times = np.arange(1, int(np.floor(dwell * rate + 1e-9)) + 1) / rate
-        if len(times) == 0 or dwell - times[-1] > 1e-12:
-            times = np.append(times, dwell)
-        block = np.column_stack(
+        if forced:
+            seg = task.segments[k]
+            poses, deltas = outcome.segments[k].runs[method].result.path.curve(np.array([u]))
+            rates = np.concatenate([rates, seg.robot.leg_forces(poses, deltas, seg.load)[0]])
+        n = len(ticks)
+        return np.column_stack(
             [
-                np.full(len(times), seg),
-                t0 + times,
-                np.full(len(times), u),
-                np.repeat(legs[None], len(times), axis=0),
-                np.repeat(at_rest(seg, u)[None], len(times), axis=0),
+                np.full(n, k),
+                ticks / rate,
+                np.full(n, u),
+                np.repeat(legs[None], n, axis=0),
+                np.repeat(rates[None], n, axis=0),
             ]
         )
-        rows.append(block)
-        t0 += dwell
 
-    for k, seg in enumerate(outcome.segments):
-        prof = profiles[k]
-        table = _with_waypoint_rows(prof.table(), task.segments[k], seg.runs[method].result)
+    def hold(legs: np.ndarray, u: float, k: int, dwell: float) -> None:
+        nonlocal tick
+        n = _clock_ticks(dwell, rate)
+        if n:
+            rows.append(at_rest(k, u, legs, tick + np.arange(1, n + 1)))
+            tick += n
+
+    for k, table in enumerate(p.table() for p in profiles):
         if forced:  # the rates kept (v, a, and j where every segment has them), then f
             table = np.column_stack([table[:, : 11 + n_rates], table[:, -9:]])
         else:
             table = table[:, : 11 + n_rates]
         if k == 0:
-            first = np.column_stack([[0.0], [t0], [0.0], table[:1, 2:11], at_rest(0, 0.0)[None]])
-            rows.append(first)
+            rows.append(at_rest(0, 0.0, table[0, 2:11], np.array([0])))
             hold(table[0, 2:11], 0.0, 0, task.dwells[0])
-        start = 1 if len(table) > 1 else 0  # its first row repeats the stop held before
-        block = np.column_stack([np.full(len(table) - start, k), t0 + table[start:, 0]])
-        rows.append(np.column_stack([block, table[start:, 1:]]))
-        t0 += float(table[-1, 0])
+        periods = table[:, 0] * rate
+        near = np.rint(periods)
+        end = _clock_ticks(float(table[-1, 0]), rate)
+        # the segment's rows at its control periods; its first repeats the stop held before
+        keep = np.abs(periods - near) <= CLOCK_TOL
+        keep[0] = keep[-1] = False
+        keep &= near < end  # the tick of the stop is the stop's row
+        body = table[keep].copy()
+        body[:, 0] = (tick + near[keep]) / rate
+        rows.append(np.column_stack([np.full(len(body), k), body]))
+        if abs(periods[-1] - end) <= CLOCK_TOL:  # the segment ends on a tick: its own row
+            last = table[-1:].copy()
+            last[0, 0] = (tick + end) / rate
+            rows.append(np.column_stack([[k], last]))
+        else:  # the stop lands on the next tick: at rest there
+            rows.append(at_rest(k, 1.0, table[-1, 2:11], np.array([tick + end])))
+        tick += end
         hold(table[-1, 2:11], 1.0, k, task.dwells[k + 1])
     return np.vstack(rows)
 
 
-def _with_waypoint_rows(table: np.ndarray, segment, result) -> np.ndarray:
-    """A segment's profile table (t, u, legs, v, a) with a row at each pass-through
-    waypoint: its legs are the waypoint's (the planned path's at that u, exactly); its time,
-    speeds and accelerations are interpolated between the neighbouring control periods (a
-    convex combination, so within the limits)."""
-    if not segment.via_u:
-        return table
-    rows = []
-    for uj in segment.via_u:
-        k = int(np.searchsorted(table[:, 1], uj))
-        if 0 < k < len(table) and table[k, 1] != uj:
-            w = (uj - table[k - 1, 1]) / (table[k, 1] - table[k - 1, 1])
-            row = (1 - w) * table[k - 1] + w * table[k]
-            row[1] = uj
-            row[2:11] = segment.robot.leg_lengths(*result.path.curve(np.array([uj])))[0]
-            rows.append(row)
-    if not rows:
-        return table
-    out = np.vstack([table, np.array(rows)])
-    return out[np.argsort(out[:, 0], kind="stable")]
+def _clock_ticks(duration: float, rate_hz: float) -> int:
+    """The whole control periods that hold ``duration`` (s) at ``rate_hz``: rounded up, a
+    duration within :data:`CLOCK_TOL` periods of a tick taken as that tick."""
+    return int(np.ceil(duration * rate_hz - CLOCK_TOL))
 
 
 def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path:

@@ -224,7 +224,7 @@ def run_workspace(
         A bad file, grid or option; a grid over :data:`MAX_POSES` poses or
         :data:`MAX_EVALUATIONS` evaluations (with the estimate).
     """
-    from hybrid_opt.outputs import write_staged
+    from hybrid_opt.outputs import column_units, write_staged
 
     t_start = time.perf_counter()
     g = grid if isinstance(grid, Grid) else parse_grid(grid, orientation)
@@ -328,6 +328,7 @@ def run_workspace(
         "kernel_cpu_s": cpu_s,
         "workers": used,
         "poses_per_s_per_core": result.poses_per_s_per_core,
+        "columns": column_units({"workspace.csv": header.strip().split(",")}),
     }
 
     def fill(folder: Path) -> None:

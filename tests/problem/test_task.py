@@ -72,14 +72,18 @@ def test_the_profile_passes_through_every_waypoint_and_rests_at_stops(square_run
     legs = np.column_stack([prof[f"l{i}"] for i in range(1, 10)])
     v = np.column_stack([prof[f"v{i}"] for i in range(1, 10)])
     robot = task.robot
-    # the path CSV has a row exactly at every waypoint; the profile reaches its legs
+    # the path CSV has a row exactly at every waypoint; the profile reaches the legs of each
+    # stop, and passes each pass-through waypoint between two ticks (its rows are on the
+    # control clock): within half a period at the largest speed
+    period = 1 / task.segments[0].timing.rate_hz
     for i, w in enumerate(task.waypoints):
         rows = np.flatnonzero(np.all(np.abs(_poses(path) - np.asarray(w.pose)) < 1e-9, axis=1))
         assert len(rows), f"no path row at waypoint {i}"
         r = rows[0]
         delta = np.array([path["delta_z"][r], path["delta_alpha"][r], path["delta_beta"][r]])
         target = robot.leg_lengths(np.asarray(w.pose), delta[None, :])[0]
-        assert np.min(np.max(np.abs(legs - target), axis=1)) < 1e-6, i
+        near = np.min(np.max(np.abs(legs - target), axis=1))
+        assert near < (1e-6 if w.stop else np.max(np.abs(v)) * period / 2), i
     # at rest at each stop for its dwell, moving through the pass-through waypoints
     t, seg = prof["t"], prof["segment"]
     assert np.all(np.diff(t) >= -1e-12) and t[-1] == pytest.approx(
