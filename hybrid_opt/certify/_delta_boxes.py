@@ -18,6 +18,7 @@ from hybrid_opt.certify._joint_rows import (
     closest_directions,
     corner_projections,
     cos_limits,
+    cos_limits_below,
     distance_lower,
     distance_upper_over,
     joint_cosines,
@@ -149,13 +150,11 @@ def _group_rows(measure, robot, limits, kin_p, kin_d, pose_pts, delta_p, delta_d
         der = f_d.der.mag()
         return lo, hi, np.concatenate([der, der])
     if measure == "joint_angle":
-        cosl = cos_limits(limits.joint_limits)[:, None]
-        c = _centred(
-            joint_cosines(robot, kin_p, INTERVAL_OPS),
-            joint_cosines(robot, kin_d, DUAL_OPS),
-            radius,
-        )
-        return down(c.lo - cosl), up(c.hi - cosl), joint_cosines(robot, kin_d, DUAL_OPS).der.mag()
+        cosl = cos_limits(limits.joint_limits)[:, None]  # above cos(max): for lower bounds
+        cosl_below = cos_limits_below(limits.joint_limits)[:, None]  # for upper bounds
+        c_d = joint_cosines(robot, kin_d, DUAL_OPS)
+        c = _centred(joint_cosines(robot, kin_p, INTERVAL_OPS), c_d, radius)
+        return down(c.lo - cosl), up(c.hi - cosl_below), c_d.der.mag()
     # clearance: the separating plane of each pair's closest points at the boxes' midpoints
     mid_pose = tuple(0.5 * x.lo + 0.5 * x.hi for x in pose_pts)
     mid_delta = tuple(0.5 * x.lo + 0.5 * x.hi for x in delta_p)

@@ -16,6 +16,7 @@ from hybrid_opt.certify._joint_rows import (
     closest_directions,
     corner_projections,
     cos_limits,
+    cos_limits_below,
     distance_lower,
     distance_upper_at,
     joint_cosines,
@@ -58,9 +59,10 @@ def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: 
     if "force" in groups:
         plain["force"] = _force_margins(force_enclosure(robot, kin_v, pose_v, limits.load), limits)
     if "joint_angle" in groups:
-        cosl = cos_limits(limits.joint_limits)[:, None]
+        cosl = cos_limits(limits.joint_limits)[:, None]  # above cos(max): for lower bounds
+        cosl_below = cos_limits_below(limits.joint_limits)[:, None]  # for upper bounds
         c = joint_cosines(robot, kin_v, INTERVAL_OPS)
-        plain["joint_angle"] = (down(c.lo - cosl), up(c.hi - cosl))
+        plain["joint_angle"] = (down(c.lo - cosl), up(c.hi - cosl_below))
     if "clearance" in groups:
         n, s_star, t_star = closest_directions(robot, tuple(mid[:6]), tuple(mid[6:]))
         n_up = norm_up(n)
@@ -88,7 +90,7 @@ def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: 
             c_p = joint_cosines(robot, kin_p, INTERVAL_OPS)
             c_d = joint_cosines(robot, kin_s, DUAL_OPS)
             refined_lo.append(down(_centred(c_p, c_d, r).lo - cosl))
-            refined_hi.append(up(c_p.hi - cosl))
+            refined_hi.append(up(c_p.hi - cosl_below))
         else:
             n_sub = tuple(x[:, todo] for x in n)
             c_p = corner_projections(robot, kin_p, INTERVAL_OPS, n_sub)

@@ -71,11 +71,18 @@ def cos_limits(limits: np.ndarray) -> np.ndarray:
     return up(up(np.cos(np.asarray(limits, dtype=float))))
 
 
+def cos_limits_below(limits: np.ndarray) -> np.ndarray:
+    """Lower bounds of ``cos(max_angle)``, (18,): for the margins' *upper* bounds (a margin
+    ``cos(theta) - cos(max_angle)`` is below ``cos(theta).hi - cos_limits_below``), which
+    prove a violation."""
+    return down(down(np.cos(np.asarray(limits, dtype=float))))
+
+
 def angle_reserve(cos_lower: np.ndarray, limits: np.ndarray) -> np.ndarray:
     """Lower bounds of ``max_angle - theta`` (rad) from lower bounds of ``cos(theta)``: theta
     is at most ``arccos(cos_lower)`` (rounded up twice: numpy's arccos is within an ulp)."""
     c = np.clip(np.nan_to_num(cos_lower, nan=-1.0), -1.0, 1.0)
-    theta_up = np.minimum(up(up(np.arccos(c))), np.pi)
+    theta_up = np.minimum(up(up(np.arccos(c))), up(np.pi))  # float pi is below the real one
     return down(np.asarray(limits, dtype=float) - theta_up)
 
 
