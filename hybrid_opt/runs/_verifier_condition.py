@@ -120,3 +120,16 @@ def _worst_condition(chk: PoseCheck) -> str:
     w = chk.worst()
     leg = f" (leg {w['leg']})" if w["leg"] and w["measure"] in ("stroke", "force") else ""
     return f"smallest normalised margin {w['normalised_margin']:.4g}: {w['measure']}{leg}"
+
+
+def _record_strokes(log, problem, legs: np.ndarray, where) -> None:
+    """Record the legs (N, 9), mm, of ``where``'s rows within their strokes less the stroke
+    margin (the path and the profile check alike)."""
+    m = problem.margins
+    lo, hi = problem.robot.leg_min + m.stroke, problem.robot.leg_max - m.stroke
+    log.record(
+        "legs within their strokes (l columns)",
+        where,
+        _stroke_measures(legs, lo, hi),
+        f"smallest distance to a limit {np.min(np.minimum(legs - lo, hi - legs)):.4f} mm",
+    )

@@ -11,8 +11,8 @@ import numpy as np
 from hybrid_opt.certify import check_poses
 from hybrid_opt.runs._verifier_condition import _condition_measures, _worst_condition
 from hybrid_opt.runs._verifier_log import _above, _Measure, _Where
-from hybrid_opt.runs._verifier_path import _ends
-from hybrid_opt.runs._verifier_replay import _replay_points, _replayed, _sequential
+from hybrid_opt.runs._verifier_path import _between_rows, _ends
+from hybrid_opt.runs._verifier_replay import _replayed, _sequential
 from hybrid_opt.runs._verifier_table import LEGS, POSE, Table
 from hybrid_opt.runs._verifier_tolerances import FD_FORCE_TOL, UNDETERMINED
 
@@ -84,18 +84,7 @@ def _replay_profile(log, problem, table: Table, t, u, where, reference, factor):
     )
     if n > 1:
         gaps = _Where.gaps(u, t, factor)
-        r = gaps.row
-        w = (gaps.position - r)[:, None]
-        between = (1 - w) * legs[r] + w * legs[r + 1]
-        q_between = (1 - w) * q_legs[r] + w * q_legs[r + 1]
-        rp, rd, _, rep = _replay_points(problem, between, q_between, safe[r], deltas[r])
-        chk = check_poses(problem, rp, rd)
-        log.record(
-            f"between rows, linear in leg space ({factor - 1} points a gap, forward kinematics)",
-            gaps,
-            [rep, *_condition_measures(chk, stroke=False)],
-            _worst_condition(chk),
-        )
+        _between_rows(log, problem, gaps, legs, q_legs, safe, deltas, factor)
     return safe, deltas, failed
 
 

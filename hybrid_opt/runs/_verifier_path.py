@@ -15,7 +15,7 @@ from hybrid_opt.certify import check_poses
 from hybrid_opt.kinematics import joint_angles_batch, leg_forces_batch, pair_distances_batch
 from hybrid_opt.runs._verifier_condition import (
     _condition_measures,
-    _stroke_measures,
+    _record_strokes,
     _worst_condition,
 )
 from hybrid_opt.runs._verifier_log import _Log, _Measure, _Where
@@ -156,15 +156,8 @@ def _ends(log: _Log, problem: Problem, poses, q_pose, where: _Where, name: str):
 def _verify_path(problem: Problem, table: Table, log: _Log, factor: int, planned) -> None:
     u = table.values["u"]
     poses, deltas, legs = table.stack(POSE), table.stack(DELTA), table.stack(LEGS)
-    m = problem.margins
-    lo, hi = problem.robot.leg_min + m.stroke, problem.robot.leg_max - m.stroke
     rows = _Where.rows(u)
-    log.record(
-        "legs within their strokes (l columns)",
-        rows,
-        _stroke_measures(legs, lo, hi),
-        f"smallest distance to a limit {np.min(np.minimum(legs - lo, hi - legs)):.4f} mm",
-    )
+    _record_strokes(log, problem, legs, rows)
     _columns_check(log, problem, table, poses, deltas, rows)
     _ends(log, problem, poses, table.q(POSE), rows, "first and last rows at start and goal")
     chk = check_poses(problem, poses, deltas)
@@ -178,19 +171,7 @@ def _verify_path(problem: Problem, table: Table, log: _Log, factor: int, planned
         log.note("one row: nothing between rows to check")
         return
     gaps = _Where.gaps(u, None, factor)
-    r = gaps.row
-    w = (gaps.position - r)[:, None]
-    between = (1 - w) * legs[r] + w * legs[r + 1]
-    q_legs = table.q(LEGS)
-    q_between = (1 - w) * q_legs[r] + w * q_legs[r + 1]
-    rp, rd, _, replay = _replay_points(problem, between, q_between, poses[r], deltas[r])
-    chk = check_poses(problem, rp, rd)
-    log.record(
-        f"between rows, linear in leg space ({factor - 1} points a gap, forward kinematics)",
-        gaps,
-        [replay, *_condition_measures(chk, stroke=False)],
-        _worst_condition(chk),
-    )
+    _between_rows(log, problem, gaps, legs, table.q(LEGS), poses, deltas, factor)
     if planned is not None:
         curve, label = planned
         dense = _Where.gaps(u, None, factor)
@@ -202,3 +183,21 @@ def _verify_path(problem: Problem, table: Table, log: _Log, factor: int, planned
             _condition_measures(chk),
             _worst_condition(chk),
         )
+
+
+def _between_rows(log, problem, gaps, legs, q_legs, guess_poses, guess_deltas, factor) -> None:
+    """Record the condition between rows as a controller joins them: the legs (N, 9), mm,
+    interpolated linearly at ``gaps`` and taken back to poses by forward kinematics (from
+    the row before's pose and Delta); ``q_legs`` are the legs' print precisions."""
+    r = gaps.row
+    w = (gaps.position - r)[:, None]
+    between = (1 - w) * legs[r] + w * legs[r + 1]
+    q_between = (1 - w) * q_legs[r] + w * q_legs[r + 1]
+    rp, rd, _, replay = _replay_points(problem, between, q_between, guess_poses[r], guess_deltas[r])
+    chk = check_poses(problem, rp, rd)
+    log.record(
+        f"between rows, linear in leg space ({factor - 1} points a gap, forward kinematics)",
+        gaps,
+        [replay, *_condition_measures(chk, stroke=False)],
+        _worst_condition(chk),
+    )

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.runs._verifier_condition import _stroke_measures
+from hybrid_opt.runs._verifier_condition import _record_strokes
 from hybrid_opt.runs._verifier_curve import _reference
 from hybrid_opt.runs._verifier_log import _above, _Log, _Measure, _Where
 from hybrid_opt.runs._verifier_motion import _fd_forces, _replay_profile
@@ -83,15 +83,7 @@ def _clock(log: _Log, problem: Problem, t, u, where: _Where) -> bool:
 
 def _limits_at_rows(log, problem, table: Table, where: _Where):
     """The legs and the v, a, j and f columns at the rows."""
-    m = problem.margins
-    lo, hi = problem.robot.leg_min + m.stroke, problem.robot.leg_max - m.stroke
-    legs = table.stack(LEGS)
-    log.record(
-        "legs within their strokes (l columns)",
-        where,
-        _stroke_measures(legs, lo, hi),
-        f"smallest distance to a limit {np.min(np.minimum(legs - lo, hi - legs)):.4f} mm",
-    )
+    _record_strokes(log, problem, table.stack(LEGS), where)
     limits = [("v", problem.v_max, "mm/s", "v_max"), ("a", problem.a_max, "mm/s^2", "a_max")]
     if table.has(["j1"]):
         if problem.j_max is None:
