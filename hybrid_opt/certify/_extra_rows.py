@@ -26,8 +26,8 @@ from hybrid_opt.certify._margins import (
     _centred,
     _force_margins,
     _Limits,
+    _raw,
     force_enclosure,
-    kinematics_enclosure,
     value_part,
 )
 from hybrid_opt.kinematics import DUAL_OPS, INTERVAL_OPS, Dual, down, up
@@ -35,7 +35,7 @@ from hybrid_opt.kinematics import DUAL_OPS, INTERVAL_OPS, Dual, down, up
 __all__: list[str] = []  # the path proof's own helpers
 
 
-def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: np.ndarray):
+def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_p, kin_d, radius: np.ndarray):
     """Lower bounds over the intervals and upper bounds at their midpoints (over the whole
     interval where the plain bound already proves the row) of the optional rows, in the
     order of :meth:`_Limits.groups`; ``(K, M)`` each (K = 18 per group present).
@@ -46,8 +46,9 @@ def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: 
         The path's pose and Delta at the midpoints (point intervals).
     duals : list of 9 Dual, shape (M,)
         The path's pose and Delta over the intervals, with their u-derivatives.
-    kin_d : Kinematics
-        The model on ``duals``.
+    kin_p, kin_d : Kinematics
+        The model on ``comps`` and on ``duals`` (the intervals left unproven take their
+        parts of both: nothing is evaluated twice).
     radius : np.ndarray, shape (M, 1)
         The intervals' radii in u.
     """
@@ -76,8 +77,9 @@ def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: 
     if len(todo) == 0:
         return lower, upper
     sub_p, sub_d = _subset(comps, todo), _subset(duals, todo)
-    kin_p, *_ = kinematics_enclosure(robot, tuple(sub_p[:6]), tuple(sub_p[6:]))
-    kin_s, *_ = kinematics_enclosure(robot, tuple(sub_d[:6]), tuple(sub_d[6:]), DUAL_OPS)
+    m = len(comps[0].lo)
+    kin_p = kin_p.map_scalars(lambda x: _take(x, todo, m))
+    kin_s = kin_d.map_scalars(lambda x: _take(x, todo, m))
     r = radius[todo]
     refined_lo, refined_hi = [], []
     for g in order:
@@ -106,6 +108,16 @@ def extra_rows(robot, limits: _Limits, comps: list, duals: list, kin_d, radius: 
     lower[:, todo] = np.fmax(lower[:, todo], np.vstack(refined_lo))
     upper[:, todo] = np.fmin(upper[:, todo], np.vstack(refined_hi))
     return lower, upper
+
+
+def _take(x, idx: np.ndarray, m: int):
+    """The intervals ``idx`` of a model quantity over the batch (its last axis of length
+    ``m``; a dual's derivative has the parameter axis after it)."""
+    if isinstance(x, Dual):
+        return Dual(_take(x.val, idx, m), _raw(x.der.lo[..., idx, :], x.der.hi[..., idx, :]))
+    if x.lo.shape[-1] != m or x.hi.shape[-1] != m:
+        raise ValueError(f"a model quantity of shape {x.lo.shape} is not over the batch of {m}")
+    return _raw(x.lo[..., idx], x.hi[..., idx])
 
 
 def _subset(inputs: list, idx: np.ndarray) -> list:

@@ -101,7 +101,7 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
     pbox = path.enclose(mid, mid)
     ubox = path.enclose(a, b)
     comps = _path_inputs(pbox, path.scalar_delta)
-    _, legs_p, rh_p, rt_p = kinematics_enclosure(robot, tuple(comps[:6]), tuple(comps[6:]))
+    kin_p, legs_p, rh_p, rt_p = kinematics_enclosure(robot, tuple(comps[:6]), tuple(comps[6:]))
     duals = _path_duals(ubox, path.scalar_delta)
     kin_d, legs_d, rh_d, rt_d = kinematics_enclosure(
         robot, tuple(duals[:6]), tuple(duals[6:]), DUAL_OPS
@@ -121,7 +121,7 @@ def _evaluate_path(robot, path: PathEnclosure, limits: _Limits, a, b) -> _Batch:
     lower = [m_box.lo, off_lower[None]]
     upper_mid = [m_pt.hi, off_upper_mid[None]]
     if limits.groups():  # forces, joint angles, clearance: where their data are given
-        x_lower, x_upper = extra_rows(robot, limits, comps, duals, kin_d, r)
+        x_lower, x_upper = extra_rows(robot, limits, comps, duals, kin_p, kin_d, r)
         lower.append(x_lower)
         upper_mid.append(x_upper)
     return _Batch(
