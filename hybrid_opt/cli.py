@@ -306,8 +306,6 @@ def _solve_task(args, task, methods: tuple[str, ...]) -> int:
 
     from hybrid_opt.runs import run_task
 
-    if args.video:  # refused before the run: a task has no animation to film yet
-        raise InputError("--video: a task (several segments or a dwell) has no video yet")
     if args.objective:
         segs = tuple(s.replace(objective=args.objective) for s in task.segments)
         task = dataclasses.replace(task, segments=segs)
@@ -328,6 +326,10 @@ def _solve_task(args, task, methods: tuple[str, ...]) -> int:
                 if p.get("duration_s") is None
             )
             print(f"{m}: {untimed[m]}")
+    if args.video:  # after the task is written: a slow extra that never loses it
+        from hybrid_opt.runs import write_task_video
+
+        print(write_task_video(outcome, out)[1])
     decisive = _decisive(summaries)
     if not summaries[decisive]["certified"]:
         return EXIT_NOT_CERTIFIED
@@ -345,29 +347,9 @@ def cmd_verify(args) -> int:
 def cmd_view(args) -> int:
     from hybrid_opt.outputs import open_report
 
-    _refuse_task_view(Path(args.outdir))
     report, opened = open_report(args.outdir, browser=not args.no_browser)
     print(f"opened {report}" if opened else str(report))
     return EXIT_OK
-
-
-def _refuse_task_view(out: Path) -> None:
-    """A task's folder without ``report.html``: say that tasks have none yet (not that the
-    run lacks its plots)."""
-    import json
-
-    try:
-        if (out / "report.html").is_file():
-            return
-        results = json.loads((out / "summary.json").read_text()).get("results") or {}
-    except (OSError, ValueError, AttributeError):
-        return  # not a run's folder: open_report says so
-    entries = results.values() if isinstance(results, dict) else ()
-    if any(isinstance(r, dict) and "segments" in r for r in entries):
-        raise InputError(
-            f"view: {str(out)[:200]}: a task's folder; tasks have no report.html or "
-            "animation.html yet (see task.png and profiles.png there)"
-        )
 
 
 def cmd_bench(args) -> int:

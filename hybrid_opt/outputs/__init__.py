@@ -44,8 +44,9 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_notes": ["reason_lines"],
         "_staging": ["write_staged"],
         "_table": ["comparison_rows", "comparison_table"],
-        "_video": ["write_video"],
-        "_views": ["open_report", "write_views"],
+        "_video": ["VIDEO_FPS", "write_video"],
+        "_task_scene": ["task_scene"],
+        "_views": ["open_report", "write_task_views", "write_views"],
         "_workspace_figures": ["plot_workspace"],
     },
 )

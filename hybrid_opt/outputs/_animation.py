@@ -41,12 +41,14 @@ from hybrid_opt.outputs._animation_page import (
 from hybrid_opt.outputs._scene import (
     CYLINDER_SIDES,
     DEFAULT_FPS,
+    Landmarks,
     MethodFrames,
-    animated_methods,
+    Scene,
     cylinder_faces,
     cylinder_mesh,
     leg_axes,
-    nominal_tool_path,
+    problem_landmarks,
+    run_scene,
 )
 
 if TYPE_CHECKING:
@@ -62,6 +64,7 @@ __all__ = [
     "has_cylinders",
     "has_forces",
     "plotly_js",
+    "stop_times",
     "write_animation",
 ]
 
@@ -286,8 +289,13 @@ def _line(name: str, points: np.ndarray, colour: str, width: float, **extra) -> 
     return trace
 
 
-def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
+def figure_dict(
+    problem: Problem, frames: dict[str, MethodFrames], landmarks: Landmarks | None = None
+) -> dict:
     """The plotly figure (``data``, ``layout``) at the first frame of the first method.
+
+    ``landmarks`` (:class:`~hybrid_opt.outputs._scene.Landmarks`) gives the nominal path and
+    the marked points; by default the problem's own (its start and goal).
 
     Every trace is a ``scatter3d`` (WebGL); the moving ones are replaced frame by frame by
     the page's script. Axes are fixed to the extent of every frame so the view holds still.
@@ -298,7 +306,8 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
     pts = first.points
     scale = _colourings(problem)["force" if has_forces(problem, frames) else "stroke"]
     colorbar = scale.pop("colorbar")
-    nominal = nominal_tool_path(problem)
+    marks = landmarks if landmarks is not None else problem_landmarks(problem)
+    nominal = marks.nominal
     everything = np.vstack(
         [pts.base, nominal]
         + [
@@ -312,7 +321,6 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
     ext = hi - lo
     ratio = ext / float(np.max(ext))
     colour = METHOD_COLOURS.get(first.method, "#762a83")
-    ends = np.vstack([nominal[0], nominal[-1]])
     data = [
         _line(
             "base",
@@ -395,12 +403,12 @@ def figure_dict(problem: Problem, frames: dict[str, MethodFrames]) -> dict:
         {
             "type": "scatter3d",
             "mode": "markers+text",
-            "name": "start / goal",
+            "name": marks.name,
             "marker": {"size": 4, "color": "#444444", "symbol": "diamond"},
-            "text": ["start", "goal"],
+            "text": list(marks.labels),
             "textposition": "top center",
             "hoverinfo": "text",
-            **_xyz(ends),
+            **_xyz(marks.points),
         },
     ]
     if has_cylinders(problem):
@@ -459,11 +467,21 @@ def _method_data(f: MethodFrames) -> dict:
     }
 
 
-def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[str, str]) -> str:
-    """The whole page: plotly.js, the figure, the frames and the controls."""
-    fig = figure_dict(problem, frames)
+def page_html(
+    problem: Problem,
+    frames: dict[str, MethodFrames],
+    skipped: dict[str, str],
+    landmarks: Landmarks | None = None,
+) -> str:
+    """The whole page: plotly.js, the figure, the frames and the controls. A task's
+    ``landmarks`` mark its waypoints in the scene and its stops on the time slider."""
+    fig = figure_dict(problem, frames, landmarks)
     forces = has_forces(problem, frames)
     methods = {m: _method_data(f) for m, f in frames.items()}
+    stops = {} if landmarks is None else landmarks.stops
+    for m in methods:
+        if stops.get(m):
+            methods[m]["stops"] = [[round(float(a), 4), round(float(b), 4)] for a, b in stops[m]]
     if forces:
         f_max = np.asarray(problem.robot.f_max, dtype=float)
         for m, f in frames.items():
@@ -503,6 +521,11 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
     notes = "".join(
         f"<li>{html.escape(m)}: not animated, {html.escape(why)}</li>" for m, why in skipped.items()
     )
+    notes += "".join(
+        f"<li>{html.escape(m)}: {html.escape(stop_times(stops[m]))}</li>"
+        for m in frames
+        if stops.get(m)
+    )
     name = html.escape(problem.name)
     stroke = f"{problem.margins.stroke:g}"
     if forces:
@@ -531,17 +554,35 @@ def page_html(problem: Problem, frames: dict[str, MethodFrames], skipped: dict[s
     )
 
 
+def stop_times(stops: list[list[float]]) -> str:
+    """A task's stops on one method's timeline in words: ``start held to t = 0.50 s; stop 1
+    at t = 1.23 - 1.73 s; goal at t = 3.20 s`` (s)."""
+    words = []
+    last = len(stops) - 1
+    for k, (arrive, leave) in enumerate(stops):
+        name = "start" if k == 0 else "goal" if k == last else f"stop {k}"
+        if k == 0:
+            words.append(f"{name} held to t = {leave:.2f} s" if leave > 0 else f"{name} at t = 0")
+        elif leave > arrive:
+            words.append(f"{name} at t = {arrive:.2f} - {leave:.2f} s")
+        else:
+            words.append(f"{name} at t = {arrive:.2f} s")
+    return "; ".join(words)
+
+
 def write_animation(
-    directory: str | Path, outcome: RunResult, fps: float = DEFAULT_FPS
+    directory: str | Path, outcome: RunResult | Scene, fps: float = DEFAULT_FPS
 ) -> tuple[Path, dict[str, str]]:
-    """Write ``animation.html`` of every timed method of a run into ``directory``.
+    """Write ``animation.html`` of every timed method of a run (or a task's
+    :class:`~hybrid_opt.outputs._scene.Scene`) into ``directory``.
 
     Parameters
     ----------
     directory : path
-    outcome : RunResult
+    outcome : RunResult or Scene
     fps : float
-        Frames per second drawn from each profile (it is decimated to this rate).
+        Frames per second drawn from each profile of a run (it is decimated to this rate; a
+        scene has its frames already).
 
     Returns
     -------
@@ -554,10 +595,11 @@ def write_animation(
     AnimationError
         No method has a timed profile, or plotly is missing.
     """
-    frames, skipped = animated_methods(outcome, fps)
-    if not frames:
-        why = "; ".join(f"{m}: {w}" for m, w in skipped.items()) or "no methods were run"
+    scene = outcome if isinstance(outcome, Scene) else run_scene(outcome, fps)
+    if not scene.frames:
+        why = "; ".join(f"{m}: {w}" for m, w in scene.skipped.items()) or "no methods were run"
         raise AnimationError(f"no timed path to animate ({why})")
     target = Path(directory) / ANIMATION_FILE
-    write_atomic(target, page_html(outcome.problem, frames, skipped))
-    return target, skipped
+    page = page_html(scene.problem, scene.frames, scene.skipped, scene.landmarks)
+    write_atomic(target, page)
+    return target, scene.skipped

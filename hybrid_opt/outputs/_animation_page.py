@@ -50,7 +50,8 @@ PAGE_TEMPLATE = """<!DOCTYPE html>
 <div id="controls">
  <button id="play" type="button">Play</button>
  <label>method <select id="method">{options}</select></label>
- <input id="time" type="range" min="0" max="1" step="any" value="0" aria-label="time (s)">
+ <input id="time" type="range" min="0" max="1" step="any" value="0" aria-label="time (s)"
+  list="stops"><datalist id="stops"></datalist>
  <span id="tlabel">t = 0.00 s</span>
  <label>speed <select id="speed"><option value="0.25">0.25x</option>
  <option value="0.5">0.5x</option><option value="1" selected>1x</option>
@@ -257,7 +258,27 @@ _SCRIPT_SOURCE = r"""
     /*cyl*/ status.textContent += ", closest legs " + cp[0] + "-" + cp[1] + " (clearance " +
     /*cyl*/   cg.toFixed(2) + " mm)" + (tight ? "  BELOW THE CLEARANCE MARGIN" : "");
     /*cyl*/ if (tight) status.className = "warn";
-    label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s";
+    label.textContent = "t = " + state.t.toFixed(2) + " s / " + m.duration.toFixed(2) + " s" +
+      stopAt(m, state.t);
+  }
+  function stopAt(m, t) {
+    var s = m.stops || [];
+    for (var j = 0; j < s.length; j++) {
+      if (t >= s[j][0] - 1e-9 && t <= s[j][1] + 1e-9) {
+        return j === 0 ? " (at the start)" : j === s.length - 1 ? " (at the goal)" :
+          " (at stop " + j + ")";
+      }
+    }
+    return "";
+  }
+  function markStops(m) {
+    var list = document.getElementById("stops");
+    while (list.firstChild) list.removeChild(list.firstChild);
+    (m.stops || []).forEach(function (s) {
+      var o = document.createElement("option");
+      o.value = s[0];
+      list.appendChild(o);
+    });
   }
   function setTime(t) {
     var m = D.methods[state.method];
@@ -269,6 +290,7 @@ _SCRIPT_SOURCE = r"""
     state.method = name;
     var m = D.methods[name];
     slider.max = m.duration;
+    markStops(m);
     Plotly.restyle(gd, {x: [m.trace.x], y: [m.trace.y], z: [m.trace.z], "line.color": m.colour},
                    [T.plan]);
     setTime(Math.min(state.t, m.duration));

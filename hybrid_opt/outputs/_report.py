@@ -35,6 +35,7 @@ FIGURES = {
     "platforms.png": "Platform A and E centres along u (the paper's Figs. 3-8)",
     "delta.png": "The split factor Delta(u)",
     "forces.png": "Leg forces under the moving load against time, N; f_max in red, caps dashed",
+    "task.png": "A task's platform E centre along every segment, waypoints as grey lines",
 }
 #: the units of the certificate's lower bounds in the report (the others are dimensionless or
 #: in N)
@@ -108,6 +109,12 @@ def _verdict(summaries: dict[str, dict]) -> tuple[bool, str]:
 
 
 def _problem_html(problem: Problem) -> str:
+    body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in _problem_rows(problem))
+    return f'<table id="problem">{body}</table>'
+
+
+def _problem_rows(problem: Problem) -> list[tuple[str, str]]:
+    """The problem's rows: (label with its unit, HTML of the value)."""
     m = problem.margins
     rows = [
         ("name", _e(problem.name)),
@@ -129,8 +136,51 @@ def _problem_html(problem: Problem) -> str:
         ("objective", _e(problem.objective)),
     ]
     rows += _joint_problem_rows(problem)
+    return rows
+
+
+#: the rows of a problem that a task gives per waypoint or per segment instead
+_PER_SEGMENT = ("name", "source", "start (mm, rad)", "goal (mm, rad)")
+
+
+def _task_html(task: Any) -> str:
+    """A task's problem: its name, its source, its waypoints (pose, stop or pass-through,
+    dwell) and its segments' shared settings (those of its first segment: the segments share
+    the robot, the margins and the limits)."""
+    rows = [("name", _e(task.name)), ("source", _e(task.source))]
+    rows += [
+        ("segments", _e(len(task.segments))),
+        *((k, v) for k, v in _problem_rows(task.segments[0]) if k not in _PER_SEGMENT),
+    ]
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
-    return f'<table id="problem">{body}</table>'
+    points = "".join(
+        f"<tr><td>{i}</td><td>{_vec(w.pose)}</td><td>{'stop' if w.stop else 'pass through'}"
+        f"</td><td>{_num(w.dwell) if w.stop else ''}</td></tr>"
+        for i, w in enumerate(task.waypoints)
+    )
+    return (
+        f'<table id="problem">{body}</table><h3>Waypoints</h3><table id="waypoints">'
+        "<thead><tr><th>waypoint</th><th>pose (mm, rad)</th><th>kind</th><th>dwell (s)</th>"
+        f"</tr></thead><tbody>{points}</tbody></table>"
+    )
+
+
+def _segments_html(method: str, s: dict, task: Any) -> list[str]:
+    """A task method's segments, one row each: status, duration (s) and reason."""
+    parts = s.get("segments")
+    if not parts or task is None:
+        return []
+    rows = "".join(
+        f"<tr class='{'ok' if p.get('certified') else 'bad'}'><td>{_e(task.segment_label(k))}"
+        f"</td><td>{_e(p.get('status'))}</td><td>{_num(p.get('duration_s'))}</td>"
+        f"<td>{_e(p.get('reason') or p.get('timing') or '')}</td></tr>"
+        for k, p in enumerate(parts)
+    )
+    return [
+        f"<li>segments:<table id='segments-{_e(method)}'><thead><tr><th>segment</th>"
+        "<th>status</th><th>duration (s)</th><th>reason or timing</th></tr></thead>"
+        f"<tbody>{rows}</tbody></table></li>"
+    ]
 
 
 def _joint_problem_rows(problem: Problem) -> list[tuple[str, str]]:
@@ -216,7 +266,7 @@ def _offset_line(s: dict, max_offset: float | None) -> list[str]:
     return [f"<li>largest offset from the nominal path {_num(s['max_offset'], 3)} mm{limit}</li>"]
 
 
-def _method_html(method: str, s: dict, max_offset: float | None = None) -> str:
+def _method_html(method: str, s: dict, max_offset: float | None = None, task: Any = None) -> str:
     cert = s.get("certificate") or {}
     lb = cert.get("min_lower_bound") or {}
     ok = bool(s.get("certified"))
@@ -259,6 +309,7 @@ def _method_html(method: str, s: dict, max_offset: float | None = None) -> str:
     lines += _joint_html(method, s)
     lines.append(f"<li>split factor: {_e(s.get('delta_mode', 'scalar'))}</li>")
     lines += _files_html(method, s, ok)
+    lines += _segments_html(method, s, task)
     if s.get("timing"):
         lines.append(f"<li>timing: {_e(s['timing'])}</li>")
     if s.get("duration_s") is not None:
@@ -297,6 +348,7 @@ def report_html(
     *,
     animation: str | None,
     problems: list[str] = (),
+    task: Any = None,
 ) -> str:
     """The page's HTML.
 
@@ -311,6 +363,9 @@ def report_html(
         The animation's file name (linked), or None when there is none.
     problems : list of str
         Views that could not be drawn, one line each.
+    task : Task, optional
+        The run's task (:class:`hybrid_opt.problem.Task`): its waypoints and each method's
+        segments are shown, and the page is named after it; ``problem`` is its first segment.
     """
     directory = Path(directory)
     safe, verdict = _verdict(summaries)
@@ -328,12 +383,12 @@ def report_html(
         items = "".join(f"<li>{_e(p)}</li>" for p in problems)
         issues = f'<h2>Views not drawn</h2><ul id="view-problems">{items}</ul>'
     max_offset = problem.detour.max_offset
-    methods = "".join(_method_html(m, s, max_offset) for m, s in summaries.items())
+    methods = "".join(_method_html(m, s, max_offset, task) for m, s in summaries.items())
     return _PAGE.format(
-        name=_e(problem.name),
+        name=_e(problem.name if task is None else task.name),
         verdict_class="safe" if safe else "unsafe",
         verdict=_e(verdict),
-        problem=_problem_html(problem),
+        problem=_problem_html(problem) if task is None else _task_html(task),
         table=table,
         animation=anim,
         methods=methods,
@@ -349,10 +404,13 @@ def write_report(
     *,
     animation: str | None,
     problems: list[str] = (),
+    task: Any = None,
 ) -> Path:
     """Write ``report.html`` into ``directory`` (see :func:`report_html`); returns its path."""
     target = Path(directory) / REPORT_FILE
-    text = report_html(directory, problem, summaries, animation=animation, problems=problems)
+    text = report_html(
+        directory, problem, summaries, animation=animation, problems=problems, task=task
+    )
     write_atomic(target, text)
     return target
 

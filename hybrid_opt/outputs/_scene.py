@@ -12,7 +12,7 @@ closest two legs are marked by the segment between their axes' closest points
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,16 +39,21 @@ __all__ = [
     "CYLINDER_SIDES",
     "DEFAULT_FPS",
     "MAX_FRAMES",
+    "Landmarks",
     "MethodFrames",
     "RobotPoints",
+    "Scene",
     "animated_methods",
     "closest_points",
     "cylinder_faces",
     "cylinder_mesh",
     "frame_indices",
     "leg_axes",
+    "method_frames",
     "nominal_tool_path",
+    "problem_landmarks",
     "robot_points",
+    "run_scene",
     "timed_path",
 ]
 
@@ -223,13 +228,13 @@ def closest_points(
 
 def timed_path(problem: Problem, path: PlannedPath) -> PlannedPath:
     """The curve a profile was timed along: the path itself, or for the greedy path (linear
-    between samples) its C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
-    (without certifying it again: a profile exists only when it was)."""
+    between samples) its refined C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
+    (:func:`hybrid_opt.planners.timed_greedy_path`, which depends on the samples only)."""
     if path.derivatives is not None:
         return path
-    from hybrid_opt.planners import smoothed_greedy_path
+    from hybrid_opt.planners import timed_greedy_path
 
-    return smoothed_greedy_path(problem, path)
+    return timed_greedy_path(problem, path).path
 
 
 def frame_indices(t: np.ndarray, fps: float = DEFAULT_FPS, max_frames: int = MAX_FRAMES):
@@ -302,6 +307,105 @@ def _closest_pairs(points: RobotPoints, clearances: np.ndarray) -> np.ndarray:
     return np.stack([p, q], axis=1)
 
 
+def method_frames(
+    problem: Problem,
+    method: str,
+    t: np.ndarray,
+    u: np.ndarray,
+    poses: np.ndarray,
+    deltas: np.ndarray,
+    trace: np.ndarray,
+    duration_s: float,
+    forces: np.ndarray | None = None,
+) -> MethodFrames:
+    """One method's :class:`MethodFrames` from its frames' times (s), path parameters, poses
+    (F, 6; mm, rad) and split factors (F, 3), its tool trace (M, 3; mm), its duration (s) and
+    the legs' forces at the frames (F, 9; N) where it has them; the clearances where the
+    robot has a leg diameter."""
+    robot = problem.robot
+    deltas = as_deltas(deltas, len(u), bounded=False)
+    pts = robot_points(robot, poses, deltas)
+    clearances = closest = None
+    if robot.leg_diameter is not None:
+        clearances = pair_distances_batch(robot.geometry, poses, deltas) - robot.leg_diameter
+        closest = _closest_pairs(pts, clearances)
+    return MethodFrames(
+        method=method,
+        t=np.asarray(t, dtype=float),
+        u=np.asarray(u, dtype=float),
+        points=pts,
+        margins=robot.stroke_margins(pts.legs),
+        trace=trace,
+        duration_s=float(duration_s),
+        forces=forces,
+        clearances=clearances,
+        closest=closest,
+    )
+
+
+@dataclass(frozen=True)
+class Landmarks:
+    """What a scene shows beside the robot: the nominal tool path and its marked points.
+
+    Attributes
+    ----------
+    nominal : np.ndarray, shape (M, 3)
+        The end-effector point along the nominal path, base frame, mm.
+    name : str
+        The marks' legend entry (``start / goal``, or ``waypoints`` for a task).
+    labels : tuple of str
+        Each mark's text.
+    points : np.ndarray, shape (K, 3)
+        The marks, base frame, mm.
+    stops : dict
+        method -> the task's stops on its timeline: ``[arrive_s, leave_s]`` per stop (s);
+        empty for a single problem.
+    """
+
+    nominal: np.ndarray
+    name: str
+    labels: tuple[str, ...]
+    points: np.ndarray
+    stops: dict[str, list[list[float]]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Everything the animation and the video draw of a run or a task.
+
+    Attributes
+    ----------
+    problem : Problem
+        The robot, the margins and the limits drawn against, and the name of the run (for a
+        task: its first segment, named after the task).
+    frames : dict
+        method -> :class:`MethodFrames`, the timed methods in the run's order.
+    skipped : dict
+        method -> one line saying why it is not animated.
+    landmarks : Landmarks
+    """
+
+    problem: Problem
+    frames: dict[str, MethodFrames]
+    skipped: dict[str, str]
+    landmarks: Landmarks
+
+
+def problem_landmarks(problem: Problem) -> Landmarks:
+    """A single problem's landmarks: its nominal path, its start and its goal marked."""
+    nominal = nominal_tool_path(problem)
+    return Landmarks(
+        nominal, "start / goal", ("start", "goal"), np.vstack([nominal[0], nominal[-1]])
+    )
+
+
+def run_scene(outcome: RunResult, fps: float = DEFAULT_FPS, methods=None) -> Scene:
+    """The :class:`Scene` of a run: its timed methods' frames (:func:`animated_methods`) and
+    its problem's landmarks."""
+    frames, skipped = animated_methods(outcome, fps, methods)
+    return Scene(outcome.problem, frames, skipped, problem_landmarks(outcome.problem))
+
+
 def animated_methods(
     outcome: RunResult, fps: float = DEFAULT_FPS, methods=None
 ) -> tuple[dict[str, MethodFrames], dict[str, str]]:
@@ -331,29 +435,20 @@ def animated_methods(
         path = timed_path(problem, run.result.path)
         idx = frame_indices(prof.t, fps)
         u = np.clip(np.asarray(prof.u, dtype=float)[idx], 0.0, 1.0)
-        pts = robot_points(robot, *path.curve(u))
         dense = np.linspace(0.0, 1.0, 301)
         trace = robot_points(robot, *path.curve(dense)).tool
         forces = None
         if problem.force_limits is not None and prof.forces is not None:
             forces = np.asarray(prof.forces, dtype=float)[idx]
-        clearances = closest = None
-        if robot.leg_diameter is not None:
-            poses, deltas = path.curve(u)
-            deltas = as_deltas(deltas, len(u), bounded=False)
-            clearances = pair_distances_batch(robot.geometry, poses, deltas) - robot.leg_diameter
-            closest = _closest_pairs(pts, clearances)
-        frames[method] = MethodFrames(
-            method=method,
-            t=np.asarray(prof.t, dtype=float)[idx],
-            u=u,
-            points=pts,
-            margins=robot.stroke_margins(pts.legs),
-            trace=trace,
-            duration_s=float(prof.duration_s),
-            forces=forces,
-            clearances=clearances,
-            closest=closest,
+        frames[method] = method_frames(
+            problem,
+            method,
+            np.asarray(prof.t, dtype=float)[idx],
+            u,
+            *path.curve(u),
+            trace,
+            prof.duration_s,
+            forces,
         )
     return frames, skipped
 

@@ -16,9 +16,16 @@ import numpy as np
 
 from hybrid_opt._runtime.atomic import replace_atomic
 from hybrid_opt.outputs._animation import colour_scale
-from hybrid_opt.outputs._scene import MethodFrames, animated_methods, nominal_tool_path
+from hybrid_opt.outputs._scene import (
+    Landmarks,
+    MethodFrames,
+    Scene,
+    problem_landmarks,
+    run_scene,
+)
 
 if TYPE_CHECKING:
+    from hybrid_opt.problem import Problem
     from hybrid_opt.results import RunResult
 
 __all__ = ["VIDEO_FPS", "render_frames", "write_video"]
@@ -37,19 +44,23 @@ def _colormap(required_mm: float):
     return cmap, Normalize(sc["cmin"], sc["cmax"], clip=True)
 
 
-def render_frames(outcome: RunResult, frames: MethodFrames):
-    """Yield the video's frames of one method as RGB arrays (H, W, 3), uint8."""
+def render_frames(problem: Problem, frames: MethodFrames, landmarks: Landmarks | None = None):
+    """Yield the video's frames of one method as RGB arrays (H, W, 3), uint8: the robot, the
+    nominal path and its marks (``landmarks``; by default the problem's start and goal), and
+    in the title the time, the stop the robot rests at (a task's) and the closest leg to its
+    stroke limits."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    problem = outcome.problem
+    marks = landmarks if landmarks is not None else problem_landmarks(problem)
+    stops = marks.stops.get(frames.method, [])
     pts = frames.points
     cmap, norm = _colormap(float(problem.margins.stroke))
     fig = Figure(figsize=(SIZE_PX[0] / 100, SIZE_PX[1] / 100), dpi=100)
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_subplot(projection="3d")
-    nominal = nominal_tool_path(problem)
+    nominal = marks.nominal
     every = np.vstack([pts.base, pts.top.reshape(-1, 3), pts.upper.reshape(-1, 3), nominal])
     lo, hi = every.min(axis=0), every.max(axis=0)
     ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(0, hi[2]))
@@ -60,6 +71,9 @@ def render_frames(outcome: RunResult, frames: MethodFrames):
     ax.add_collection3d(Poly3DCollection([pts.base], facecolor="0.75", edgecolor="0.3"))
     ax.plot(*nominal.T, linestyle="--", color="0.4", linewidth=1.5, label="nominal path")
     ax.plot(*frames.trace.T, color="tab:blue", linewidth=1.5, alpha=0.6, label="timed path")
+    ax.scatter(*marks.points.T, color="0.25", marker="D", s=18, label=marks.name)
+    for text, point in zip(marks.labels, marks.points, strict=True):
+        ax.text(*point, f" {text}", fontsize=7, color="0.25")
     plat_a = Poly3DCollection([pts.top[0]], facecolor="#9ecae1", edgecolor="#3a5f8f", alpha=0.8)
     plat_e = Poly3DCollection([pts.upper[0]], facecolor="#bcbddc", edgecolor="#54278f", alpha=0.8)
     ax.add_collection3d(plat_a)
@@ -81,13 +95,29 @@ def render_frames(outcome: RunResult, frames: MethodFrames):
             legs[i].set_color(cmap(norm(frames.margins[k, i])))
         done.set_data_3d(*pts.tool[: k + 1].T)
         worst = int(np.argmin(frames.margins[k]))
+        at = _at_stop(stops, frames.t[k])
         title.set_text(
-            f"{problem.name}: {frames.method}, t = {frames.t[k]:.2f} s of "
+            f"{problem.name}: {frames.method}, t = {frames.t[k]:.2f} s{at} of "
             f"{frames.duration_s:.2f} s, min stroke margin {frames.margins[k, worst]:.2f} mm "
             f"(leg {worst + 1})"
         )
         canvas.draw()
         yield np.asarray(canvas.buffer_rgba())[:, :, :3].copy()
+
+
+def _at_stop(stops: list[list[float]], t: float) -> str:
+    """`` (at stop 2)`` when ``t`` (s) is within a stop's rest on the task's timeline."""
+    for k, (arrive, leave) in enumerate(stops):
+        if arrive - 1e-9 <= t <= leave + 1e-9:
+            last = len(stops) - 1
+            return (
+                " (at the start)"
+                if k == 0
+                else " (at the goal)"
+                if k == last
+                else f" (at stop {k})"
+            )
+    return ""
 
 
 def _encode_mp4(target: Path, images, fps: float) -> None:
@@ -128,7 +158,7 @@ def _encode_gif(target: Path, images, fps: float) -> None:
 
 
 def write_video(
-    outcome: RunResult,
+    outcome: RunResult | Scene,
     directory: str | Path,
     *,
     method: str = "optimal",
@@ -142,7 +172,8 @@ def write_video(
 
     Parameters
     ----------
-    outcome : RunResult
+    outcome : RunResult or Scene
+        A run, or a scene drawn already (a task's: its frames at the video's rate).
     directory : path
         The run's output folder (the file is written beside its other files, atomically).
     method : str
@@ -158,13 +189,14 @@ def write_video(
     message : str
     """
     directory = Path(directory)
-    frames, skipped = animated_methods(outcome, fps)
+    scene = outcome if isinstance(outcome, Scene) else run_scene(outcome, fps)
+    frames, skipped = scene.frames, scene.skipped
     if not frames:
         return None, "video not written: no method has a timed path"
     chosen = method if method in frames else next(iter(frames))
     note = "" if chosen == method else f" ({method}: {skipped.get(method, 'not run')})"
     try:
-        images = list(render_frames(outcome, frames[chosen]))
+        images = list(render_frames(scene.problem, frames[chosen], scene.landmarks))
     except Exception as exc:
         return None, f"video not written: drawing failed: {type(exc).__name__}: {exc}"
     why_gif = "mp4 not asked for"

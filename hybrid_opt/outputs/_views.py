@@ -6,6 +6,7 @@ report (:mod:`~hybrid_opt.outputs._report`) into the run's staging folder and sa
 of each (``summary.json``'s ``views``). A view that cannot exist (the animation of a run with
 no timed path) is skipped without a word: its placeholder and the report say so. A view that
 fails to draw never loses the run: it is named in the report and on stderr, one line each.
+:func:`write_task_views` does the same for a task (every segment on one timeline).
 :func:`~hybrid_opt.outputs.write_video` (``solve --video``) and :func:`open_report`
 (``hybrid-opt view OUTDIR``) are the other two entry points. plotly, imageio and
 imageio-ffmpeg are imported only when a view is drawn.
@@ -22,7 +23,7 @@ from hybrid_opt.errors import InputError
 from hybrid_opt.outputs._animation import ANIMATION_FILE, AnimationError, write_animation
 from hybrid_opt.outputs._files import run_files
 from hybrid_opt.outputs._report import REPORT_FILE, write_report
-from hybrid_opt.outputs._scene import DEFAULT_FPS
+from hybrid_opt.outputs._scene import DEFAULT_FPS, run_scene
 
 if TYPE_CHECKING:
     from hybrid_opt.results import RunResult
@@ -31,6 +32,7 @@ __all__ = [
     "ANIMATION_FILE",
     "REPORT_FILE",
     "open_report",
+    "write_task_views",
     "write_views",
 ]
 
@@ -73,15 +75,74 @@ def write_views(
         view that failed: printed on stderr, one line, and listed in the report). Never
         raises for a view that fails.
     """
+
+    def summaries() -> dict[str, dict]:
+        files = run_files(outcome)
+        return {m: {**s, **files[m]} for m, s in outcome.summaries().items()}
+
+    return _write(
+        Path(directory),
+        lambda: run_scene(outcome, fps),
+        bool(outcome.profiles),
+        summaries,
+        outcome.problem,
+        None,
+    )
+
+
+def write_task_views(
+    directory: str | Path,
+    outcome,
+    profiles: dict,
+    summaries: dict[str, dict],
+    *,
+    fps: float = DEFAULT_FPS,
+) -> dict[str, str]:
+    """Write a task's ``animation.html`` (every segment on one timeline, the waypoints marked
+    in the scene and the stops on the time slider: :func:`~hybrid_opt.outputs._task_scene.
+    task_scene`) and ``report.html`` (its waypoints and each method's segments) into
+    ``directory``.
+
+    Parameters
+    ----------
+    directory : path
+        The task's (staging) folder, holding its figures already.
+    outcome : TaskRun
+    profiles : dict
+        method -> the task's profile table as written (None where no profile is written).
+    summaries : dict
+        ``summary.json``'s ``results``, as written (with ``path_file`` and ``profile_file``).
+    fps : float
+        Animation frames per second of profile time (s^-1).
+
+    Returns
+    -------
+    dict
+        As :func:`write_views`.
+    """
+    from hybrid_opt.outputs._task_scene import task_scene
+
+    timed = any(t is not None for t in profiles.values())
+    return _write(
+        Path(directory),
+        lambda: task_scene(outcome, profiles, fps),
+        timed,
+        lambda: summaries,
+        outcome.task.segments[0],
+        outcome.task,
+    )
+
+
+def _write(directory: Path, scene, timed: bool, summaries, problem, task) -> dict[str, str]:
+    """The animation (from ``scene()``, where ``timed``) and the report (of ``summaries()``)."""
     import html
 
-    directory = Path(directory)
     views: dict[str, str] = {}
     problems: list[str] = []
     animation = None
-    if outcome.profiles:
+    if timed:
         try:
-            path, _ = write_animation(directory, outcome, fps)
+            path, _ = write_animation(directory, scene())
             animation = path.name
             views[ANIMATION_FILE] = "written"
         except Exception as exc:
@@ -97,9 +158,9 @@ def write_views(
         except OSError:
             pass
     try:
-        files = run_files(outcome)
-        summaries = {m: {**s, **files[m]} for m, s in outcome.summaries().items()}
-        write_report(directory, outcome.problem, summaries, animation=animation, problems=problems)
+        write_report(
+            directory, problem, summaries(), animation=animation, problems=problems, task=task
+        )
         views[REPORT_FILE] = "written"
     except Exception as exc:
         problems.append(f"{REPORT_FILE}: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}")
@@ -134,11 +195,11 @@ def open_report(outdir: str | Path, *, browser: bool = True) -> tuple[Path, bool
     out = Path(outdir)
     report = out / REPORT_FILE
     try:
-        found = report.is_file()
-    except OSError:
-        found = False
+        found, is_dir = report.is_file(), out.is_dir()
+    except OSError as exc:  # a name too long, a symlink loop
+        raise InputError(f"view: {str(out)[:200]}: cannot read: {exc.strerror}") from None
     if not found:
-        what = "is not a folder" if not out.is_dir() else f"holds no {REPORT_FILE}"
+        what = "is not a folder" if not is_dir else f"holds no {REPORT_FILE}"
         raise InputError(
             f"view: {str(out)[:200]}: {what} (write one with hybrid-opt solve PROBLEM "
             f"--out {str(out)[:200]}, without --no-plots)"

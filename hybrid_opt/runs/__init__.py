@@ -10,7 +10,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     submod_attrs={
         "_batch": ["run_batch"],
         "_pipeline": ["run", "timing_path"],
-        "_task_run": ["run_task", "task_profile"],
+        "_task_run": ["run_task", "task_profile", "write_task_video", "written_profiles"],
         "_verifier": ["verify"],
         "_verifier_report": ["VerifyCheck", "VerifyFailure", "VerifyReport"],
         "_workspace": ["run_workspace"],

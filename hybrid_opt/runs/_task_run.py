@@ -37,9 +37,16 @@ from hybrid_opt.outputs import (
 from hybrid_opt.planners import methods_for
 from hybrid_opt.problem import Task
 from hybrid_opt.results import RunResult
-from hybrid_opt.runs._pipeline import run
+from hybrid_opt.runs._pipeline import NO_VIEWS, run
 
-__all__ = ["TaskRun", "run_task", "task_profile", "write_task"]
+__all__ = [
+    "TaskRun",
+    "run_task",
+    "task_profile",
+    "write_task",
+    "write_task_video",
+    "written_profiles",
+]
 
 #: how far (in control periods) a time may be from a tick and still be on it
 CLOCK_TOL = 1e-6
@@ -279,6 +286,27 @@ def task_profile(outcome: TaskRun, method: str) -> np.ndarray | None:
     return np.vstack(rows)
 
 
+def written_profiles(
+    outcome: TaskRun, summaries: dict[str, dict] | None = None
+) -> dict[str, np.ndarray | None]:
+    """Each method's task profile table as its profile CSV holds it (:func:`task_profile`),
+    None where none is written: a method whose task is not certified, or a segment not timed."""
+    summaries = outcome.summaries() if summaries is None else summaries
+    return {
+        m: task_profile(outcome, m) if summaries[m]["certified"] else None for m in outcome.methods
+    }
+
+
+def write_task_video(outcome: TaskRun, out: str | Path, *, method: str = "optimal"):
+    """``solve --video`` of a task: ``animation.mp4`` (or ``.gif``) of one method along the
+    whole task, its stops in the title (:func:`hybrid_opt.outputs.write_video`); returns
+    its (path or None, one line)."""
+    from hybrid_opt.outputs import VIDEO_FPS, task_scene, write_video
+
+    scene = task_scene(outcome, written_profiles(outcome), VIDEO_FPS)
+    return write_video(scene, out, method=method)
+
+
 def _clock_ticks(duration: float, rate_hz: float) -> int:
     """The whole control periods that hold ``duration`` (s) at ``rate_hz``: rounded up, a
     duration within :data:`CLOCK_TOL` periods of a tick taken as that tick."""
@@ -293,16 +321,15 @@ def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path
     ``<method>_profile.csv``, and (``plots``) the figures of the whole task. A method's
     profile is never written when the task is not certified for it (a segment, or a jump
     of the legs at a stop); ``summary.json`` records each method's ``path_file`` and
-    ``profile_file`` (None when none)."""
+    ``profile_file`` (None when none) and ``views`` (with ``plots``: ``animation.html``, every
+    segment on one timeline, and ``report.html``)."""
 
     def fill(directory: Path) -> None:
         task = outcome.task
-        profiles = {m: task_profile(outcome, m) for m in outcome.methods}
         summaries = outcome.summaries()
+        profiles = written_profiles(outcome, summaries)
         for m in outcome.methods:
             certified = summaries[m]["certified"]
-            if not certified:
-                profiles[m] = None
             tables = []
             for k, seg in enumerate(outcome.segments):
                 table = path_table(task.segments[k], seg.runs[m].result.path)
@@ -322,10 +349,12 @@ def write_task(outcome: TaskRun, out: str | Path, *, plots: bool = True) -> Path
                 write_atomic(
                     directory / profile_file_name(m), csv_text(["segment", *columns], prof)
                 )
-        write_summary(directory, task.name, summaries)
+        views = dict(NO_VIEWS)
         if plots:
-            from hybrid_opt.outputs import plot_task
+            from hybrid_opt.outputs import plot_task, write_task_views
 
             plot_task(directory, outcome, profiles)
+            views = write_task_views(directory, outcome, profiles, summaries)
+        write_summary(directory, task.name, summaries, views=views)
 
     return write_staged(out, fill, replaces=is_plan_file)

@@ -231,7 +231,7 @@ def test_names_are_escaped_in_the_views(tmp_path):
 
 #: sha256 of the paper's animation.html with plotly.js, the frame data, the method options
 #: and the notes cut out (the page and its script as they are without forces)
-PAPER_SKELETON_SHA256 = "a0440d8560fe0a8b97c9391a07c5e6634ae5f9884df957464174fbfe155c38f5"
+PAPER_SKELETON_SHA256 = "9f64ec54c0576cd10d4e617c109bbbe8c6eadc0ebda2db87d225fd2a2089b2ac"
 
 
 def _skeleton(page: str) -> str:

@@ -10,7 +10,6 @@ import pytest
 import yaml
 
 from conftest import PROBLEMS
-from hybrid_opt.cli import main
 from hybrid_opt.outputs import comparison_rows
 from hybrid_opt.outputs._files import read_path_csv
 from hybrid_opt.problem._task import task_from_dict
@@ -137,21 +136,3 @@ def test_the_task_table_is_filled_from_summary_json(task_run):
         )
         low = min(p["certificate"]["min_lower_bound"]["force"] for p in s["segments"])
         assert cells["force reserve (N)"] == f"{low:.1f}"
-
-
-def test_a_task_refuses_video_and_view_names_a_task(tmp_path, capsys):
-    """``solve TASK --video`` fails at once with one line (no run); ``view`` of a task's
-    folder says tasks have no report yet, not that the run lacked its plots."""
-    task_file = tmp_path / "t.yaml"
-    task_file.write_text(yaml.safe_dump(SQUARE))
-    out = tmp_path / "o"
-    assert main(["solve", str(task_file), "--video", "--out", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert "--video: a task" in err and "no video yet" in err
-    assert not out.exists()
-    out.mkdir()
-    body = {"problem": "t", "results": {"nominal": {"segments": []}}}
-    (out / "summary.json").write_text(json.dumps(body))
-    assert main(["view", str(out), "--no-browser"]) == 2
-    err = capsys.readouterr().err
-    assert "a task's folder" in err and "--no-plots" not in err
