@@ -23,7 +23,8 @@ what the planner claims is not trusted. Its kind is read from the header (a prof
 
 Every row is checked; the first failure is the earliest along the file (a gap between
 rows k and k + 1 lies after row k), with the checks' order breaking ties. A task's CSV (a
-``segment`` column) is refused.
+``segment`` column) is checked against its task, segment by segment
+(:mod:`._verifier_task`).
 """
 
 from __future__ import annotations
@@ -38,25 +39,22 @@ from hybrid_opt.runs._verifier_path import _verify_path
 from hybrid_opt.runs._verifier_profile import _verify_profile
 from hybrid_opt.runs._verifier_report import VerifyReport
 from hybrid_opt.runs._verifier_table import read_table
+from hybrid_opt.runs._verifier_task import verify_task_file
 
 if TYPE_CHECKING:
-    from hybrid_opt.problem import Problem
+    from hybrid_opt.problem import Problem, Task
 
 __all__ = ["verify"]
 
 
-def _problem_of(problem) -> Problem:
+def _problem_of(problem) -> Problem | Task:
+    """The problem, or the task of several segments (or with dwells), a file is for."""
     if not isinstance(problem, str | Path):
         return problem
     from hybrid_opt.problem import load_task
 
     task = load_task(problem)
-    if not task.is_single:
-        raise InputError(
-            f"{problem}: a task (waypoints or dwells): verify checks the files of a single "
-            "problem, start to goal"
-        )
-    return task.segments[0]
+    return task if not task.is_single else task.segments[0]
 
 
 def verify(problem, file, *, path_csv=None, factor: int = 10) -> VerifyReport:
@@ -64,9 +62,10 @@ def verify(problem, file, *, path_csv=None, factor: int = 10) -> VerifyReport:
 
     Parameters
     ----------
-    problem : Problem or str or Path
-        The problem (or its YAML file) the file is for: its robot, margins, limits and
-        ``timing.rate_hz``.
+    problem : Problem or Task or str or Path
+        The problem or task (or its YAML file) the file is for: its robot, margins, limits
+        and ``timing.rate_hz``. A task's file (a ``segment`` column) is checked segment by
+        segment, each against its own problem, and at its stops.
     file : str or Path
         A ``<method>_path.csv`` or ``<method>_profile.csv`` (docs/model.md's columns), from
         hybrid_opt or any other source; the kind is read from the header.
@@ -86,15 +85,20 @@ def verify(problem, file, *, path_csv=None, factor: int = 10) -> VerifyReport:
     ------
     InputError
         A missing or unreadable file, a CSV of another layout (the message names the file
-        and what is missing), a task's CSV or a task problem, a bad problem file, or
-        ``factor`` < 2.
+        and what is missing), a task's CSV against a problem or a problem's against a
+        task, a bad problem file, or ``factor`` < 2.
     """
     if isinstance(factor, bool) or not isinstance(factor, int) or factor < 2:
         raise InputError(f"verify: factor must be an integer >= 2, got {factor!r}")
     prob = _problem_of(problem)
-    table = read_table(file)
     file = Path(file)
     log = _Log()
+    if hasattr(prob, "segments"):  # a task: each segment against its own problem
+        head = read_table(file, task=True)
+        method = _method_of(file, head.kind)
+        table = verify_task_file(prob, file, log, factor, path_csv, method)
+        return _report(file, table, prob.name, log)
+    table = read_table(file)
     if table.ignored:
         log.note(f"columns of neither layout, not checked: {', '.join(table.ignored[:8])}")
     method = _method_of(file, table.kind)
@@ -110,11 +114,15 @@ def verify(problem, file, *, path_csv=None, factor: int = 10) -> VerifyReport:
             candidate = file.with_name(f"{method}_path.csv")
             beside = candidate if candidate.is_file() else None
         _verify_profile(prob, table, log, factor, beside, method)
+    return _report(file, table, prob.name, log)
+
+
+def _report(file: Path, table, name: str, log: _Log) -> VerifyReport:
     first = log.first()
     return VerifyReport(
         file=str(file),
         kind=table.kind,
-        problem=prob.name,
+        problem=name,
         rows=table.rows,
         passed=first is None,
         first_failure=first,

@@ -123,6 +123,12 @@ def _reference(problem, table: Table, beside: Path | None, method, log):
         log.note(f"{beside} is not a path CSV: no pose error")
         return None
     entry = _summary_entry(beside.parent, method, log) if method else None
+    return _reference_of(problem, rows, entry, method, log, beside)
+
+
+def _reference_of(problem, rows: Table, entry, method, log, beside=None):
+    """:func:`_reference` from the planned path's rows and its ``summary.json`` entry."""
+    beside = rows.file if beside is None else beside
     planned = _planned_curve(problem, method, rows, entry, True, log) if method else None
     if planned is not None:
         return planned[0], POSE_TOL_CURVE, planned[1]

@@ -6,7 +6,7 @@ log of the checks, their earliest failure and the notes (:class:`_Log`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -87,13 +87,26 @@ class _Log:
         self.checks: list[VerifyCheck] = []
         self.failures: list[tuple[float, int, VerifyFailure]] = []
         self.notes: list[str] = []
+        #: a task's segment under check: its first row in the file and its label
+        self.offset = 0
+        self.prefix = ""
+
+    def scope(self, offset: int, prefix: str) -> None:
+        """The checks that follow are of a part of the file (a task's segment): their rows
+        start at row ``offset`` of the file, and their names and notes with ``prefix``."""
+        self.offset, self.prefix = offset, prefix
 
     def note(self, text: str) -> None:
-        self.notes.append(text)
+        self.notes.append(self.prefix + text)
 
     def record(self, name: str, where: _Where, measures: list[_Measure], detail: str = ""):
         """Run a check: its points failing any measure, and its earliest failure (the worst
         measure and leg at that point)."""
+        if self.offset:
+            where = replace(
+                where, position=where.position + self.offset, row=where.row + self.offset
+            )
+        name = self.prefix + name
         n = len(where.position)
         bad_any = np.zeros(n, dtype=bool)
         for m in measures:

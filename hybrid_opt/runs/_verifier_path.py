@@ -193,7 +193,14 @@ def _between_rows(log, problem, gaps, legs, q_legs, guess_poses, guess_deltas, f
     w = (gaps.position - r)[:, None]
     between = (1 - w) * legs[r] + w * legs[r + 1]
     q_between = (1 - w) * q_legs[r] + w * q_legs[r + 1]
-    rp, rd, _, replay = _replay_points(problem, between, q_between, guess_poses[r], guess_deltas[r])
+    q_rows = (1.0 - guess_deltas) * guess_poses[:, [2, 3, 4]]  # q_T = (1 - Delta) x
+    chord = (
+        (1 - w) * guess_poses[r] + w * guess_poses[r + 1],
+        (1 - w) * q_rows[r] + w * q_rows[r + 1],
+    )
+    rp, rd, _, replay = _replay_points(
+        problem, between, q_between, guess_poses[r], guess_deltas[r], chord
+    )
     chk = check_poses(problem, rp, rd)
     log.record(
         f"between rows, linear in leg space ({factor - 1} points a gap, forward kinematics)",

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.runs._verifier_condition import _record_strokes
-from hybrid_opt.runs._verifier_curve import _reference
+from hybrid_opt.runs._verifier_curve import _reference, _reference_of
 from hybrid_opt.runs._verifier_log import _above, _Log, _Measure, _Where
 from hybrid_opt.runs._verifier_motion import _fd_forces, _replay_profile
 from hybrid_opt.runs._verifier_table import LEGS, Table, divided_differences
@@ -23,11 +23,12 @@ if TYPE_CHECKING:
 __all__: list[str] = []  # the verification's own helpers, nothing public
 
 
-def _clock(log: _Log, problem: Problem, t, u, where: _Where) -> bool:
-    """Rows on the k / rate clock; returns whether t increases (the differences need it)."""
+def _clock(log: _Log, problem: Problem, t, u, where: _Where, first_tick: int = 0) -> bool:
+    """Rows on the k / rate clock, one a tick from ``first_tick``; returns whether t
+    increases (the differences need it)."""
     rate = problem.timing.rate_hz
     n = len(t)
-    tick = np.arange(n) / rate
+    tick = (first_tick + np.arange(n)) / rate
     off = t - tick
     bad = np.abs(off) > CLOCK_TOL_S
     limit = tick.copy()
@@ -154,18 +155,25 @@ def _between_rows_limits(log, problem, table: Table, t, u):
         )
 
 
-def _verify_profile(problem, table: Table, log: _Log, factor: int, beside, method) -> None:
+def _verify_profile(
+    problem, table: Table, log: _Log, factor: int, beside, method, *, first_tick=0, planned=None
+) -> None:
+    """The checks of a profile (a task's segment: its rows from the tick ``first_tick``, its
+    planned path's rows and summary entry ``planned``, a pair, in place of ``beside``)."""
     t, u = table.values["t"], table.values["u"]
     rows = _Where.rows(u, t)
-    increasing = _clock(log, problem, t, u, rows)
+    increasing = _clock(log, problem, t, u, rows, first_tick)
     _limits_at_rows(log, problem, table, rows)
     if increasing:
         _between_rows_limits(log, problem, table, t, u)
     else:
         log.note("t does not increase: no differences between rows")
-    reference = _reference(problem, table, beside, method, log)
-    if beside is None:
-        log.note("no planned path CSV beside the profile: no pose error")
+    if planned is not None:
+        reference = _reference_of(problem, *planned, method, log)
+    else:
+        reference = _reference(problem, table, beside, method, log)
+        if beside is None:
+            log.note("no planned path CSV beside the profile: no pose error")
     poses, deltas, failed = _replay_profile(log, problem, table, t, u, rows, reference, factor)
     if problem.force_limits is not None:
         if increasing and not failed.any():

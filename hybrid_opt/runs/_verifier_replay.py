@@ -86,17 +86,27 @@ def _sensitivity(problem, legs, poses, deltas, q_legs) -> tuple[np.ndarray, np.n
 
 
 def _replayed(
-    problem: Problem, legs, q_legs, fk
+    problem: Problem, legs, q_legs, fk, chord=None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, _Measure]:
     """Poses, the Deltas the condition is evaluated at, the poses' uncertainty from the
     legs' quanta, and the measure of the leg sets that cannot be replayed (no convergence,
     or a split no Delta gives: the exact split's legs away from the file's), from forward
-    kinematics' results ``fk`` = (poses, q_T, failed, guesses, guessed Deltas)."""
+    kinematics' results ``fk`` = (poses, q_T, failed, guesses, guessed Deltas).
+
+    ``chord`` = (poses (N, 6), q_T (N, 3)): for points between rows, the rows' poses and
+    tripod coordinates joined linearly. A leg-space interpolation leaves the family of
+    Delta splits by about its distance from that chord, so the split's slack grows by it: a
+    freedom whose total is within it of 0 (a rotation held at 0 along the path) has its
+    Delta undetermined there, not out of its bounds."""
     poses, q, failed, guess, guess_d = fk
     safe = np.where(failed[:, None], guess, poses)
     q = np.where(failed[:, None], 0.0, q)
     sens_p, sens_q = _sensitivity(problem, legs, safe, guess_d, q_legs)
-    exact, used = _split_deltas(problem, safe, q, guess_d, sens_q + sens_p[:, [2, 3, 4]])
+    slack = sens_q + sens_p[:, [2, 3, 4]]
+    if chord is not None:
+        off = np.abs(safe - chord[0])[:, [2, 3, 4]] + np.abs(q - chord[1])
+        slack = slack + np.nan_to_num(off, nan=0.0)
+    exact, used = _split_deltas(problem, safe, q, guess_d, slack)
     back = problem.robot.evaluate(safe, exact, any_delta=True)["legs"]
     err = np.where(failed, np.inf, np.max(np.abs(back - legs), axis=1))
     tol = REPLAY_LEG_TOL + q_legs.sum(axis=1)
@@ -116,10 +126,10 @@ def _replayed(
     return safe, used, sens_p, m
 
 
-def _replay_points(problem: Problem, legs, q_legs, guess, guess_d):
-    """:func:`_replayed` of leg sets, each from its own guess."""
+def _replay_points(problem: Problem, legs, q_legs, guess, guess_d, chord=None):
+    """:func:`_replayed` of leg sets, each from its own guess (``chord``: see there)."""
     poses, q, failed = _forward(problem, legs, guess, guess_d)
-    return _replayed(problem, legs, q_legs, (poses, q, failed, guess, guess_d))
+    return _replayed(problem, legs, q_legs, (poses, q, failed, guess, guess_d), chord)
 
 
 def _sequential(problem, legs, first_guess, first_d):

@@ -88,6 +88,17 @@ class Table:
         """Their quanta, (N, len(names))."""
         return np.column_stack([self.quanta[n] for n in names])
 
+    def take(self, rows: np.ndarray) -> Table:
+        """The table of the rows ``rows`` (indices, in order)."""
+        return Table(
+            self.file,
+            self.kind,
+            self.columns,
+            {k: v[rows] for k, v in self.values.items()},
+            {k: v[rows] for k, v in self.quanta.items()},
+            self.ignored,
+        )
+
 
 def _digits(text: str) -> tuple[int, int]:
     """(decimals, significant digits) of a printed number: ``"-1.250e-03"`` -> (6, 4)."""
@@ -107,13 +118,19 @@ def quantum(texts: list[str], values: np.ndarray) -> np.ndarray:
     return np.array([0.5 * 10.0 ** (-dec) for dec, _ in info])
 
 
-def _kind(file: Path, header: list[str]) -> str:
-    """``"path"`` or ``"profile"`` by the header, or an InputError naming what is missing."""
+def _kind(file: Path, header: list[str], task: bool = False) -> str:
+    """``"path"`` or ``"profile"`` by the header, or an InputError naming what is missing
+    (a ``segment`` column exactly when ``task``)."""
     have = set(header)
-    if "segment" in have:
+    if "segment" in have and not task:
         raise InputError(
-            f"{file}: a task's CSV (a 'segment' column): verify checks the files of a single "
-            "problem (start to goal); verify each segment's rows as a file of its own problem"
+            f"{file}: a task's CSV (a 'segment' column): verify it against the task's YAML "
+            "file (its waypoints), not a problem's"
+        )
+    if task and "segment" not in have:
+        raise InputError(
+            f"{file}: no 'segment' column: a task (waypoints or dwells) is verified on its "
+            "own CSVs (<method>_path.csv, <method>_profile.csv of solve TASK)"
         )
     kind = "profile" if "t" in have else "path"
     need = PROFILE_REQUIRED if kind == "profile" else PATH_REQUIRED
@@ -142,9 +159,9 @@ def _kind(file: Path, header: list[str]) -> str:
     return kind
 
 
-def read_table(file: str | Path) -> Table:
+def read_table(file: str | Path, *, task: bool = False) -> Table:
     """Read a path or profile CSV (docs/model.md's columns; any other columns are kept as
-    ``ignored``).
+    ``ignored``); ``task``: a task's CSV, its ``segment`` column first.
 
     Raises
     ------
@@ -170,7 +187,7 @@ def read_table(file: str | Path) -> Table:
     if not lines:
         raise InputError(f"{file}: empty: a path or profile CSV has a header and rows")
     header = [h.strip() for h in lines[0]]
-    kind = _kind(file, header)
+    kind = _kind(file, header, task)
     body = lines[1:]
     if not body:
         raise InputError(f"{file}: a header and no rows")
@@ -183,6 +200,8 @@ def read_table(file: str | Path) -> Table:
         for c, cell in enumerate(row):
             texts[c].append(cell.strip())
     known = {*PATH_REQUIRED, *PROFILE_REQUIRED, *PATH_OPTIONAL, *GROUPS["f"], *GROUPS["j"]}
+    if task:
+        known.add("segment")
     values, quanta = {}, {}
     for c, name in enumerate(header):
         if name not in known:
