@@ -20,6 +20,8 @@ from hybrid_opt.certify._condition import PoseCheck, Violation, check_poses, vio
 from hybrid_opt.certify._path_proof import PathProof, prove_path
 from hybrid_opt.kinematics import DELTA_SLACK
 from hybrid_opt.paths import PlannedPath, nominal_of
+from hybrid_opt.paths._arguments import require_path
+from hybrid_opt.problem._arguments import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -165,7 +167,14 @@ def certify_path(
     ``detour.max_offset``.
 
     Returns the certificate and the dense :class:`PoseCheck` (for plots and metrics).
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem or ``path`` not a PlannedPath.
     """
+    require_problem(problem)
+    require_path(path)
     u = dense_u(len(path.u), factor)
     poses, deltas = path.curve(u)
     chk = check_poses(problem, poses, deltas)

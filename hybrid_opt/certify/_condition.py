@@ -27,6 +27,8 @@ from hybrid_opt.kinematics import (
     leg_forces_batch,
     pair_distances_batch,
 )
+from hybrid_opt.kinematics._numeric import as_poses
+from hybrid_opt.problem._arguments import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -352,13 +354,24 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
     Parameters
     ----------
     problem : Problem
-    poses : np.ndarray, shape (N, 6)
+    poses : array_like, shape (N, 6) or (6,)
         mm, rad.
-    delta : float or np.ndarray, shape (N,) or (N, 3)
+    delta : float or array_like, shape (N,), (N, 3) or (1, 3)
+        One split for every pose (a float, which must lie in [0, 1]), or one per pose (a
+        path's): a per-pose value outside ``delta_bounds`` is reported as a ``delta_min`` /
+        ``delta_max`` violation, not refused.
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem; poses or delta not real, finite and of one of the
+        shapes above (a ragged list of poses); a float delta outside [0, 1].
     """
+    require_problem(problem)
     robot = problem.robot
-    poses = np.atleast_2d(np.asarray(poses, dtype=float))
-    deltas = as_deltas(delta, poses.shape[0], bounded=False)
+    poses = as_poses(poses)
+    one = isinstance(delta, int | float | np.number) or getattr(delta, "ndim", None) == 0
+    deltas = as_deltas(delta, poses.shape[0], bounded=one)  # a float is a choice: refused
     ev = robot.evaluate(poses, deltas, any_delta=True)
     d_lo, d_hi = problem.delta_bounds[0] - DELTA_SLACK, problem.delta_bounds[1] + DELTA_SLACK
     lo = robot.leg_min + problem.margins.stroke

@@ -46,7 +46,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "mat_array",
             "pair_distances_batch",
         ],
-        "_robot": ["Robot", "check_inertia"],
+        "_robot": ["Robot", "check_inertia", "degenerate_joints"],
         "_rounding": ["check_float_environment", "down", "up"],
         "_symbolic": [
             "dynamic_forces_function",

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hybrid_opt.kinematics._intervals import Dual, Interval, _new
+from hybrid_opt.kinematics._intervals import Dual, Interval, _new, _sound
 from hybrid_opt.kinematics._model import Ops
 from hybrid_opt.kinematics._rounding import _down_in, _up_in
 
@@ -70,11 +70,12 @@ def _interval_cos(x: Interval) -> Interval:
 
 def _interval_sqrt(x: Interval) -> Interval:
     """``sqrt`` on the non-negative part of ``x`` (the model only takes roots of sums of
-    squares, whose true values are >= 0; a lower bound below 0 is rounding or width)."""
-    with np.errstate(invalid="ignore"):
+    squares, whose true values are >= 0; a lower bound below 0 is rounding or width, and an
+    upper bound below 0 says nothing: it gives ``+inf``, as a ``nan`` bound does)."""
+    with np.errstate(invalid="ignore", over="ignore"):
         lo = np.sqrt(np.maximum(x.lo, 0.0))
         hi = np.sqrt(x.hi)
-    return _new(np.maximum(_down_in(_down_in(lo)), 0.0), _up_in(_up_in(hi)))
+        return _sound(np.maximum(_down_in(_down_in(lo)), 0.0), _up_in(_up_in(hi)))
 
 
 def _as_interval(x) -> Interval:

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybrid_opt.errors import KinematicsError
+from hybrid_opt.errors import InputError, KinematicsError
+from hybrid_opt.kinematics._arguments import describe, require
 from hybrid_opt.kinematics._model import (
     NUMPY_OPS,
     hexapod_leg_vectors,
@@ -22,7 +23,8 @@ from hybrid_opt.kinematics._model import (
     rot_y,
     tripod_leg_vectors,
 )
-from hybrid_opt.kinematics._numeric import as_deltas, as_poses, mat_array
+from hybrid_opt.kinematics._numeric import _real, as_deltas, as_poses, mat_array
+from hybrid_opt.kinematics._robot import Robot
 
 
 @dataclass(frozen=True)
@@ -131,18 +133,31 @@ def forward_kinematics(
     guess_delta : float or array_like, shape (N,) or (N, 3)
         Split factor that turns the guesses into initial platform and tripod poses.
     tol : float
-        Convergence tolerance on the leg residual, mm.
+        Convergence tolerance on the leg residual, mm (positive).
+    max_iter : int
+        Newton iterations per stage (at least 1).
 
     Raises
     ------
+    InputError
+        ``robot`` is not a Robot; ``legs``, ``guess_poses`` or ``guess_delta`` not real,
+        finite and of the shapes above (the message names the argument); ``tol`` or
+        ``max_iter`` out of range.
     KinematicsError
         Newton did not converge for some pose (e.g. a singular configuration or a guess in
         another assembly mode); the message says which and by how much.
     """
-    legs = np.atleast_2d(np.asarray(legs, dtype=float))
-    guess = as_poses(guess_poses)
+    require(robot, Robot, "robot", "a Robot (hybrid_opt.load_robot(file) or a problem's .robot)")
+    legs = np.atleast_2d(_real(legs, "legs"))
+    guess = as_poses(guess_poses, "guess_poses")
     if legs.shape != (guess.shape[0], 9):
-        raise KinematicsError(f"legs must have shape ({guess.shape[0]}, 9), got {legs.shape}")
+        raise InputError(f"legs must have shape ({guess.shape[0]}, 9), got {legs.shape}")
+    if not np.all(np.isfinite(legs)):
+        raise InputError("legs must be finite")
+    if not (isinstance(tol, int | float) and not isinstance(tol, bool) and 0.0 < tol < np.inf):
+        raise InputError(f"tol must be a positive number of mm, got {describe(tol)}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+        raise InputError(f"max_iter must be an integer >= 1, got {describe(max_iter)}")
     geo = robot.geometry
     sp = robot.split(guess, as_deltas(guess_delta, guess.shape[0]))
     p, r, q = sp["p_a"].copy(), sp["r_a"].copy(), sp["q_tri"].copy()

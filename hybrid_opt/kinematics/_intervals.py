@@ -8,11 +8,18 @@ for every choice of real operands inside the operand intervals (bounds rounded o
 Division by an interval that contains 0 does **not** raise: it returns the entire real line
 ``[-inf, inf]`` in those elements (a useless but correct bound; a prover simply fails to
 prove there). A quotient beyond the largest float is bounded by it (with an infinite
-other end). Products of an infinite bound with 0, and a lower bound that overflows to
-``+inf`` (or an upper one to ``-inf``), give ``nan``; a ``nan`` bound means "no
-information": comparisons with it are False, so nothing is ever proven from it, and
-:func:`intersect_lower` / :func:`intersect_upper` (the only places that combine two bounds of
-the same quantity) ignore it in favour of the other bound.
+other end).
+
+No bound is ever ``nan``. Where the float formula of a bound gives ``nan`` (an infinite bound
+times 0, ``inf - inf``, a lower bound that overflows to ``+inf`` and is then rounded down, or
+an upper one to ``-inf``), that bound becomes the infinite bound of its side (``-inf`` below,
+``+inf`` above): always a correct bound. In each of those cases the other bound is infinite
+too (a product's four corner products give ``nan`` to both bounds at once), so the interval
+is the whole line ``[-inf, inf]``: no information, from which nothing is proven. The
+operations evaluate under a local :func:`numpy.errstate` that silences the invalid and
+overflow flags of exactly those cases, so no ``RuntimeWarning`` reaches the caller, also
+under ``python -W error``. :func:`intersect_lower` / :func:`intersect_upper` and
+:func:`intersect` still ignore a ``nan`` bound of arrays built outside this module.
 
 Interval duals
 --------------
@@ -42,6 +49,7 @@ __all__ = [
 ]
 
 _MAX = float(np.finfo(float).max)
+_QUIET = {"invalid": "ignore", "over": "ignore"}  # 0 * inf, inf - inf, overflow: see _sound
 
 
 def _new(lo: np.ndarray, hi: np.ndarray) -> Interval:
@@ -49,6 +57,16 @@ def _new(lo: np.ndarray, hi: np.ndarray) -> Interval:
     out.lo = lo
     out.hi = hi
     return out
+
+
+def _sound(lo: np.ndarray, hi: np.ndarray) -> Interval:
+    """The interval of freshly computed, outward-rounded bounds with each ``nan`` lower bound
+    replaced by ``-inf`` and each ``nan`` upper bound by ``+inf`` (in place on arrays)."""
+    if type(lo) is np.ndarray and type(hi) is np.ndarray:
+        np.fmax(lo, -np.inf, out=lo)  # fmax(nan, -inf) is -inf; every other value is kept
+        np.fmin(hi, np.inf, out=hi)
+        return _new(lo, hi)
+    return _new(np.fmax(lo, -np.inf), np.fmin(hi, np.inf))
 
 
 class Interval:
@@ -105,8 +123,10 @@ class Interval:
         return self.shape[0]
 
     def mid(self) -> np.ndarray:
-        """Midpoints (a float inside each interval for finite bounds)."""
-        return 0.5 * self.lo + 0.5 * self.hi
+        """Midpoints (a float inside each interval for finite bounds, 0 for the whole line)."""
+        with np.errstate(invalid="ignore"):
+            m = 0.5 * self.lo + 0.5 * self.hi
+        return np.where(np.isnan(m), 0.0, m)
 
     def width(self) -> np.ndarray:
         """``hi - lo`` rounded up."""
@@ -147,61 +167,59 @@ class Interval:
         return self
 
     def __add__(self, other) -> Interval:
-        if isinstance(other, Interval):
-            return _new(_down_in(self.lo + other.lo), _up_in(self.hi + other.hi))
         if isinstance(other, Dual):
             return NotImplemented
-        if isinstance(other, float | int):
+        if isinstance(other, Interval):
+            o_lo, o_hi = other.lo, other.hi
+        elif isinstance(other, float | int):
             if other == 0:
                 return self
-            return _new(_down_in(self.lo + other), _up_in(self.hi + other))
-        o = np.asarray(other, dtype=float)
-        return _new(_down_in(self.lo + o), _up_in(self.hi + o))
+            o_lo = o_hi = other
+        else:
+            o_lo = o_hi = np.asarray(other, dtype=float)
+        with np.errstate(**_QUIET):
+            return _sound(_down_in(self.lo + o_lo), _up_in(self.hi + o_hi))
 
     __radd__ = __add__
 
     def __sub__(self, other) -> Interval:
-        if isinstance(other, Interval):
-            return _new(_down_in(self.lo - other.hi), _up_in(self.hi - other.lo))
         if isinstance(other, Dual):
             return NotImplemented
-        if isinstance(other, float | int):
+        if isinstance(other, Interval):
+            o_lo, o_hi = other.lo, other.hi
+        elif isinstance(other, float | int):
             if other == 0:
                 return self
-            return _new(_down_in(self.lo - other), _up_in(self.hi - other))
-        o = np.asarray(other, dtype=float)
-        return _new(_down_in(self.lo - o), _up_in(self.hi - o))
+            o_lo = o_hi = other
+        else:
+            o_lo = o_hi = np.asarray(other, dtype=float)
+        with np.errstate(**_QUIET):
+            return _sound(_down_in(self.lo - o_hi), _up_in(self.hi - o_lo))
 
     def __rsub__(self, other) -> Interval:
         if isinstance(other, float | int):
             if other == 0:
                 return -self
-            return _new(_down_in(other - self.hi), _up_in(other - self.lo))
-        o = np.asarray(other, dtype=float)
-        return _new(_down_in(o - self.hi), _up_in(o - self.lo))
+            o = other
+        else:
+            o = np.asarray(other, dtype=float)
+        with np.errstate(**_QUIET):
+            return _sound(_down_in(o - self.hi), _up_in(o - self.lo))
 
     def __mul__(self, other) -> Interval:
         if isinstance(other, Interval):
             if other is self:
                 return self.square()
-            a, b, c, d = self.lo, self.hi, other.lo, other.hi
-            p1, p2, p3, p4 = a * c, a * d, b * c, b * d
-            if type(p1) is not np.ndarray:  # 0-d operands give numpy scalars: no out=
-                lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
-                hi = np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))
-                return _new(down(np.asarray(lo)), up(np.asarray(hi)))
-            lo = np.minimum(p1, p2)
-            hi = np.maximum(p1, p2, out=p1)
-            np.minimum(lo, np.minimum(p3, p4), out=lo)
-            np.maximum(hi, np.maximum(p3, p4, out=p3), out=hi)
-            return _new(_down_in(lo), _up_in(hi))
+            with np.errstate(**_QUIET):
+                return _product(self.lo, self.hi, other.lo, other.hi)
         if isinstance(other, Dual):
             return NotImplemented
         if isinstance(other, float | int):
             return self._scale(float(other))
         o = np.asarray(other, dtype=float)
-        p1, p2 = self.lo * o, self.hi * o
-        return _new(_down_in(np.minimum(p1, p2)), _up_in(np.maximum(p1, p2)))
+        with np.errstate(**_QUIET):
+            p1, p2 = self.lo * o, self.hi * o  # np.minimum/maximum pass a nan on to both
+            return _sound(_down_in(np.minimum(p1, p2)), _up_in(np.maximum(p1, p2)))
 
     __rmul__ = __mul__
 
@@ -211,18 +229,20 @@ class Interval:
             return _new(z, z)
         if c == 1.0:
             return self
-        if c > 0.0:
-            return _new(_down_in(self.lo * c), _up_in(self.hi * c))
-        return _new(_down_in(self.hi * c), _up_in(self.lo * c))
+        lo, hi = (self.lo, self.hi) if c > 0.0 else (self.hi, self.lo)
+        with np.errstate(**_QUIET):  # c = inf or nan: a nan bound, made infinite by _sound
+            return _sound(_down_in(lo * c), _up_in(hi * c))
 
     def square(self) -> Interval:
         """``x**2`` of one variable: tight, ``[0, max]`` when the interval contains 0."""
-        lo2 = self.lo * self.lo
-        hi2 = self.hi * self.hi
-        big = np.maximum(lo2, hi2)
-        small = np.minimum(lo2, hi2)
-        small = np.where((self.lo <= 0.0) & (self.hi >= 0.0), 0.0, small)
-        return _new(np.maximum(_down_in(small), 0.0), _up_in(big))
+        with np.errstate(**_QUIET):
+            lo2 = self.lo * self.lo
+            hi2 = self.hi * self.hi
+            big = np.maximum(lo2, hi2)
+            small = np.minimum(lo2, hi2)
+            small = np.where((self.lo <= 0.0) & (self.hi >= 0.0), 0.0, small)
+            # a lower bound that overflowed to +inf rounds down to nan: 0 is a lower bound
+            return _sound(np.fmax(_down_in(small), 0.0), _up_in(big))
 
     def __pow__(self, n: int) -> Interval:
         """Integer power ``n >= 0`` of one variable (even powers are non-negative)."""
@@ -240,7 +260,7 @@ class Interval:
     def reciprocal(self) -> Interval:
         """``1 / x``; ``[-inf, inf]`` where the interval contains 0."""
         ok = (self.lo > 0.0) | (self.hi < 0.0)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        with np.errstate(divide="ignore", **_QUIET):
             # an overflow (1 / a subnormal) is beyond the largest float, not unknown
             lo = _down_in(np.minimum(1.0 / self.hi, _MAX))
             hi = _up_in(np.maximum(1.0 / self.lo, -_MAX))
@@ -262,9 +282,9 @@ class Interval:
             c = float(other)
             if c == 0.0:
                 return Interval.entire(self.shape)
-            with np.errstate(over="ignore"):
+            with np.errstate(**_QUIET):
                 lo, hi = (self.lo / c, self.hi / c) if c > 0.0 else (self.hi / c, self.lo / c)
-            return _new(_down_in(np.minimum(lo, _MAX)), _up_in(np.maximum(hi, -_MAX)))
+                return _sound(_down_in(np.minimum(lo, _MAX)), _up_in(np.maximum(hi, -_MAX)))
         return self * Interval.point(other).reciprocal()
 
     def __rtruediv__(self, other) -> Interval:
@@ -272,6 +292,22 @@ class Interval:
         if isinstance(other, float | int) and other == 1:
             return r
         return r * other
+
+
+def _product(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray) -> Interval:
+    """``[a, b] * [c, d]``: the extremes of the four corner products, rounded outward. A
+    corner ``0 * inf`` is ``nan``, which np.minimum / np.maximum pass on to both bounds: the
+    whole line there (call under ``np.errstate(**_QUIET)``)."""
+    p1, p2, p3, p4 = a * c, a * d, b * c, b * d
+    if type(p1) is not np.ndarray:  # 0-d operands give numpy scalars: no out=
+        lo = np.minimum(np.minimum(p1, p2), np.minimum(p3, p4))
+        hi = np.maximum(np.maximum(p1, p2), np.maximum(p3, p4))
+        return _sound(down(np.asarray(lo)), up(np.asarray(hi)))
+    lo = np.minimum(p1, p2)
+    hi = np.maximum(p1, p2, out=p1)
+    np.minimum(lo, np.minimum(p3, p4), out=lo)
+    np.maximum(hi, np.maximum(p3, p4, out=p3), out=hi)
+    return _sound(_down_in(lo), _up_in(hi))
 
 
 # --- set operations -----------------------------------------------------------------------
@@ -403,9 +439,16 @@ class Dual:
     __rmul__ = __mul__
 
     def reciprocal(self) -> Dual:
-        """``1 / x`` and ``-x' / x**2``."""
-        r = self.val.reciprocal()
-        return Dual(r, -(self.der * r.square().expand()))
+        """``1 / x`` and ``-x' / x**2``; both the whole line where the value interval contains 0
+        (a pole: no derivative bound holds across it)."""
+        v = self.val
+        r = v.reciprocal()
+        der = -(self.der * r.square().expand())
+        ok = (v.lo > 0.0) | (v.hi < 0.0)
+        if not np.all(ok):
+            pole = ~ok[..., None]
+            der = _new(np.where(pole, -np.inf, der.lo), np.where(pole, np.inf, der.hi))
+        return Dual(r, der)
 
     def __truediv__(self, other) -> Dual:
         if isinstance(other, Dual):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics._arguments import describe
 from hybrid_opt.kinematics._model import NUMPY_OPS, Geometry, inverse_kinematics, split_pose
 
 CHUNK = 8192
@@ -17,20 +18,28 @@ CHUNK = 8192
 
 def _real(value, what: str) -> np.ndarray:
     """``value`` as a float array, refusing what numpy would silently coerce (complex numbers
-    lose their imaginary part, strings like "0.5" parse)."""
-    raw = np.asarray(value)
+    lose their imaginary part, strings like "0.5" parse) or cannot stack (a ragged list)."""
+    try:
+        raw = np.asarray(value)
+    except ValueError:  # numpy refuses rows of different lengths
+        raise InputError(
+            f"{what} must be an array with rows of one length, got a ragged list"
+        ) from None
     if raw.dtype.kind not in "iuf":
-        raise InputError(f"{what} must be real numbers, got an array of {raw.dtype}")
+        got = f"an array of {raw.dtype}" if isinstance(value, np.ndarray) else describe(value)
+        raise InputError(f"{what} must be real numbers, got {got}")
     return raw.astype(float)
 
 
-def as_poses(poses: np.ndarray) -> np.ndarray:
+def as_poses(poses: np.ndarray, what: str = "poses") -> np.ndarray:
     """Coerce poses to a float array of shape (N, 6) and check they are finite.
 
     Parameters
     ----------
     poses : array_like, shape (6,) or (N, 6)
         Real numbers (mm, rad).
+    what : str
+        The argument's name in the messages.
 
     Returns
     -------
@@ -41,13 +50,13 @@ def as_poses(poses: np.ndarray) -> np.ndarray:
     InputError
         Not real numbers, another shape, or not finite.
     """
-    arr = _real(poses, "poses")
+    arr = _real(poses, what)
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 6:
-        raise InputError(f"poses must have shape (N, 6), got {np.shape(poses)}")
+        raise InputError(f"{what} must have shape (N, 6), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise InputError("poses must be finite")
+        raise InputError(f"{what} must be finite")
     return arr
 
 

@@ -20,7 +20,7 @@ from hybrid_opt.kinematics._numeric import (
     split_batch,
 )
 
-__all__ = ["Robot", "check_inertia"]
+__all__ = ["Robot", "check_inertia", "degenerate_joints"]
 
 #: relative tolerance of the inertia checks (symmetry, and the eigenvalues' signs), of the
 #: matrix's largest entry
@@ -86,6 +86,54 @@ def check_inertia(mass: float, inertia) -> np.ndarray:
             raise ValueError(f"not positive semi-definite (principal moments {moments} kg mm^2)")
     arr.setflags(write=False)
     return arr
+
+
+#: relative tolerance of the joint layout checks (coincident joints, joints on one line), of
+#: the layout's size (its largest coordinate, at least 1 mm)
+_LAYOUT_RTOL = 1e-9
+#: the joint sets that must span a plane, and whether two of their joints may coincide (a
+#: hexapod may pair its joints, as a 3-3 platform does; the tripod's three legs may not)
+_JOINT_SETS = (
+    ("base_joints", True),
+    ("platform_joints", True),
+    ("lower_joints", False),
+    ("upper_joints", False),
+)
+
+
+def degenerate_joints(geometry) -> tuple[str, str] | None:
+    """The first joint set of a geometry whose layout no robot can have, and why.
+
+    A set must span a plane (joints all at one point or on one line, such as all on the z
+    axis, leave the mechanism singular everywhere); the tripod's joints must be distinct.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        Joint positions (6, 3) and (3, 3), mm, already checked finite.
+
+    Returns
+    -------
+    tuple of str, or None
+        The :class:`~hybrid_opt.kinematics.Geometry` attribute (``lower_joints``) and the
+        message; None for a sound layout.
+    """
+    for name, may_pair in _JOINT_SETS:
+        pts = np.asarray(getattr(geometry, name), dtype=float)
+        tol = _LAYOUT_RTOL * max(1.0, float(np.abs(pts).max()))
+        if not may_pair:
+            gaps = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+            gaps[np.eye(len(pts), dtype=bool)] = np.inf
+            i, j = np.unravel_index(np.argmin(gaps), gaps.shape)
+            if gaps[i, j] <= tol:
+                return name, f"joints {i + 1} and {j + 1} are at the same point"
+        spread = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
+        if spread[1] <= tol:
+            return name, (
+                "the joints lie on one line (or at one point): they must span a plane, "
+                "e.g. a ring {radius, angles_deg}"
+            )
+    return None
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,6 +233,9 @@ class Robot:
             or min(geo.h_hex, geo.h_tri) <= 0
         ):
             raise InputError("Robot.geometry: home heights must be finite and > 0 mm")
+        bad = degenerate_joints(geo)
+        if bad is not None:
+            raise InputError(f"Robot.geometry.{bad[0]}: {bad[1]}")
         home = evaluate_batch(self.geometry, np.zeros((1, 6)), np.zeros((1, 3)))
         self._home.update(
             legs=home["legs"][0],

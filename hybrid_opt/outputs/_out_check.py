@@ -4,12 +4,11 @@ not after the planning)."""
 
 from __future__ import annotations
 
-import os
 import tempfile
 from pathlib import Path
 
 from hybrid_opt.errors import InputError
-from hybrid_opt.outputs._staging import _swappable
+from hybrid_opt.outputs._staging import _swappable, resolve_out, shown
 
 __all__ = ["check_out"]
 
@@ -43,12 +42,13 @@ def check_out(out: str | Path, *, inside: bool = False) -> Path:
     Raises
     ------
     InputError
-        ``out`` exists and is not a folder, is the root folder, or it (or its parent)
-        cannot be created or written; one line naming ``--out``.
+        ``out`` exists and is not a folder, is the root folder, holds a NUL character, is
+        relative while the working folder is removed, or it (or its parent) cannot be
+        created or written; one line naming ``--out``.
     """
-    given = str(out)[:200]
+    given = shown(out)
     try:
-        path = Path(os.path.realpath(out))
+        path = resolve_out(out)
         if path.exists() and not path.is_dir():
             raise InputError(f"--out {given}: exists and is not a directory")
         if path == path.parent:

@@ -18,7 +18,13 @@ switches it in:
   the folder completes the switch before anything else (or ``hybrid-opt`` on it does).
 
 ``--out`` given as a symbolic link writes into the folder it names (the link stays); the
-root folder is refused.
+root folder is refused, and so is a relative ``--out`` once the working folder is removed.
+
+Nothing a run finds in the folder makes it write or remove outside it: the lock is opened
+with ``O_NOFOLLOW`` (a symbolic link or another non-regular file in its place is refused);
+recovery takes only real folders (never a symbolic link) as a staging folder or an earlier
+run set aside, and a journal only as a regular file whose entries are plain names of the
+types it is written with (anything else: the journal is dropped, nothing is moved).
 
 A lock (``flock`` on ``.NAME.lock`` beside the folder, or ``.hybrid-opt.lock`` inside it in
 inside mode) keeps two runs on one folder from interleaving: the second waits for the first
@@ -36,6 +42,7 @@ import fcntl
 import json
 import os
 import shutil
+import stat
 import tempfile
 import time
 from collections.abc import Callable, Iterator
@@ -45,12 +52,13 @@ from hybrid_opt._runtime.atomic import TEMP_SUFFIX, fsync_folder, temp_prefix, w
 from hybrid_opt._runtime.interrupts import blocked
 from hybrid_opt.errors import InputError
 
-__all__ = ["MARKER", "write_staged"]
+__all__ = ["MARKER", "hold_lock", "resolve_out", "shown", "write_staged"]
 
 #: written into a staging folder once it is complete (a switch may then roll forward)
 MARKER = ".complete"
 JOURNAL = ".switch.json"
 LOCK_INSIDE = ".hybrid-opt.lock"
+_JOURNAL_MAX_BYTES = 1 << 20  # a journal lists file names: far below 1 MiB
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 
@@ -85,9 +93,9 @@ def write_staged(
         ``out`` is not a folder, cannot be written, or another run holds it for longer
         than ``wait_s``.
     """
-    given = out
+    given = shown(out)
     # a symbolic link is followed: the files go into the folder it names, the link stays
-    out = Path(os.path.realpath(out))
+    out = resolve_out(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {given}: exists and is not a directory")
     if out == out.parent:
@@ -96,7 +104,7 @@ def write_staged(
         out.parent.mkdir(parents=True, exist_ok=True)
         inside = out.is_dir() and not _swappable(out)
         lock_path = out / LOCK_INSIDE if inside else out.parent / f".{out.name}.lock"
-        with _locked(lock_path, out, wait_s):
+        with hold_lock(lock_path, out, wait_s):
             if inside:
                 _write_inside(out, fill, replaces)
             else:
@@ -104,6 +112,46 @@ def write_staged(
     except OSError as exc:
         raise InputError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
     return out
+
+
+def resolve_out(out: str | Path) -> Path:
+    """``out`` made absolute, symbolic links followed (the folder the files go into).
+
+    Raises
+    ------
+    InputError
+        ``out`` holds a NUL character, or is relative and the working folder has been
+        removed (one line naming ``--out``).
+    """
+    given = shown(out)
+    if "\x00" in os.fsdecode(out):
+        raise InputError(f"--out {given}: the path contains a NUL character")
+    if not os.path.isabs(out):
+        try:
+            os.getcwd()
+        except FileNotFoundError:
+            raise InputError(
+                f"--out {given}: a relative path, and the working folder no longer exists "
+                "(it was removed): give an absolute --out or change to a folder"
+            ) from None
+    return Path(os.path.realpath(out))
+
+
+def shown(path: str | Path) -> str:
+    """A path as messages show it: one line (control characters escaped), at most 200
+    characters."""
+    text = os.fsdecode(path)
+    if not text.isprintable():
+        text = repr(text)[1:-1]
+    return text[:200]
+
+
+def _working_folder() -> Path | None:
+    """The working folder, resolved; None when it has been removed."""
+    try:
+        return Path(os.path.realpath(os.getcwd()))
+    except FileNotFoundError:
+        return None
 
 
 def _is_mount_point(folder: Path) -> bool:
@@ -118,36 +166,81 @@ def _swappable(folder: Path) -> bool:
     say, is not copied into the new run: the files are moved in, journaled, instead)."""
     if _is_mount_point(folder):
         return False
-    cwd = Path(os.path.realpath(os.getcwd()))
-    if cwd == folder or folder in cwd.parents:
+    cwd = _working_folder()  # a removed working folder lies in no existing folder
+    if cwd is not None and (cwd == folder or folder in cwd.parents):
         return False
     with os.scandir(folder) as entries:
         return all(e.is_file(follow_symlinks=False) for e in entries)
 
 
+_LOCK_FLAGS = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+
+
+def _open_lock(lock_path: Path, out: Path) -> int:
+    """Open (or create) a lock file without following a symbolic link; refuse anything
+    but a regular file in its place (a planted link or FIFO is not hybrid-opt's lock)."""
+    try:
+        fd = os.open(lock_path, _LOCK_FLAGS, 0o644)
+    except OSError as exc:
+        if exc.errno != errno.ELOOP:
+            raise
+        fd = -1
+    if fd >= 0 and stat.S_ISREG(os.fstat(fd).st_mode):
+        return fd
+    if fd >= 0:
+        os.close(fd)
+    what = "a symbolic link" if fd < 0 else "not a regular file"
+    raise InputError(
+        f"--out {out}: the lock file {lock_path.name} is {what}, not hybrid-opt's lock; "
+        "remove it and run again"
+    )
+
+
 @contextlib.contextmanager
-def _locked(lock_path: Path, out: Path, wait_s: float) -> Iterator[None]:
+def hold_lock(
+    lock_path: str | Path, out: str | Path, wait_s: float, busy: str | None = None
+) -> Iterator[None]:
     """Hold an exclusive ``flock`` on ``lock_path``; the file is removed on release.
 
     Removing a lock file is safe with the usual check: after locking, the path must still
     name the locked file (else another run removed it meanwhile, and we lock afresh).
+
+    Parameters
+    ----------
+    lock_path : path
+        The lock file (created; never through a symbolic link).
+    out : path
+        The folder it guards (named in messages).
+    wait_s : float
+        How long to wait for another holder, s (0: refuse at once).
+    busy : str, optional
+        The message when another holder keeps it longer than ``wait_s`` (default: another
+        run is writing the folder).
+
+    Raises
+    ------
+    InputError
+        Another process holds the lock for longer than ``wait_s``, or ``lock_path`` is a
+        symbolic link or another non-regular file.
     """
+    lock_path = Path(lock_path)
     deadline = time.monotonic() + wait_s
     while True:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = _open_lock(lock_path, Path(out))
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             if time.monotonic() >= deadline:
                 raise InputError(
-                    f"--out {out}: another hybrid-opt run is writing this folder (lock "
+                    busy
+                    or f"--out {out}: another hybrid-opt run is writing this folder (lock "
                     f"{lock_path.name} held for over {wait_s:g} s); try again when it is done"
                 ) from None
             time.sleep(0.05)
             continue
         try:
-            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+            same = os.lstat(lock_path).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
             same = False
         if same:
@@ -219,9 +312,9 @@ def _recover_sibling(out: Path) -> None:
     parent, name = out.parent, out.name
     staged = sorted(parent.glob(f".{name}.staging-*"))
     olds = sorted(parent.glob(f".{name}.old-*"))
-    if not out.exists():
-        complete = [s for s in staged if (s / MARKER).exists()]
-        earlier = [o / "run" for o in olds if (o / "run").is_dir()]
+    if not out.exists():  # only real folders: a symbolic link planted there is not a run
+        complete = [s for s in staged if _real_dir(s) and (s / MARKER).exists()]
+        earlier = [o / "run" for o in olds if _real_dir(o) and _real_dir(o / "run")]
         if complete:  # killed between the two renames of a switch: roll forward
             os.rename(complete[-1], out)
         elif earlier:  # nothing new was complete: the earlier run comes back
@@ -259,6 +352,14 @@ def _write_sibling(out: Path, fill: Callable[[Path], None], replaces=None) -> No
         shutil.rmtree(staging, ignore_errors=True)
 
 
+def _real_dir(path: Path) -> bool:
+    """A folder itself, not a symbolic link to one."""
+    try:
+        return stat.S_ISDIR(os.lstat(path).st_mode)
+    except FileNotFoundError:
+        return False
+
+
 def _remove(path: Path) -> None:
     """Remove a leftover folder (a symbolic link itself, never what it points to)."""
     if path.is_symlink() or path.is_file():
@@ -272,35 +373,69 @@ def _plain_name(name) -> bool:
     return isinstance(name, str) and name not in ("", ".", "..") and "/" not in name
 
 
+def _names(value) -> bool:
+    return isinstance(value, list) and all(_plain_name(f) for f in value)
+
+
+def _read_journal(journal: Path) -> dict | None:
+    """The plan a journal holds, or None unless it is a regular file (never followed
+    through a symbolic link, never a FIFO) of the shape :func:`_write_inside` writes: a
+    ``staging`` folder name ``.staging-*`` and lists of plain file names ``files`` and
+    ``remove``."""
+    flags = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
+    try:
+        fd = os.open(journal, flags)
+    except OSError:
+        return None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode) or info.st_size > _JOURNAL_MAX_BYTES:
+            return None
+        data = os.read(fd, _JOURNAL_MAX_BYTES + 1)
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+    try:
+        plan = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    if not isinstance(plan, dict):
+        return None
+    name, files, remove = plan.get("staging"), plan.get("files"), plan.get("remove", [])
+    if not (_plain_name(name) and name.startswith(".staging-")):
+        return None
+    if not (_names(files) and _names(remove)):
+        return None
+    return {"staging": name, "files": files, "remove": remove}
+
+
 def _recover_inside(out: Path) -> None:
     """Complete a switch a killed run left half done inside ``out``; drop stale staging.
 
-    The journal is trusted only as far as it names the staging folder and plain file names
-    inside ``out`` (no ``/``, no ``..``)."""
+    The journal is trusted only as a regular file naming a staging folder that is a real
+    folder inside ``out`` (not a symbolic link) and plain file names (no ``/``, no ``..``);
+    any other journal is dropped and nothing is moved. Files are moved out of that folder
+    only, and the journal's ``remove`` unlinks regular files of ``out`` only."""
     journal = out / JOURNAL
     # a journal never written (the helper's temporary names, and the older fixed one)
     leftovers = [*out.glob(f"{temp_prefix(JOURNAL)}*{TEMP_SUFFIX}"), out / f"{JOURNAL}.tmp"]
     for tmp in leftovers:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
-    if journal.exists():
-        try:
-            plan = json.loads(journal.read_text())
-            name = plan["staging"]
-            files = [f for f in plan["files"] if _plain_name(f)]
-            if not (_plain_name(name) and name.startswith(".staging-")):
-                raise ValueError("not a staging folder")
-            staging = out / name
-        except (OSError, ValueError, KeyError, TypeError):
-            plan, files = None, []
+    if journal.exists() or journal.is_symlink():
+        plan = _read_journal(journal)
         if plan is not None:
-            for f in files:
-                src = staging / f
-                if src.exists() or src.is_symlink():
-                    os.replace(src, out / f)
-            for f in plan.get("remove", []):
-                if _plain_name(f) and (out / f).is_file():
-                    (out / f).unlink()
+            staging = out / plan["staging"]
+            if _real_dir(staging):
+                for f in plan["files"]:
+                    src = staging / f
+                    if src.exists() or src.is_symlink():
+                        os.replace(src, out / f)
+            for f in plan["remove"]:
+                with contextlib.suppress(FileNotFoundError):
+                    if stat.S_ISREG(os.lstat(out / f).st_mode):
+                        (out / f).unlink()
         journal.unlink()
     for leftover in out.glob(".staging-*"):
         _remove(leftover)

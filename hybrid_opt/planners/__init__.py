@@ -11,7 +11,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
         "_endpoints": ["EndpointReport", "check_endpoint", "check_endpoints", "scalar_verdict"],
-        "_greedy": ["plan_greedy", "smoothed_greedy_path"],
+        "_greedy": ["GreedySpline", "plan_greedy", "smoothed_greedy_path", "timed_greedy_path"],
         "_nominal": ["nominal_path", "plan_nominal"],
         "_optimal": ["plan_optimal"],
         "_registry": ["PLANNERS", "Planner", "UnknownMethodError", "methods_for"],

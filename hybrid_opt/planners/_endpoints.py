@@ -32,6 +32,7 @@ from hybrid_opt.certify import (
     delta_admissible_set,
     prove_ratio_negative,
 )
+from hybrid_opt.problem._arguments import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
@@ -186,7 +187,13 @@ def check_endpoints(problem: Problem, per_freedom: bool = False) -> Feasibility:
     """Check start and goal; prove whether no singularity-free path can exist.
 
     The result is cached per problem object and scope (every planner asks the same).
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem.
     """
+    require_problem(problem)
     key = (id(problem), bool(per_freedom))
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is problem:

@@ -36,17 +36,22 @@ from hybrid_opt.paths import (
 )
 from hybrid_opt.planners._endpoints import scalar_verdict
 from hybrid_opt.planners._nominal import infeasible_result
+from hybrid_opt.problem._arguments import require_problem
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:
+    from hybrid_opt.certify import Certificate
     from hybrid_opt.problem import Problem
 
 __all__ = [
+    "SPLINE_ROUNDS",
     "GreedyInfo",
+    "GreedySpline",
     "detour_offsets",
     "piecewise_linear_path",
     "plan_greedy",
     "smoothed_greedy_path",
+    "timed_greedy_path",
 ]
 
 #: resolution of the serial search of Delta within delta_bounds
@@ -227,7 +232,13 @@ def plan_greedy(problem: Problem) -> PlanResult:
     proven for every u, and a segment the proof rejects (a breach between the dense
     points) is banned and the walk resumes from its sample with the next candidate, so the
     walk never keeps a segment it cannot prove.
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem.
     """
+    require_problem(problem)
     t0 = time.perf_counter()
     feas = scalar_verdict(problem)
     if feas.proven_infeasible:
@@ -276,19 +287,42 @@ def plan_greedy(problem: Problem) -> PlanResult:
 
 
 @rebuildable
-def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
+def smoothed_greedy_path(problem: Problem, path: PlannedPath, knots=None) -> PlannedPath:
     """The greedy samples joined by C2 cubic splines (zero slope at both ends), for timing.
 
     The greedy path itself is linear between samples, with kinks an actuator cannot follow
     at speed; a controller would interpolate its via points with splines. This is that
     interpolation, which must be certified again before it is timed (its splines can
-    overshoot where the greedy Delta jumps).
+    overshoot where the greedy Delta bends): :func:`timed_greedy_path` refines it until it
+    is.
+
+    Parameters
+    ----------
+    problem : Problem
+    path : PlannedPath
+        The greedy path: samples ``path.u`` (N,), offsets and Deltas linear between them.
+    knots : array_like, shape (K,), optional
+        Values of u strictly between samples where the spline also passes through the
+        greedy polyline (its offset, mm, and Delta there).
+
+    Returns
+    -------
+    PlannedPath
+        Its ``u`` holds every breakpoint of the splines: the samples and ``knots``, sorted.
     """
     u = path.u
-    nominal = nominal_of(problem).poses(u)
-    so = ClampedCubic(u, path.poses[:, :3] - nominal[:, :3])
+    offsets = path.poses[:, :3] - nominal_of(problem).poses(u)[:, :3]
     scalar = bool(np.all(path.deltas == path.deltas[:, :1]))
-    sd = ClampedCubic(u, path.deltas[:, :1] if scalar else path.deltas)
+    deltas = path.deltas[:, :1] if scalar else path.deltas
+    x, so, sd = u, offsets, deltas
+    if knots is not None and len(knots):
+        x = np.union1d(u, np.asarray(knots, dtype=float))
+
+        def polyline(values):
+            return np.column_stack([np.interp(x, u, values[:, j]) for j in range(values.shape[1])])
+
+        so, sd = polyline(offsets), polyline(deltas)
+    so, sd = ClampedCubic(x, so), ClampedCubic(x, sd)
 
     def delta(uu, k):
         d = sd(uu, k)
@@ -301,4 +335,100 @@ def smoothed_greedy_path(problem: Problem, path: PlannedPath) -> PlannedPath:
         PPolyPiece.from_ppoly(so),
         nominal=nominal_piece_of(problem),
     )
-    return offset_path(problem, path.method, u, so, delta, enclosure=enclosure)
+    return offset_path(problem, path.method, x, so, delta, enclosure=enclosure)
+
+
+#: rounds in which :func:`timed_greedy_path` adds points of the greedy polyline to the
+#: spline where its certification fails (each round halves the knot spacing there)
+SPLINE_ROUNDS = 10
+
+
+@dataclass(frozen=True)
+class GreedySpline:
+    """The spline a certified greedy path is timed along (:func:`timed_greedy_path`).
+
+    Attributes
+    ----------
+    path : PlannedPath
+        The C2 spline through the greedy samples and the added points of the polyline.
+    certificate : Certificate
+        The spline's own certificate (:func:`~hybrid_opt.certify.certify_path`); the spline
+        is timed only when it is certified.
+    rounds : int
+        Refinement rounds done (0: the spline through the samples alone is the answer).
+    added : int
+        Points of the greedy polyline added to the samples.
+    """
+
+    path: PlannedPath
+    certificate: Certificate
+    rounds: int
+    added: int
+
+    @property
+    def certified(self) -> bool:
+        return self.certificate.certified
+
+
+def _failing_runs(cert: Certificate) -> list[tuple[float, float]]:
+    """The runs of u where a certificate fails: dense violations, unproven or violated
+    spots of the proof, Delta enclosures outside ``delta_bounds``."""
+    runs = [(v.u_from, v.u_to) for v in cert.violations]
+    if cert.proof is not None:
+        runs += [(s.u_lo, s.u_hi) for s in cert.proof.unproven]
+    return runs + [tuple(r) for r in cert.delta_unproven]
+
+
+def _bisected(x: np.ndarray, runs: list[tuple[float, float]]) -> np.ndarray:
+    """Midpoints of the intervals of the knots ``x`` (increasing) that meet one of ``runs``,
+    and of the interval on each side of those: shape (K,)."""
+    hit = np.zeros(len(x) - 1, dtype=bool)
+    for a, b in runs:
+        hit |= (x[1:] >= a) & (x[:-1] <= b)
+    grown = hit.copy()
+    grown[1:] |= hit[:-1]
+    grown[:-1] |= hit[1:]
+    return 0.5 * (x[:-1][grown] + x[1:][grown])
+
+
+def timed_greedy_path(
+    problem: Problem, path: PlannedPath, rounds: int = SPLINE_ROUNDS
+) -> GreedySpline:
+    """The C2 spline a certified greedy path is timed along, refined until it is certified.
+
+    The spline through the greedy samples (:func:`smoothed_greedy_path`) may overshoot
+    the polyline where the greedy Delta bends: the greedy path rides on a stroke limit
+    after a serial repair, and the spline then breaks it between samples. Where the
+    certification fails, the knot intervals there and their neighbours are bisected, the
+    spline is made to pass through the polyline at the midpoints too, and it is certified
+    again, at most ``rounds`` times. Each round halves the knot spacing there, and with it
+    the spline's distance from the certified polyline; the answer is certified like every
+    path (dense check and interval proof), never assumed.
+
+    The result depends on the problem and the greedy samples only (the certificate is
+    deterministic): the figures and ``verify`` rebuild the same curve.
+
+    Parameters
+    ----------
+    problem : Problem
+    path : PlannedPath
+        The greedy path (linear between samples).
+    rounds : int
+        Refinement rounds at most.
+
+    Returns
+    -------
+    GreedySpline
+        The last spline and its certificate (not certified when the rounds ran out, or the
+        certificate named no place to refine).
+    """
+    knots = np.zeros(0)
+    done = 0
+    while True:
+        spline = smoothed_greedy_path(problem, path, knots)
+        cert, _ = certify_path(problem, spline)
+        runs = [] if cert.certified else _failing_runs(cert)
+        if not runs or done >= rounds:
+            return GreedySpline(spline, cert, done, len(knots))
+        knots = np.union1d(knots, _bisected(spline.u, runs))
+        done += 1

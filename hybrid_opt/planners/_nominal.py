@@ -18,6 +18,7 @@ from hybrid_opt.paths import (
     sample_u,
 )
 from hybrid_opt.planners._endpoints import Feasibility, scalar_verdict
+from hybrid_opt.problem._arguments import require_problem
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:
@@ -33,7 +34,13 @@ def nominal_path(
     """The septic path (paper eqs. 15-17) at the problem's samples, constant Delta.
 
     ``method`` names the path (a planner that proves a problem infeasible returns it).
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem.
     """
+    require_problem(problem)
     delta = np.asarray(problem.delta, dtype=float)
 
     def offset(uu, k):
@@ -72,7 +79,14 @@ def infeasible_result(
 
 
 def plan_nominal(problem: Problem) -> PlanResult:
-    """Certify (or not) the nominal path; proven infeasibility is reported as such."""
+    """Certify (or not) the nominal path; proven infeasibility is reported as such.
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem.
+    """
+    require_problem(problem)
     t0 = time.perf_counter()
     feas = scalar_verdict(problem)
     if feas.proven_infeasible:

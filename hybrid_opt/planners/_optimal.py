@@ -43,6 +43,7 @@ from hybrid_opt.paths import (
 from hybrid_opt.planners._endpoints import Feasibility, check_endpoints
 from hybrid_opt.planners._nominal import infeasible_result
 from hybrid_opt.planners._optimal_nlp import Seed, Structure, get_nlp, robot_fingerprint
+from hybrid_opt.problem._arguments import require_problem
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:
@@ -180,8 +181,9 @@ def plan_optimal(problem: Problem, objective: str | None = None) -> PlanResult:
     Raises
     ------
     InputError
-        An unknown objective.
+        ``problem`` is not a Problem, or an unknown objective.
     """
+    require_problem(problem)
     t0 = time.perf_counter()
     objective = objective or problem.objective
     if objective not in OBJECTIVES:

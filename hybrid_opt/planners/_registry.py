@@ -41,6 +41,8 @@ def methods_for(problem: Problem, methods: str | Iterable[str] = "all") -> list[
     Raises
     ------
     UnknownMethodError
+        A name not in :data:`PLANNERS` (nor ``all``), or no name at all (an empty list: a
+        run that plans nothing).
     """
     if isinstance(methods, str):
         names = [methods]
@@ -61,4 +63,7 @@ def methods_for(problem: Problem, methods: str | Iterable[str] = "all") -> list[
         else:
             known = ", ".join([*PLANNERS, "all"])
             raise UnknownMethodError(f"method: unknown method {name!r} (known: {known})")
+    if not out:
+        known = ", ".join([*PLANNERS, "all"])
+        raise UnknownMethodError(f"methods: name at least one method (known: {known}), got none")
     return list(dict.fromkeys(out))

@@ -6,8 +6,8 @@ mm, angles in rad (a pose's alpha, beta, gamma), times in s, masses in kg, force
 moments in N mm, inertia in kg mm^2.
 
 Limits that keep a valid-looking file from running for hours or out of memory are part of
-the contract (:data:`LIMITS`): samples, the greedy detour's grid, the control rate, the size
-of poses and of the name.
+the contract (:data:`LIMITS`): samples, the greedy detour's grid, the control rate, the rows
+of a profile, the size of poses and of the name.
 """
 
 from __future__ import annotations
@@ -42,6 +42,12 @@ LIMITS = {
     "greedy_trials": 200_000,  # samples x detour sizes (greedy_fails: 2001 x 1000 took 110 s)
     "max_offset_mm": 1000.0,
     "rate_hz": 10_000.0,
+    # a control period of at most 1 s: below, a profile holds a move of seconds in a row or
+    # two, and every stop rests up to a period on the clock
+    "rate_hz_min": 1.0,
+    # the longest profile written, in control periods (e.g. 500 s at 100 Hz; the timing's
+    # verification evaluates 20 points per period): a task's dwells are counted at load
+    "profile_rows": 50_000,
     "position_mm": 10_000.0,  # |x|, |y|, |z| of a pose
     "angle_rad": 2 * math.pi,  # |alpha|, |beta|, |gamma| of a pose
     "name_chars": 200,

@@ -16,13 +16,22 @@ from pathlib import Path
 import numpy as np
 
 from hybrid_opt.errors import ProblemFileError
-from hybrid_opt.kinematics import Robot
+from hybrid_opt.kinematics import Robot, degenerate_joints
 from hybrid_opt.problem._messages import _validate
 from hybrid_opt.problem._specs import ProblemSpec, RobotSpec
 from hybrid_opt.problem._validated import Problem
 from hybrid_opt.problem._yaml import load_yaml_file
 
 __all__ = ["load_problem", "load_robot", "problem_from_dict", "robot_from_dict"]
+
+
+#: the robot file's field of each Geometry joint set
+_JOINT_FIELDS = {
+    "base_joints": "hexapod.base_joints",
+    "platform_joints": "hexapod.platform_joints",
+    "lower_joints": "tripod.lower_joints",
+    "upper_joints": "tripod.upper_joints",
+}
 
 
 def _read_yaml(path: Path) -> dict:
@@ -32,8 +41,12 @@ def _read_yaml(path: Path) -> dict:
 def robot_from_dict(data: dict, source: str = "<inline>", prefix: str = "") -> Robot:
     """Validate a robot mapping (docs/model.md's robot file) and build the :class:`Robot`."""
     spec = _validate(RobotSpec, data, source, prefix)
+    geo = spec.geometry()
+    bad = degenerate_joints(geo)
+    if bad is not None:
+        raise ProblemFileError(source, prefix + _JOINT_FIELDS[bad[0]], bad[1])
     with np.errstate(all="ignore"):
-        robot = spec.build()
+        robot = spec.build(geo)
     for part, det in (("hexapod", robot.det_hex_home), ("tripod", robot.det_tri_home)):
         if not np.isfinite(det) or abs(det) < 1e-9:
             raise ProblemFileError(

@@ -252,8 +252,9 @@ class RobotSpec(_Strict):
     bodies: BodiesSpec | None = None
     joints: JointsSpec | None = None
 
-    def build(self) -> Robot:
-        geo = Geometry(
+    def geometry(self) -> Geometry:
+        """The joint positions and heights, mm."""
+        return Geometry(
             base_joints=_positions(self.hexapod.base_joints),
             platform_joints=_positions(self.hexapod.platform_joints),
             h_hex=self.hexapod.home_height,
@@ -262,9 +263,12 @@ class RobotSpec(_Strict):
             h_tri=self.tripod.home_height,
             tool_offset=np.asarray(self.tool_offset, dtype=float),
         )
+
+    def build(self, geo: Geometry | None = None) -> Robot:
+        """The :class:`Robot` (on ``geo``, default :meth:`geometry`)."""
         return Robot(
             name=self.name,
-            geometry=geo,
+            geometry=self.geometry() if geo is None else geo,
             leg_min=np.asarray(self.legs.min),
             leg_max=np.asarray(self.legs.max),
             v_max=np.asarray(self.actuators.v_max),
@@ -312,7 +316,12 @@ class TimingSpec(_Strict):
     TOPP-RA engine: ``native`` (numpy, :mod:`hybrid_opt.timing._topp`) or ``toppra`` (the
     library's own TOPPRA, the reference; needs the ``toppra`` extra, checked here)."""
 
-    rate_hz: Annotated[float, BeforeValidator(_finite), _above(0.0), Field(le=10_000.0)] = 100.0
+    rate_hz: Annotated[
+        float,
+        BeforeValidator(_finite),
+        _above(LIMITS["rate_hz_min"], " Hz (a control period of at most 1 s)", strict=False),
+        Field(le=LIMITS["rate_hz"]),
+    ] = 100.0
     v_max: PositiveNine | None = None
     a_max: PositiveNine | None = None
     j_max: PositiveNine | None = Field(None, description="mm/s^3, the jerk limit")

@@ -16,8 +16,11 @@ sample (``(samples - 1)`` a multiple of the segment's pieces).
 from __future__ import annotations
 
 import csv
+import io
 import itertools
 import math
+import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
@@ -25,12 +28,15 @@ from typing import Annotated, Any
 from pydantic import BeforeValidator
 
 from hybrid_opt.errors import ProblemFileError
+from hybrid_opt.problem._dwells import check_dwells
 from hybrid_opt.problem._fields import NonNegative, Pose
 from hybrid_opt.problem._loading import problem_from_dict
 from hybrid_opt.problem._messages import _validate
 from hybrid_opt.problem._specs import _Strict
 from hybrid_opt.problem._validated import Problem
 from hybrid_opt.problem._yaml import load_yaml_file
+from hybrid_opt.problem._yaml_bytes import _decode, _read_bytes
+from hybrid_opt.problem._yaml_refusal import _display_path, _Refused
 
 __all__ = ["Task", "Waypoint", "load_task", "task_from_dict"]
 
@@ -73,6 +79,37 @@ class Task:
     waypoints: tuple[Waypoint, ...]
     source: str = "<inline>"
 
+    def __post_init__(self):
+        """Check a task built by hand as a file's: segments are Problems, one dwell per stop,
+        the dwells within the row limit (:func:`~hybrid_opt.problem._dwells.check_dwells`).
+
+        Raises
+        ------
+        ProblemFileError
+            The message names ``segments``, ``dwells`` or the waypoint's ``dwell``.
+        """
+        label = "Task" if self.source == "<inline>" else self.source
+        segments = self.segments
+        if (
+            not isinstance(segments, tuple | list)
+            or not segments
+            or not all(isinstance(s, Problem) for s in segments)
+        ):
+            raise ProblemFileError(label, "segments", "must be a non-empty tuple of Problem")
+        object.__setattr__(self, "segments", tuple(segments))
+        dwells = self.dwells
+        if not isinstance(dwells, tuple | list) or len(dwells) != len(segments) + 1:
+            raise ProblemFileError(
+                label, "dwells", f"must be {len(segments) + 1} numbers (one per stop), s"
+            )
+        stops = [i for i, w in enumerate(self.waypoints) if getattr(w, "stop", False)]
+        if len(stops) == len(dwells):
+            fields = [f"waypoints[{i}].dwell" for i in stops]
+        else:
+            fields = [f"dwells[{k}]" for k in range(len(dwells))]
+        rate = segments[0].timing.rate_hz
+        object.__setattr__(self, "dwells", check_dwells(dwells, rate, label, fields))
+
     @property
     def robot(self):
         return self.segments[0].robot
@@ -88,31 +125,83 @@ class Task:
         return f"segment {k} (waypoints {stops[k]} -> {stops[k + 1]})"
 
 
-def _read_csv(source: str, file: str, base_dir: Path | None) -> list[dict]:
+#: the largest waypoint CSV file, bytes, and its longest field, characters (a number)
+CSV_MAX_BYTES, CSV_MAX_FIELD = 10 * 2**20, 1000
+MAX_WAYPOINTS = 1000
+
+
+def _csv_text(source: str, file: str, base_dir: Path | None) -> str:
+    """The text of a waypoint CSV file: a regular file (a FIFO or a device is refused
+    before it is opened for reading, so nothing blocks), at most :data:`CSV_MAX_BYTES`,
+    UTF-8."""
+    shown = _display_path(file)
+    field = "waypoints.csv"
+    if "\x00" in file:
+        raise ProblemFileError(source, field, f"{shown}: the file name contains a NUL character")
     path = Path(file)
     if not path.is_absolute():
-        path = (base_dir or Path.cwd()) / path
-    field = "waypoints.csv"
+        try:
+            path = (base_dir or Path.cwd()) / path
+        except FileNotFoundError:
+            raise ProblemFileError(
+                source, field, f"{shown}: a relative path, and the working folder was removed"
+            ) from None
     try:
-        if path.stat().st_size > 10 * 2**20:
-            raise ProblemFileError(source, field, f"{file}: over 10 MB")
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProblemFileError(source, field, f"{file}: cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise ProblemFileError(source, field, f"{file}: not UTF-8 text") from None
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
+        return _decode(_read_bytes(os.fspath(path), CSV_MAX_BYTES))
+    except _Refused as exc:
+        raise ProblemFileError(source, field, f"{shown}: {exc.message}") from None
+
+
+def _csv_rows(source: str, file: str, text: str) -> Iterator[tuple[int, list[str]]]:
+    """The rows of a waypoint CSV file with the line each starts on (1 for the header);
+    refuses a field over :data:`CSV_MAX_FIELD` characters and more than
+    :data:`MAX_WAYPOINTS` waypoints without reading on."""
+    shown = _display_path(file)
+    reader = csv.reader(io.StringIO(text, newline=""))
+    line, count = 1, 0
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:  # a field over the csv module's own limit, a stray quote
+            reason = str(exc).split(" (", 1)[0]
+            raise ProblemFileError(
+                source, "waypoints.csv", f"{shown} line {line}: not CSV ({reason})"
+            ) from None
+        long = next((k for k, v in enumerate(row) if len(v) > CSV_MAX_FIELD), None)
+        if long is not None:
+            raise ProblemFileError(
+                source,
+                "waypoints.csv",
+                f"{shown} line {line}, field {long + 1}: over {CSV_MAX_FIELD} characters",
+            )
+        count += 1
+        if count > MAX_WAYPOINTS + 1:  # the header and the waypoints
+            raise ProblemFileError(
+                source, "waypoints", f"{shown}: more than {MAX_WAYPOINTS} waypoints"
+            )
+        yield line, row
+        line = reader.line_num + 1
+
+
+def _read_csv(source: str, file: str, base_dir: Path | None) -> list[dict]:
+    field = "waypoints.csv"
+    text = _csv_text(source, file, base_dir)
+    file = _display_path(file)
+    rows = _csv_rows(source, file, text)
+    first = next(rows, None)
+    if first is None:
         raise ProblemFileError(source, field, f"{file}: empty")
-    head = [h.strip() for h in rows[0]]
+    head = [h.strip() for h in first[1]]
     pose_cols = ["x", "y", "z", "alpha", "beta", "gamma"]
     if head[:6] != pose_cols or any(h not in ("stop", "dwell") for h in head[6:]):
         raise ProblemFileError(
             source, field, f"{file}: header must be x,y,z,alpha,beta,gamma[,stop,dwell]"
         )
     out = []
-    for i, row in enumerate(rows[1:]):
-        where = f"{file} line {i + 2}"  # the header is line 1
+    for i, (number, row) in enumerate(rows):
+        where = f"{file} line {number}"
         if len(row) != len(head):
             raise ProblemFileError(
                 source,
@@ -159,8 +248,10 @@ def _waypoints(data: Any, source: str, base_dir: Path | None) -> list[Waypoint]:
         )
     if len(data) < 2:
         raise ProblemFileError(source, "waypoints", f"needs at least 2 waypoints, got {len(data)}")
-    if len(data) > 1000:
-        raise ProblemFileError(source, "waypoints", f"at most 1000 waypoints, got {len(data)}")
+    if len(data) > MAX_WAYPOINTS:
+        raise ProblemFileError(
+            source, "waypoints", f"at most {MAX_WAYPOINTS} waypoints, got {len(data)}"
+        )
     out = []
     for i, entry in enumerate(data):
         out.append(_validate(Waypoint, _entry(entry), source, f"waypoints[{i}]."))

@@ -31,6 +31,22 @@ from hybrid_opt.problem._specs import (
 __all__ = ["Problem"]
 
 
+def _check_stroke_margin(label: str, stroke: float, robot: Robot) -> None:
+    """Refuse a stroke margin (mm) that leaves no admissible length to some leg: at or above
+    half its stroke range, the band ``[leg_min + stroke, leg_max - stroke]`` is a point or
+    empty (and the workspace's normalised margins lose their meaning)."""
+    ranges = robot.leg_max - robot.leg_min
+    k = int(np.argmin(ranges))
+    half = 0.5 * float(ranges[k])
+    if stroke >= half:
+        raise ProblemFileError(
+            label,
+            "margins.stroke",
+            f"{stroke:g} mm is at or above half the stroke range of leg {k + 1} ({half:g} mm): "
+            "no leg length would be admissible",
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A plan problem, validated (docs/model.md's problem file), its sections kept as they are.
@@ -104,6 +120,7 @@ class Problem:
         if section is not None:
             data["payload"] = section
         spec = _validate(ProblemSpec, data, label)
+        _check_stroke_margin(label, spec.margins.stroke, self.robot)
         set_ = object.__setattr__
         set_(self, "spec", spec)
         for key in ("start", "goal", "delta", "gravity"):  # read-only: not changed in place

@@ -211,7 +211,13 @@ def _build_from(loader: Any, stack: list[_Frame], max_depth: int, max_nodes: int
 
         if isinstance(event, yaml.ScalarEvent):  # the whole document is a scalar
             value = _scalar(event)
-            raise _Refused("", f"must be a YAML mapping of fields, got {_describe(value)}")
+            if isinstance(value, str):  # not shown: the file may be anything (a password file)
+                first, last = event.start_mark.line + 1, event.end_mark.line + 1
+                lines = f"line {first}" if first == last else f"lines {first} to {last}"
+                got = f"a string ({lines}; its text is not shown): not a problem or robot file?"
+            else:
+                got = _describe(value)
+            raise _Refused("", f"must be a YAML mapping of fields, got {got}")
 
         # a list or a mapping starts
         is_map = isinstance(event, yaml.MappingStartEvent)

@@ -10,6 +10,11 @@ Each worker process keeps the optimal planner's NLPs in its module-level cache
 (:mod:`hybrid_opt.planners._optimal_nlp`), so problems of one structure are built once per
 worker, as in ``solve``.
 
+One batch at a time writes a folder: a batch holds a lock (``flock`` on
+``DIR/.hybrid-opt-batch.flock``) from its start to its end, and a second batch into the
+same ``--out`` is refused at once (exit 2) rather than queued: it would otherwise either
+wait for hours or rewrite ``results.csv`` under the first one's appends.
+
 Results stream back as they finish (``distributed.as_completed``); the client appends each
 problem's rows to ``DIR/results.csv`` (one ``write`` under ``flock``, then ``fsync``), so an
 interrupted batch keeps what finished and ``--resume`` skips it. ``DIR/summary.json`` is
@@ -35,7 +40,8 @@ from typing import Any
 
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
-from hybrid_opt.outputs import column_units, csv_header
+from hybrid_opt.outputs import check_out, column_units, csv_header
+from hybrid_opt.outputs._staging import hold_lock
 from hybrid_opt.runs._batch_csv import (
     ERROR_STATUSES,
     RESULT_COLUMNS,
@@ -52,7 +58,11 @@ from hybrid_opt.runs._batch_engine import _client, _dask_stream, _in_process, _q
 from hybrid_opt.runs._batch_inputs import collect_inputs
 from hybrid_opt.runs._batch_jobs import ProblemOutcome, prepare_jobs
 
-__all__ = ["BatchSummary", "run_batch"]
+__all__ = ["BATCH_LOCK", "BatchSummary", "run_batch"]
+
+#: the lock a running batch holds in its folder (not of the shape ``.NAME.lock`` of a
+#: problem's folder inside it)
+BATCH_LOCK = ".hybrid-opt-batch.flock"
 
 
 @dataclass(frozen=True)
@@ -115,15 +125,6 @@ class BatchSummary:
             f"{self.wall_s:.1f} s on {self.workers} worker(s) ({self.engine}); "
             f"results in {self.out / RESULTS}"
         )
-
-
-def _check_out(out: Path) -> None:
-    try:
-        if out.exists() and not out.is_dir():
-            raise InputError(f"--out {out}: exists and is not a directory")
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"--out {str(out)[:200]}: unusable: {exc.strerror or exc}") from None
 
 
 def _finite(v: Any) -> Any:
@@ -200,8 +201,9 @@ def run_batch(
     Raises
     ------
     InputError
-        Bad inputs, methods, worker count or folder; an existing ``results.csv`` without
-        ``resume``; a scheduler that cannot be reached.
+        Bad inputs, methods, worker count or folder (the root folder, one that cannot be
+        written); another batch running into ``out``; an existing ``results.csv`` without
+        ``resume``, or one that is not a regular file; a scheduler that cannot be reached.
     """
     from hybrid_opt.planners import PLANNERS
 
@@ -221,17 +223,22 @@ def run_batch(
         scheduler = os.environ.get("DASK_SCHEDULER_ADDRESS") or None
     n_workers = (os.cpu_count() or 1) if workers is None else workers
     files = collect_inputs(inputs)
+    check_out(out, inside=True)  # the root folder, a NUL, an unwritable path: refused
     out = Path(os.path.abspath(out))
-    _check_out(out)
     results = out / RESULTS
-    if results.exists() and not resume:
-        raise InputError(
-            f"--out {out}: {RESULTS} exists (an earlier batch): add --resume to continue "
-            "it, or choose another --out"
-        )
-    previous = read_results(results) if results.exists() else []
     engine = "in-process" if n_workers == 0 and not scheduler else "local-cluster"
     with contextlib.ExitStack() as stack:
+        busy = (
+            f"--out {str(out)[:200]}: another batch is running into this folder (lock "
+            f"{BATCH_LOCK}); wait for it to finish, then add --resume, or choose another --out"
+        )
+        stack.enter_context(hold_lock(out / BATCH_LOCK, out, 0.0, busy=busy))
+        if (results.exists() or results.is_symlink()) and not resume:
+            raise InputError(
+                f"--out {out}: {RESULTS} exists (an earlier batch): add --resume to continue "
+                "it, or choose another --out"
+            )
+        previous = read_results(results) if results.exists() else []
         client = None
         if engine != "in-process":  # connect (or start the cluster) before writing anything
             stack.enter_context(_quiet_dask())

@@ -13,6 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_opt.errors import InputError
+from hybrid_opt.outputs._staging import shown
+from hybrid_opt.problem._yaml_bytes import _read_bytes
+from hybrid_opt.problem._yaml_refusal import _Refused
 
 __all__ = [
     "ERROR_STATUSES",
@@ -52,6 +55,8 @@ TIMED, TIMING_OFF = "timed", "not asked (--no-timing)"
 #: statuses of a problem that did not run; ``--resume`` runs such problems again
 ERROR_STATUSES = frozenset({"input_error", "error"})
 RESULTS, SUMMARY = "results.csv", "summary.json"
+#: the largest ``results.csv`` read back, bytes (about a million rows)
+MAX_RESULTS_BYTES = 1 << 30
 
 
 def _cell(v: Any) -> str:
@@ -77,7 +82,8 @@ def _csv_text(rows: Iterable[dict], header: bool = False) -> str:
 def _append(path: Path, rows: Sequence[dict]) -> None:
     """Append one problem's rows: one ``write`` under an exclusive ``flock``, then fsync."""
     data = _csv_text(rows).encode("utf-8")
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    flags = os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC
+    fd = os.open(path, flags, 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         view = memoryview(data)
@@ -110,13 +116,17 @@ def read_results(path: str | Path) -> list[dict]:
     Raises
     ------
     InputError
-        The file is not a ``results.csv`` of ``hybrid-opt batch`` (another header).
+        The file is not a regular file (a FIFO, a device: refused before reading, so
+        nothing blocks), is over :data:`MAX_RESULTS_BYTES`, is not UTF-8, or is not a
+        ``results.csv`` of ``hybrid-opt batch`` (another header).
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read: {exc}") from None
+        text = _read_bytes(os.fspath(path), MAX_RESULTS_BYTES).decode("utf-8")
+    except _Refused as exc:
+        raise InputError(f"{shown(path)}: {exc.message}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{shown(path)}: not UTF-8 text (byte offset {exc.start})") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     reader = csv.reader(io.StringIO(text))

@@ -17,8 +17,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hybrid_opt._runtime import forked
-from hybrid_opt.certify import certify_path
 from hybrid_opt.errors import TimingError
+from hybrid_opt.kinematics._arguments import require
 from hybrid_opt.outputs import (
     is_plan_file,
     joint_figures,
@@ -29,7 +29,8 @@ from hybrid_opt.outputs import (
     write_summary,
 )
 from hybrid_opt.paths import PlannedPath
-from hybrid_opt.planners import PLANNERS, methods_for, smoothed_greedy_path
+from hybrid_opt.planners import PLANNERS, methods_for, timed_greedy_path
+from hybrid_opt.problem._arguments import require_problem
 from hybrid_opt.results import MethodRun, Metrics, PlanResult, RunResult, TimingOutcome
 
 if TYPE_CHECKING:
@@ -50,20 +51,28 @@ def timing_path(problem: Problem, result: PlanResult) -> tuple[PlannedPath | Non
     """The path to time for a planner's result, or None and why not.
 
     Only certified results are timed. A greedy path (linear between samples) is timed as its
-    C2 spline interpolation (:func:`~hybrid_opt.planners.smoothed_greedy_path`),
-    which is certified again first.
+    C2 spline interpolation, refined where it breaks the condition and certified again
+    (:func:`~hybrid_opt.planners.timed_greedy_path`).
+
+    Raises
+    ------
+    InputError
+        ``problem`` is not a Problem or ``result`` not a PlanResult.
     """
+    require_problem(problem)
+    require(result, PlanResult, "result", "a PlanResult (a planner's result)")
     if not result.certified:
         return None, f"not timed: the {result.method} path is not certified"
     path = result.path
     if path.derivatives is None:
-        path = smoothed_greedy_path(problem, path)
-        cert, _ = certify_path(problem, path)
-        if not cert.certified:
+        spline = timed_greedy_path(problem, path)
+        if not spline.certified:
             return None, (
                 "not timed: the spline interpolation of the greedy samples is not "
-                f"singularity-free: {cert.reason()}"
+                f"singularity-free after {spline.rounds} refinement round(s): "
+                f"{spline.certificate.reason()}"
             )
+        path = spline.path
     return path, ""
 
 
@@ -223,9 +232,12 @@ def run(
 
     Raises
     ------
+    InputError
+        ``problem`` is not a Problem.
     UnknownMethodError
-        A method not in :data:`PLANNERS`.
+        A method not in :data:`PLANNERS`, or an empty list of methods (nothing is written).
     """
+    require_problem(problem)
     if not children:
         with forked.disabled():
             return run(problem, methods, timing=timing, out=out, plots=plots)

@@ -81,9 +81,10 @@ def _planned_curve(problem: Problem, method: str, path_rows: Table, entry, timed
 
         label = "the greedy path (linear in offset and Delta)"
         if timed:
-            from hybrid_opt.planners import smoothed_greedy_path
+            from hybrid_opt.planners import timed_greedy_path
 
-            smooth = smoothed_greedy_path(problem, PlannedPath("greedy", u, poses, deltas, curve))
+            greedy = PlannedPath("greedy", u, poses, deltas, curve)
+            smooth = timed_greedy_path(problem, greedy).path  # the refined spline it was timed on
             curve, label = smooth.curve, "the greedy samples' spline (the timed path)"
     elif entry is not None and "c_delta" in entry and "c_off" in entry:
         c_delta = np.asarray(entry["c_delta"], dtype=float)

@@ -32,6 +32,8 @@ import numpy as np
 
 from hybrid_opt.errors import InputError, TimingError
 from hybrid_opt.paths import PlannedPath
+from hybrid_opt.paths._arguments import require_path
+from hybrid_opt.problem._arguments import require_problem
 from hybrid_opt.timing._forces import (
     checked_forces,
     dynamic_forces,
@@ -111,10 +113,15 @@ def time_optimal_profile(
 
     Raises
     ------
+    InputError
+        ``problem`` is not a Problem, ``path`` not a PlannedPath, or a limit or
+        ``grid_points`` out of range.
     TimingError
         TOPP-RA failed (its return code is in the message), or the profile failed its
         verification.
     """
+    require_problem(problem)
+    require_path(path)
     robot = problem.robot
     v_max = _limits("v_max", problem.v_max if v_max is None else v_max)
     a_max = _limits("a_max", problem.a_max if a_max is None else a_max)

@@ -14,6 +14,7 @@ import numpy as np
 
 from hybrid_opt.errors import KinematicsError, TimingError
 from hybrid_opt.kinematics import forward_kinematics
+from hybrid_opt.problem._fields import LIMITS
 
 if TYPE_CHECKING:
     from hybrid_opt.kinematics import Robot
@@ -29,8 +30,9 @@ LIMIT_RTOL = 1e-9
 STRETCH_SAFETY = 1e-6
 #: the longest profile written, in control periods (e.g. 500 s at 100 Hz): the verification
 #: evaluates 20 points per period, and a longer profile takes minutes on this machine; a
-#: profile estimated longer is refused before TOPP-RA runs (a unit mistake in v_max, often)
-MAX_ROWS = 50_000
+#: profile estimated longer is refused before TOPP-RA runs (a unit mistake in v_max, often);
+#: the problem files' limit (a task's dwells are counted against it at load)
+MAX_ROWS = LIMITS["profile_rows"]
 #: the replay must reproduce the path's pose within these (mm, rad)
 REPLAY_TOL = (1e-6, 1e-8)
 

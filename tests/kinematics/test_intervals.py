@@ -279,3 +279,123 @@ def test_laplace_determinant_survives_a_zero_pivot():
     r = kin.det_hex() / ROBOT.det_hex_home
     assert r.lo[0] <= 0.0 <= r.hi[0]
     assert r.hi[0] - r.lo[0] < 1e-9
+
+
+# --- infinite bounds and nan: the whole line, never a warning -------------------------------
+
+INF = math.inf
+#: intervals with 0 inside, at an end, and infinite ends
+WILD = [
+    (0.0, 0.0),
+    (0.0, 1.0),
+    (-1.0, 0.0),
+    (-2.0, 3.0),
+    (0.0, INF),
+    (-INF, 0.0),
+    (1.0, INF),
+    (-INF, -1.0),
+    (-INF, INF),
+    (1e308, 1.7e308),
+]
+
+
+def _quiet(fn):
+    """``fn()`` with every warning an error (as under ``python -W error``)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn()
+
+
+def _no_nan(iv: Interval) -> bool:
+    return not (np.isnan(iv.lo).any() or np.isnan(iv.hi).any())
+
+
+@pytest.mark.parametrize("a", WILD)
+@pytest.mark.parametrize("b", WILD)
+def test_wild_intervals_give_no_nan_and_no_warning(a, b):
+    x, y = (
+        Interval(np.array([a[0]]), np.array([a[1]])),
+        Interval(np.array([b[0]]), np.array([b[1]])),
+    )
+    ops = (
+        lambda: (x + y, x - y, y - x, x * y, x / y, x.reciprocal(), x.square(), x * 0.0),
+        lambda: (x * INF, x + INF, 2.0 - x, x / 1e-300, sqrt(x), sin(x), cos(x)),
+        lambda: (x * np.array([0.0]),),
+    )
+    results = [r for op in ops for r in _quiet(op)]
+    for r in results:
+        assert _no_nan(r) and np.all(r.lo <= r.hi)
+    assert not np.isnan(_quiet(x.mid)).any()
+
+
+def test_products_sums_and_quotients_of_infinite_ends():
+    def iv(lo, hi):
+        return Interval(np.array([lo]), np.array([hi]))
+
+    def bounds(r):
+        return float(r.lo[0]), float(r.hi[0])
+
+    with np.errstate(all="raise"):  # a flag the arithmetic does not silence would raise here
+        # 0 * inf at a corner: no information, the whole line (never nan)
+        assert bounds(iv(0.0, 1.0) * iv(1.0, INF)) == (-INF, INF)
+        assert bounds(iv(0.0, 0.0) * iv(-INF, INF)) == (-INF, INF)
+        # no 0 * inf: the bounds are the extended-real ones
+        assert bounds(iv(1.0, 2.0) * iv(1.0, INF))[1] == INF
+        assert 0.0 < bounds(iv(1.0, 2.0) * iv(1.0, INF))[0] <= 1.0
+        # inf - inf
+        assert bounds(iv(-INF, 1.0) + iv(2.0, INF)) == (-INF, INF)
+        assert bounds(iv(1.0, INF) - iv(1.0, INF)) == (-INF, INF)
+        # a lower bound that overflows to +inf rounds down to nan: the whole line
+        assert bounds(iv(1e308, 1e308) + iv(1e308, 1e308)) == (-INF, INF)
+        assert bounds(iv(1e308, 1e308).square()) == (0.0, INF)
+        # 1 / x across 0, and at 0
+        assert bounds(iv(-1.0, 2.0).reciprocal()) == (-INF, INF)
+        assert bounds(iv(0.0, 0.0).reciprocal()) == (-INF, INF)
+        assert bounds(iv(2.0, INF).reciprocal()) == (0.0 - 2.0**-1074, pytest.approx(0.5))
+        assert bounds(iv(1.0, 2.0) / iv(-INF, INF)) == (-INF, INF)
+
+
+def test_a_dual_reciprocal_across_a_pole_bounds_nothing():
+    # x(u) = u - 0.5 on [0, 1]: x' = 1, and 1/x jumps from -inf to inf; no derivative bound
+    # (here, -1/x^2 <= 0 everywhere it exists) may be used across the pole
+    x = Dual.variable(Interval(np.array([-0.5, 0.5]), np.array([0.5, 1.5])), Interval(np.ones(2)))
+    r = _quiet(x.reciprocal)
+    assert r.der.lo[0, 0] == -INF and r.der.hi[0, 0] == INF
+    assert r.der.hi[1, 0] < 0.0  # away from the pole: -1/x^2 in [-4, -1/2.25]
+    z = Dual.variable(Interval(np.array([-1.0]), np.array([1.0])), Interval(np.zeros(1)))
+    rz = _quiet(z.reciprocal)  # a zero derivative times 1/x^2 = [0, inf]: still the whole line
+    assert rz.der.lo[0, 0] == -INF and rz.der.hi[0, 0] == INF
+
+
+wide = st.one_of(
+    st.floats(-1e6, 1e6), st.just(0.0), st.just(INF), st.just(-INF), st.floats(-1e-300, 1e-300)
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(wide, wide, wide, wide, unit, unit)
+def test_a_point_inside_the_inputs_maps_inside_the_output(a1, a2, b1, b2, t1, t2):
+    (alo, ahi), (blo, bhi) = sorted((a1, a2)), sorted((b1, b2))
+    a = Interval(np.array([alo]), np.array([ahi]))
+    b = Interval(np.array([blo]), np.array([bhi]))
+
+    def finite_point(lo, hi, t):  # a real number inside [lo, hi] (an infinite end is a limit)
+        lo_f = max(lo, -1e12)
+        hi_f = min(hi, 1e12)
+        if lo_f > hi_f:  # [inf, inf] or [-inf, -inf] hold no real number
+            return None
+        return _point_in(lo_f, hi_f, t)
+
+    x, y = finite_point(alo, ahi, t1), finite_point(blo, bhi, t2)
+    if x is None or y is None:
+        return
+    fx, fy = Fraction(x), Fraction(y)
+    out = _quiet(lambda: (a + b, a - b, a * b, a.square(), a / b, b.reciprocal()))
+    for r in out:
+        assert _no_nan(r)
+    assert _inside(out[0], fx + fy) and _inside(out[1], fx - fy) and _inside(out[2], fx * fy)
+    assert _inside(out[3], fx * fx)
+    if y != 0.0:
+        assert _inside(out[4], fx / fy) and _inside(out[5], 1 / fy)

@@ -280,7 +280,7 @@ def test_force_colour_scale_is_red_at_and_over_the_cap():
 
 def test_frames_carry_the_profiles_forces(payload_page, paper_run):
     outcome, frames, _, _ = payload_page
-    assert list(frames) == ["optimal", "optimal_fast"]
+    assert list(frames) == ["greedy", "optimal", "optimal_fast"]  # each timed method
     for method, f in frames.items():
         prof = outcome.runs[method].timing.profile
         rows = np.searchsorted(prof.t, f.t)

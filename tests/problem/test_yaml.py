@@ -430,8 +430,8 @@ def test_long_key_is_truncated(backend):
 
 
 def test_long_value_in_message_is_truncated(backend):
-    err = text_refused("'" + "v" * 10_000 + "'\n", r"got the string 'v+\.\.\.$", backend)
-    assert len(str(err)) < 140
+    err = text_refused("'" + "v" * 10_000 + "'\n", r"got a string \(line 1; its text", backend)
+    assert len(str(err)) < 140 and "vvv" not in str(err)
 
 
 def test_deep_field_path_is_bounded(backend):
@@ -451,7 +451,8 @@ def test_deep_field_path_is_bounded(backend):
         ("", r"got nothing \(an empty document\)$"),
         ("# just a comment\n", r"got nothing \(an empty document\)$"),
         ("---\n...\n", r"got nothing \(an empty document\)$"),
-        ("hello\n", r"got the string 'hello'$"),
+        ("hello\n", r"got a string \(line 1; its text is not shown\)"),
+        ("a\nb\n", r"got a string \(lines 1 to 2; its text is not shown\)"),
         ("12\n", r"got the number 12$"),
         ("true\n", r"got the boolean true$"),
         ("a: 1\n---\nb: 2\n", r"holds more than one YAML document"),

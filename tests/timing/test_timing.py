@@ -180,13 +180,18 @@ def test_suite_profiles(name):
     assert prof.max_leg_error < 1e-9
 
 
-def test_greedy_spline_that_breaks_is_not_timed():
-    """On the detour case the C2 interpolation of the greedy samples overshoots the stroke
-    limit; it must not be timed as if it were certified."""
+def test_greedy_spline_that_breaks_is_refined_before_it_is_timed():
+    """On the detour case the C2 interpolation of the greedy samples alone overshoots the
+    stroke limit (it is never timed as if it were certified); refined, it is certified."""
+    from hybrid_opt.planners._greedy import timed_greedy_path
+
     problem = ho.load_problem(PROBLEMS / "detour.yaml")
-    path, why = timing_path(problem, plan_greedy(problem))
-    assert path is None
-    assert "leg 1 below its stroke limit" in why
+    greedy = plan_greedy(problem)
+    plain = timed_greedy_path(problem, greedy.path, rounds=0)
+    assert not plain.certified and "leg 1 below its stroke limit" in plain.certificate.reason()
+    path, why = timing_path(problem, greedy)
+    assert why == "" and len(path.u) > len(greedy.path.u)
+    assert ho.certify_path(problem, path)[0].certified
 
 
 def test_a_path_topp_ra_cannot_time_is_a_clear_error():
