@@ -179,11 +179,15 @@ class TimingOutcome:
         The verified TOPP-RA profile; None when not timed (``note`` says why).
     note : str
         ``"ok"`` or ``"not timed: ..."``.
+    path : PlannedPath or None
+        The curve the profile was timed along (the planner's path, or the greedy samples'
+        refined spline); None when not timed.
     """
 
     attempted: bool
     profile: Profile | None = None
     note: str = ""
+    path: PlannedPath | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The timing entries of ``summary.json`` (durations None when not timed)."""

@@ -226,10 +226,15 @@ def closest_points(
     return p0 + s[:, None] * u, q0 + t[:, None] * v
 
 
-def timed_path(problem: Problem, path: PlannedPath) -> PlannedPath:
-    """The curve a profile was timed along: the path itself, or for the greedy path (linear
-    between samples) its refined C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
+def timed_path(
+    problem: Problem, path: PlannedPath, timed: PlannedPath | None = None
+) -> PlannedPath:
+    """The curve a profile was timed along: ``timed`` where the run kept it
+    (``TimingOutcome.path``), else the path itself, or for the greedy path (linear between
+    samples) its refined C2 spline, as :func:`hybrid_opt.runs.timing_path` times it
     (:func:`hybrid_opt.planners.timed_greedy_path`, which depends on the samples only)."""
+    if timed is not None:
+        return timed
     if path.derivatives is not None:
         return path
     from hybrid_opt.planners import timed_greedy_path
@@ -432,7 +437,7 @@ def animated_methods(
             else:
                 skipped[method] = run.timing.note or "not timed"
             continue
-        path = timed_path(problem, run.result.path)
+        path = timed_path(problem, run.result.path, run.timing.path)
         idx = frame_indices(prof.t, fps)
         u = np.clip(np.asarray(prof.u, dtype=float)[idx], 0.0, 1.0)
         dense = np.linspace(0.0, 1.0, 301)

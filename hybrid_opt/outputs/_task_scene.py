@@ -100,7 +100,8 @@ def _frames(
     dense = np.linspace(0.0, 1.0, 301)
     traces = []
     for k, segment in enumerate(task.segments):
-        path = timed_path(segment, outcome.segments[k].runs[method].result.path)
+        run = outcome.segments[k].runs[method]
+        path = timed_path(segment, run.result.path, run.timing.path)
         traces.append(robot_points(robot, *path.curve(dense)).tool)
         here = seg == k
         if here.any():

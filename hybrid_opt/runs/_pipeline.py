@@ -87,7 +87,7 @@ def time_result(problem: Problem, result: PlanResult) -> TimingOutcome:
         profile = time_optimal_profile(problem, path)
     except TimingError as exc:
         return TimingOutcome(True, None, f"not timed: {exc}")
-    return TimingOutcome(True, profile, "ok")
+    return TimingOutcome(True, profile, "ok", path)
 
 
 #: planned (and timed) by a forked child of its own (:func:`plan_and_time`): the longest

@@ -359,3 +359,23 @@ def test_script_variants():
     assert script_variant("a\n  /*force*/ b\n  /*plain*/ c\nd", True) == "a\n  b\nd"
     assert script_variant("a\n  /*force*/ b\n  /*plain*/ c\nd", False) == "a\n  c\nd"
     assert "setColouring" in FORCE_PAGE_SCRIPT and "/*" not in FORCE_PAGE_SCRIPT
+
+
+def test_the_drawn_greedy_curve_is_the_one_timed_not_rebuilt(paper_run, monkeypatch):
+    """The run keeps the curve each profile was timed along (``TimingOutcome.path``, the
+    greedy samples' refined spline here), so drawing never refines or proves it again: with
+    the refinement made to fail, the frames still come, their legs the profile's."""
+    import hybrid_opt.planners
+
+    outcome = paper_run[0]
+    timed = outcome.runs["greedy"].timing
+    assert timed.path is not None and timed.path is not outcome.runs["greedy"].result.path
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the timed curve was rebuilt")
+
+    monkeypatch.setattr(hybrid_opt.planners, "timed_greedy_path", refuse)
+    frames, _ = animated_methods(outcome, methods=["greedy"])
+    f = frames["greedy"]
+    rows = np.searchsorted(timed.profile.t, f.t)
+    np.testing.assert_allclose(f.points.legs, timed.profile.legs[rows], atol=1e-9)
