@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from hybrid_opt.errors import InputError
 from hybrid_opt.outputs import read_path_csv
 from hybrid_opt.paths import nominal_of
 
@@ -144,8 +145,17 @@ def assert_csv_certified(
     Raises
     ------
     AssertionError
+    InputError
+        ``path_csv`` is not a path CSV (a profile's: re-check it with
+        :func:`hybrid_opt.verify`, which replays a profile as a controller does).
     """
     csv = read_path_csv(Path(path_csv))
+    if "x" not in csv:
+        kind = "a profile CSV" if "t" in csv else "not a path CSV"
+        raise InputError(
+            f"{path_csv}: {kind}: assert_csv_certified checks path CSVs (u, x..gamma, "
+            "delta_z..delta_beta, l1..l9); hybrid_opt.verify(problem, file) checks either kind"
+        )
     between = spline_between(summary) if summary and "c_delta" in summary else None
     chk = recheck_csv(problem, csv, factor, between)
     m = problem.margins

@@ -282,3 +282,14 @@ def test_files_of_another_shape_are_refused_with_one_line(paper_run, tmp_path):
         ho.verify(PROBLEMS / "paper.yaml", tmp_path / "nan.csv")
     with pytest.raises(InputError, match="a task"):
         ho.verify(PROBLEMS / "task_square.yaml", paper_run[1] / "optimal_path.csv")
+
+
+def test_the_path_assertion_names_a_profile_instead_of_a_key_error(paper, paper_run):
+    """``testing.assert_csv_certified`` on a profile CSV: one clear InputError pointing to
+    ``verify`` (which passes that same file), not ``KeyError: 'x'``."""
+    from hybrid_opt.testing import assert_csv_certified
+
+    profile = paper_run[1] / "optimal_profile.csv"
+    with pytest.raises(InputError, match="a profile CSV: assert_csv_certified checks path CSVs"):
+        assert_csv_certified(paper, profile)
+    assert ho.verify(paper, profile).passed
