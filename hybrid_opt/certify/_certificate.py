@@ -6,7 +6,9 @@ passes it is then *proven*: :func:`~hybrid_opt.certify._path_proof.prove_path` b
 margin from below over every interval of that grid, in interval arithmetic with outward rounding
 (bisecting where needed), along the planner's own curve (its
 :class:`~hybrid_opt.paths.PathEnclosure`), and the split factor is proven within
-``delta_bounds`` the same way. "Certified" means both: proven for every u in [0, 1].
+``delta_bounds`` the same way, or where that is loose by the convex hull of its control
+points (:mod:`hybrid_opt.certify._delta_hull`). "Certified" means both: proven for every u
+in [0, 1].
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify._condition import PoseCheck, Violation, check_poses, violation_runs
+from hybrid_opt.certify._delta_hull import hull_within
 from hybrid_opt.certify._path_proof import PathProof, prove_path
 from hybrid_opt.kinematics import DELTA_SLACK
 from hybrid_opt.paths import PlannedPath, nominal_of
@@ -255,13 +258,17 @@ def _prove(problem: Problem, path: PlannedPath, u_edges, robot, m) -> PathProof:
 
 
 def _delta_unproven(problem: Problem, path: PlannedPath, u: np.ndarray) -> list:
-    """Runs of u where the enclosure of Delta leaves ``delta_bounds`` (with rounding slack)."""
+    """Runs of u where Delta is not proven within ``delta_bounds`` (with rounding slack): by
+    the interval enclosure of Delta over each interval of the grid, and where that leaves
+    the bounds, by the convex hull of its control points (:mod:`._delta_hull`)."""
     enc = path.enclosure
     edges = np.union1d(u, enc.breakpoints[(enc.breakpoints > u[0]) & (enc.breakpoints < u[-1])])
     a, b = edges[:-1], edges[1:]
     val, _ = enc.delta.enclose(a, b)
     lo, hi = problem.delta_bounds
     bad = np.any(val.lo < lo - DELTA_SLACK, axis=1) | np.any(val.hi > hi + DELTA_SLACK, axis=1)
+    if bad.any():
+        bad[bad] = ~hull_within(enc.delta, a[bad], b[bad], (lo, hi))
     if not bad.any():
         return []
     idx = np.flatnonzero(bad)

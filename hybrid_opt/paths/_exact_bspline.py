@@ -10,6 +10,7 @@ its control points) with no unaccounted conversion error.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -17,7 +18,43 @@ import numpy as np
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import Interval
 
-__all__ = ["clamped_uniform_knots"]
+__all__ = ["BSplineControl", "clamped_uniform_knots"]
+
+
+@dataclass(frozen=True, eq=False)
+class BSplineControl:
+    """A B-spline's knots, control points and degree, as the spline was built from them
+    (read access for :mod:`hybrid_opt.certify._delta_hull`'s convex-hull bound).
+
+    Attributes
+    ----------
+    knots : np.ndarray, shape (n + degree + 1,)
+        Non-decreasing knots (u); the spline's base interval is ``[knots[degree], knots[n]]``.
+    points : np.ndarray, shape (n, k)
+        Control points (the spline's unit: mm, rad or 1), read-only.
+    degree : int
+    """
+
+    knots: np.ndarray
+    points: np.ndarray
+    degree: int
+
+    def active(self, a, b) -> tuple[np.ndarray, np.ndarray]:
+        """The control points that act on each ``[a_i, b_i]``: indices ``first .. last``
+        (inclusive), each shape (M,).
+
+        On a knot span ``[t_s, t_{s+1}]`` (closed) the spline is the convex combination of
+        control points ``s - degree .. s`` (B-spline basis functions are non-negative and sum
+        to 1 there); ``[a_i, b_i]`` gets those of every span whose closed interval meets it,
+        both spans at a knot included.
+        """
+        t, k = self.knots, self.degree
+        n = self.points.shape[0]
+        a = np.asarray(a, dtype=float)
+        b = np.asarray(b, dtype=float)
+        first = np.clip(np.searchsorted(t, a, side="left") - 1, k, n - 1) - k
+        last = np.clip(np.searchsorted(t, b, side="right") - 1, k, n - 1)
+        return first, np.maximum(last, first)
 
 
 def _fraction_interval(values) -> tuple[np.ndarray, np.ndarray]:

@@ -46,7 +46,7 @@ import numpy as np
 
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import Interval, hull
-from hybrid_opt.paths._exact_bspline import _piece_bases, clamped_uniform_knots
+from hybrid_opt.paths._exact_bspline import BSplineControl, _piece_bases, clamped_uniform_knots
 
 __all__ = [
     "BumpPiece",
@@ -184,7 +184,15 @@ class PPolyPiece(Piece):
         Increasing breakpoints; the domain ``[x_0, x_n]`` must contain every u asked for.
     coeffs : Interval, shape (K + 1, n, k)
         Coefficient enclosures.
+
+    Attributes
+    ----------
+    control : BSplineControl or None
+        The knots and control points of a piece built from a B-spline
+        (:meth:`from_bspline`, :meth:`from_control_points`); None for the others.
     """
+
+    control: BSplineControl | None = None
 
     def __init__(self, breaks, coeffs: Interval):
         x = np.asarray(breaks, dtype=float)
@@ -277,7 +285,12 @@ class PPolyPiece(Piece):
             term = basis[:, :, j, None] * ctrl[:, None, j, :]  # (P, powers, columns)
             total = term if total is None else total + term
         # PPoly layout: (powers, pieces, columns)
-        return cls(breaks, Interval(total.lo.transpose(1, 0, 2), total.hi.transpose(1, 0, 2)))
+        out = cls(breaks, Interval(total.lo.transpose(1, 0, 2), total.hi.transpose(1, 0, 2)))
+        knots, points = t.copy(), c[:n].copy()
+        knots.setflags(write=False)
+        points.setflags(write=False)
+        out.control = BSplineControl(knots, points, k)
+        return out
 
     @classmethod
     def from_control_points(cls, c, degree: int = 3) -> PPolyPiece:
