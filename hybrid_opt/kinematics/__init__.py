@@ -3,7 +3,8 @@
 The split of a pose between hexapod and tripod, the nine leg lengths (mm), the hexapod matrix
 H, the tripod Jacobian J_T, the 18 joint angles (rad) and the 18 leg axis distances (mm) are
 defined once; numpy evaluates them on batches of poses, CasADi on symbols (the optimal
-planner), intervals and interval duals for the proofs.
+planner), intervals and interval duals for the proofs; large batches of legs and ratios run
+through C generated from the CasADi form (:func:`legs_and_ratios`).
 :class:`Robot` is the geometry with its limits; :func:`forward_kinematics` goes back from nine
 leg lengths to a pose.
 """
@@ -13,6 +14,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_compiled": ["COMPILED_MIN", "Kernel", "kernel_for", "legs_and_ratios"],
         "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],
         "_intervals": [

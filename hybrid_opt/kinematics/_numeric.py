@@ -28,7 +28,7 @@ def _real(value, what: str) -> np.ndarray:
     if raw.dtype.kind not in "iuf":
         got = f"an array of {raw.dtype}" if isinstance(value, np.ndarray) else describe(value)
         raise InputError(f"{what} must be real numbers, got {got}")
-    return raw.astype(float)
+    return raw.astype(float, copy=False)
 
 
 def as_poses(poses: np.ndarray, what: str = "poses") -> np.ndarray:
@@ -91,15 +91,17 @@ def as_deltas(delta: float | np.ndarray, n: int, bounded: bool = True) -> np.nda
     elif arr.ndim == 1 and arr.shape[0] == n:
         out = np.repeat(arr[:, None], 3, axis=1)
     elif arr.ndim == 2 and arr.shape == (n, 3):
-        out = arr.copy()
+        out = arr.copy() if arr is delta else arr  # the caller's array is never shared
     elif arr.ndim == 2 and arr.shape == (1, 3):
         out = np.repeat(arr, n, axis=0)
     else:
         raise InputError(f"delta must be a scalar, shape ({n},) or ({n}, 3), got shape {arr.shape}")
-    if not np.all(np.isfinite(out)):
+    # the checks read the given values (not their broadcast copy), twice: min and max
+    lo, hi = (float(arr.min()), float(arr.max())) if arr.size else (0.0, 0.0)
+    if not (np.isfinite(lo) and np.isfinite(hi)):  # a nan makes both nan
         raise InputError("delta must be finite")
-    if bounded and (np.any(out < -DELTA_SLACK) or np.any(out > 1.0 + DELTA_SLACK)):
-        raise InputError(f"delta must lie in [0, 1], got values in [{out.min():g}, {out.max():g}]")
+    if bounded and (lo < -DELTA_SLACK or hi > 1.0 + DELTA_SLACK):
+        raise InputError(f"delta must lie in [0, 1], got values in [{lo:g}, {hi:g}]")
     return out
 
 
