@@ -87,6 +87,9 @@ def run_bench(args) -> int:
     ``hybrid-opt bench``); returns 0."""
     names, quick, head = bench_plan(args.which, args.quick)
     problems = problems_dir(getattr(args, "problems", None))
+    # steady-state speed: the kernels compiled in this process when the cache lacks them
+    # (the cold start is measured by its own benchmark, in fresh processes and caches)
+    os.environ.setdefault("HYBRID_OPT_COMPILE", "now")
     print(head)
     threads = os.environ.get("OMP_NUM_THREADS", "unset")
     print(f"(OMP_NUM_THREADS={threads}; run with OMP_NUM_THREADS=1 for one core)")

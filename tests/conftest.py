@@ -5,6 +5,7 @@ fixture over the three planners (toppra's conftest pattern)."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,12 @@ from hypothesis import strategies as st
 import hybrid_opt as ho
 from hybrid_opt.cli import main
 from hybrid_opt.outputs._files import read_path_csv
+
+# The suite compiles the kernels in the process that needs them (it waits for the compile),
+# as it did before background compiles: a test that times or counts compiled kernels sees
+# them from its first run, and no detached compile outlives the suite. The background mode
+# has its own tests (tests/runtime/test_cold_start.py).
+os.environ.setdefault("HYBRID_OPT_COMPILE", "now")
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "problems"

@@ -13,10 +13,19 @@ NLP is first built with the SX function, the derivatives CasADi made of it are r
 cache, and a library with all of them (and those any earlier NLP needed) is compiled. A
 manifest beside the libraries records which derivatives each function's library holds.
 
+By default a library the cache lacks is compiled **in the background**: a detached process
+of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
+session of its own so that it outlives the command and its signals) builds it from the
+function's serialised graph, while the command goes on with the SX function. The first run
+on an empty cache is then about as fast as the virtual machine, and every later run loads
+the library. A job file per library, created exclusively, makes concurrent first runs (two
+terminals, batch workers) compile each library once.
+
 Safety: a library is compiled under a temporary name in the cache folder and renamed into
-place (atomic on one file system), so concurrent processes never load a half-written one;
-each set of derivatives gets its own file name, so a library already loaded by another
-process is never overwritten. Without a C compiler (or with ``HYBRID_OPT_COMPILE=0``) the SX
+place (atomic on one file system), and its manifest written after it, so concurrent
+processes never load a half-written one; each set of derivatives gets its own file name, so
+a library already loaded by another process is never overwritten. Without a C compiler
+(or with ``HYBRID_OPT_COMPILE=0``, or a cache folder that cannot be written) the SX
 function is used, after a one-line notice.
 
 Environment
@@ -24,7 +33,10 @@ Environment
 ``HYBRID_OPT_CACHE``
     The cache folder (default ``$XDG_CACHE_HOME/hybrid_opt``, else ``~/.cache/hybrid_opt``).
 ``HYBRID_OPT_COMPILE``
-    ``0`` to never compile (the SX virtual machine throughout).
+    Unset or ``background``: compile in the background (above); ``now`` (also ``1``,
+    ``yes``, ``on``, ``true``): compile in the command, which waits for it (the kernels are
+    used from the first run: benchmarks, tests); ``0`` (``no``, ``off``, ``false``): never
+    compile (the SX virtual machine throughout).
 ``CC``
     The C compiler (default ``gcc``, else ``cc``).
 """
@@ -56,10 +68,13 @@ __all__ = [
     "CFLAGS",
     "FLAGS_FOR",
     "CompileStats",
+    "build_job",
     "cache_dir",
     "compile_enabled",
+    "compile_mode",
     "compiled",
     "derivative_tree",
+    "pending_jobs",
     "stats",
 ]
 
@@ -86,12 +101,14 @@ _DEPTH = 3
 
 @dataclass
 class CompileStats:
-    """What this process compiled and loaded (benchmarks and tests read it)."""
+    """What this process compiled, loaded and left to a background compile (benchmarks and
+    tests read it)."""
 
     compiled: int = 0
     loaded: int = 0
     compile_time_s: float = 0.0
     fallbacks: int = 0
+    scheduled: int = 0
 
 
 stats = CompileStats()
@@ -124,15 +141,26 @@ def _compiler() -> str | None:
     return shutil.which(cc) or shutil.which("cc")
 
 
-def compile_enabled() -> bool:
-    """Whether functions are compiled: ``HYBRID_OPT_COMPILE`` is not ``0`` and a C compiler
-    is on the PATH (the first time it is not, a one-line notice says so)."""
+#: ``HYBRID_OPT_COMPILE`` values that compile in the command (it waits for the compile)
+NOW = ("now", "1", "yes", "on", "true")
+
+
+def compile_mode() -> str:
+    """``"background"`` (the default), ``"now"`` or ``"off"``, from ``HYBRID_OPT_COMPILE``
+    (see the module) and whether a C compiler is on the PATH (the first time it is not, a
+    one-line notice says so)."""
     if switched_off("HYBRID_OPT_COMPILE"):
-        return False
+        return "off"
     if _compiler() is None:
         _notice("no C compiler found (set CC): CasADi's virtual machine is used (slower)")
-        return False
-    return True
+        return "off"
+    value = os.environ.get("HYBRID_OPT_COMPILE", "").strip().lower()
+    return "now" if value in NOW else "background"
+
+
+def compile_enabled() -> bool:
+    """Whether functions are compiled (now or in the background): :func:`compile_mode`."""
+    return compile_mode() != "off"
 
 
 def _notice(message: str) -> None:
@@ -327,14 +355,11 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         set_key = hashlib.sha256(" ".join(names).encode()).hexdigest()[:12]
         target = folder / f"{fn.name()}-{key}-{set_key}.so"
         if not target.is_file():
+            if compile_mode() == "background":
+                _schedule(fn, names, target, manifest_path)
+                return None  # the SX function until the library is in place
             _build(fn, functions, target)
-        record = {
-            "derivatives": names,
-            "library": target.name,
-            "sha256": _digest(target),
-            "casadi": ca.__version__,
-        }
-        write_atomic(manifest_path, json.dumps(record))
+        _write_manifest(manifest_path, names, target)
         return _load(fn.name(), target)
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         stats.fallbacks += 1
@@ -343,6 +368,108 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
             f"compiling {fn.name()} failed ({_first_line(exc)}): CasADi's virtual machine is used"
         )
         return None
+
+
+def _write_manifest(manifest_path: Path, names: list[str], target: Path) -> None:
+    record = {
+        "derivatives": names,
+        "library": target.name,
+        "sha256": _digest(target),
+        "casadi": ca.__version__,
+    }
+    write_atomic(manifest_path, json.dumps(record))
+
+
+#: a job file older than this (s) belongs to a background compile that died: replaced
+_JOB_STALE_S = 2 * COMPILE_TIMEOUT_S
+
+
+def _job_path(target: Path) -> Path:
+    return target.parent / f".job-{target.stem}.json"
+
+
+def pending_jobs(folder: Path | None = None) -> list[Path]:
+    """The background compiles not finished yet (their job files) in the cache folder."""
+    folder = cache_dir() if folder is None else Path(folder)
+    try:
+        return sorted(folder.glob(".job-*.json"))
+    except OSError:
+        return []
+
+
+def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Path) -> None:
+    """Leave the compile of ``target`` to a background process: a job file (the function's
+    serialised graph, the derivatives, where the library and its manifest go) created
+    exclusively, so only one process starts the compile of a library; none when another's
+    is under way (its job file younger than :data:`_JOB_STALE_S`)."""
+    job = _job_path(target)
+    body = json.dumps(
+        {
+            "function": fn.serialize(),
+            "name": fn.name(),
+            "derivatives": names,
+            "target": target.name,
+            "manifest": manifest_path.name,
+        }
+    )
+    try:
+        fd = os.open(job, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+    except FileExistsError:
+        try:
+            age = time.time() - job.lstat().st_mtime
+        except OSError:
+            return
+        if age < _JOB_STALE_S:
+            return  # another process compiles it
+        job.unlink(missing_ok=True)
+        try:
+            fd = os.open(job, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+        except FileExistsError:
+            return
+    try:
+        with os.fdopen(fd, "w") as out:
+            out.write(body)
+        subprocess.Popen(
+            [sys.executable, "-m", "hybrid_opt._runtime.kernel_worker", str(job)],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,  # outlives the command, out of reach of its signals
+            close_fds=True,
+            env={**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
+        )
+    except BaseException:
+        job.unlink(missing_ok=True)
+        raise
+    stats.scheduled += 1
+
+
+def build_job(job: Path) -> Path:
+    """Carry out a background compile (:mod:`~hybrid_opt._runtime.kernel_worker`): build the
+    job's library and write its manifest, then remove the job file (also when the build
+    fails: the next process that needs the library schedules it again). Returns the
+    library's path.
+
+    Raises
+    ------
+    OSError, ValueError, RuntimeError, subprocess.SubprocessError
+        The job cannot be read or the compile failed.
+    """
+    job = Path(job)
+    try:
+        spec = json.loads(job.read_text())
+        folder = job.parent
+        fn = ca.Function.deserialize(spec["function"])
+        functions = [fn] + [
+            g for g in (_derive(fn, n) for n in spec["derivatives"]) if g is not None
+        ]
+        target = folder / spec["target"]
+        if not target.is_file():
+            _build(fn, functions, target)
+        _write_manifest(folder / spec["manifest"], list(spec["derivatives"]), target)
+        return target
+    finally:
+        job.unlink(missing_ok=True)
 
 
 def _first_line(exc: BaseException) -> str:

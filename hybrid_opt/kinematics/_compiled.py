@@ -158,7 +158,7 @@ def _build(source: str, cc: str, flags: tuple[str, ...], target: Path) -> float:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
         c_file = Path(tmp) / "kinematics_batch.c"
-        c_file.write_text(source)
+        write_atomic(c_file, source)
         part = Path(tmp) / (target.name + ".part")
         subprocess.run(
             [cc, *flags, str(c_file), "-o", str(part), "-lm"],

@@ -25,7 +25,7 @@ from hybrid_opt._runtime import kernel_cache as cmod
 def cache(tmp_path, monkeypatch):
     folder = tmp_path / "cache"
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(folder))
-    monkeypatch.delenv("HYBRID_OPT_COMPILE", raising=False)
+    monkeypatch.setenv("HYBRID_OPT_COMPILE", "now")  # these tests wait for their compiles
     monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
     monkeypatch.setattr(cmod, "_LOADED", {})
     monkeypatch.setattr(cmod, "_NOTICE", {"given": False})

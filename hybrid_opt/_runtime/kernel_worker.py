@@ -1,0 +1,40 @@
+"""The background compile of one kernel library: ``python -m hybrid_opt._runtime.kernel_worker
+JOB`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a session
+of its own).
+
+It lowers its CPU priority to the least (``nice`` 19), so that it takes the processor only
+when the command that started it does not, bounds its CPU time by the compile's timeout, and
+then builds the job's library (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing
+is printed: it has no terminal; a failed build leaves no library and no job, and the next run
+that needs the library schedules it again.
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import sys
+
+from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
+
+__all__ = ["main"]
+
+
+def main(argv: list[str]) -> int:
+    """Build the library of the job file ``argv[0]``; 0 when built, 1 when not."""
+    try:
+        os.nice(19)
+        _, hard = resource.getrlimit(resource.RLIMIT_CPU)
+        cap = COMPILE_TIMEOUT_S if hard == resource.RLIM_INFINITY else min(COMPILE_TIMEOUT_S, hard)
+        resource.setrlimit(resource.RLIMIT_CPU, (cap, hard))
+    except (OSError, ValueError):
+        pass  # a priority or a limit this system refuses: the compile is still bounded in time
+    try:
+        build_job(argv[0])
+    except Exception:  # no terminal to tell; the next run schedules it again
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,185 @@
+"""Background compiles (the default ``HYBRID_OPT_COMPILE``): the command goes on with the
+SX function while a detached process fills the cache; concurrent first runs compile each
+library once; a cache folder that cannot be written degrades to the virtual machine with
+one notice; a cold cache never changes a result."""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS
+from hybrid_opt._runtime import kernel_cache as cmod
+
+#: how long a background compile of the small test function may take (s)
+WAIT_S = 120
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(folder))
+    monkeypatch.setenv("HYBRID_OPT_COMPILE", "background")
+    monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
+    monkeypatch.setattr(cmod, "_LOADED", {})
+    monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
+    monkeypatch.setattr(cmod, "_FAILED", set())
+    return folder
+
+
+def _function(scale: float = 2.0) -> ca.Function:
+    x = ca.SX.sym("x", 3)
+    y = ca.vertcat(ca.sin(x[0]) * x[1] * scale, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
+    return ca.Function("kernel", [x], [y])
+
+
+def _wait(folder: Path) -> None:
+    end = time.monotonic() + WAIT_S
+    while cmod.pending_jobs(folder):
+        assert time.monotonic() < end, "a background compile did not finish"
+        time.sleep(0.1)
+
+
+def test_the_first_call_goes_on_and_a_later_one_loads_the_library(cache):
+    f = _function()
+    assert cmod.compile_mode() == "background"
+    t0 = time.perf_counter()
+    assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # the caller keeps the SX one
+    assert time.perf_counter() - t0 < 1.0  # not the compile's seconds
+    assert cmod.stats.scheduled == 1 and cmod.stats.compiled == 0
+    assert len(cmod.pending_jobs(cache)) == 1
+    assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # under way: not scheduled again
+    assert cmod.stats.scheduled == 1
+    _wait(cache)
+    g = cmod.compiled(f, cmod.derivative_tree(f))
+    assert g is not None and g.class_name() == "External"
+    assert (cmod.stats.compiled, cmod.stats.loaded) == (0, 1)  # built by the other process
+    for v in np.random.default_rng(3).normal(size=(5, 3)):
+        np.testing.assert_allclose(np.asarray(g(v)), np.asarray(f(v)), rtol=0, atol=1e-14)
+    names = [p.name for p in cache.iterdir()]
+    assert not [n for n in names if n.startswith(".")]  # no job, no temporary left
+
+
+def test_concurrent_first_runs_compile_each_library_once(cache):
+    """Four processes need the same library of an empty cache at once: one schedules the
+    compile, the others go on; one library, and every later process loads it."""
+    code = textwrap.dedent(
+        """
+        import casadi as ca
+        from hybrid_opt._runtime import kernel_cache as c
+        x = ca.SX.sym("x", 3)
+        y = ca.vertcat(ca.sin(x[0]) * x[1] * 5.0, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
+        f = ca.Function("kernel", [x], [y])
+        g = c.compiled(f, c.derivative_tree(f))
+        print("none" if g is None else g.class_name(), c.stats.scheduled)
+        """
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=os.environ
+        )
+        for _ in range(4)
+    ]
+    outs = [p.communicate(timeout=120)[0].split() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert sum(int(o[1]) for o in outs) == 1  # one compile scheduled among the four
+    _wait(cache)
+    assert len(list(cache.glob("kernel-*.so"))) == 1
+    again = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=os.environ, check=True
+    )
+    assert again.stdout.split() == ["External", "0"]
+
+
+def test_a_cache_folder_that_cannot_be_made_degrades_with_one_notice(
+    cache, monkeypatch, tmp_path, caplog
+):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(blocker / "cache"))
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        assert cmod.compiled(_function(2.0), ()) is None
+        assert cmod.compiled(_function(3.0), ()) is None
+    notices = [r for r in caplog.records if "virtual machine is used" in r.getMessage()]
+    assert len(notices) == 1
+    assert cmod.stats.fallbacks == 2 and cmod.stats.scheduled == 0
+
+
+def test_a_dead_compile_is_scheduled_again(cache):
+    """A job file older than the stale age (its process was killed) does not block the
+    compile for ever."""
+    f = _function(4.0)
+    assert cmod.compiled(f, ()) is None
+    job = cmod.pending_jobs(cache)[0]
+    _wait(cache)
+    # plant a stale job for a second function's library
+    g = _function(6.0)
+    cache.mkdir(exist_ok=True)
+    key = cmod._function_key(g)
+    import hashlib
+
+    target = cache / f"kernel-{key}-{hashlib.sha256(b'').hexdigest()[:12]}.so"
+    stale = cmod._job_path(target)
+    stale.write_text("{}")
+    old = time.time() - 2 * cmod._JOB_STALE_S
+    os.utime(stale, (old, old))
+    assert job != stale
+    assert cmod.compiled(g, ()) is None
+    assert cmod.stats.scheduled == 2  # the stale job replaced by a live one
+    _wait(cache)
+    assert cmod.compiled(g, ()) is not None
+
+
+def _numbers(summary: dict) -> dict:
+    """summary.json's results without the times (they differ from run to run)."""
+    out = {}
+
+    def walk(prefix, v):
+        if isinstance(v, dict):
+            for k, w in v.items():
+                walk(f"{prefix}.{k}", w)
+        elif isinstance(v, list):
+            for k, w in enumerate(v):
+                walk(f"{prefix}[{k}]", w)
+        elif not any(t in prefix for t in ("time_s", "solve_time", "build_time")):
+            out[prefix] = v
+
+    walk("", summary["results"])
+    return out
+
+
+def test_a_cold_cache_gives_the_warm_caches_results(tmp_path):
+    """The paper's optimal solve with an empty cache (the SX functions, compiles in the
+    background) and again once they are in (the compiled kernels): summary.json's numbers
+    equal to 1e-9."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "HYBRID_OPT_CACHE": str(cache), "HYBRID_OPT_COMPILE": "background"}
+    args = [sys.executable, "-m", "hybrid_opt.cli", "solve", str(PROBLEMS / "paper.yaml")]
+    args += ["--method", "optimal", "--no-plots"]
+    subprocess.run([*args, "--out", str(tmp_path / "cold")], env=env, check=True,
+                   capture_output=True)  # fmt: skip
+    assert cmod.pending_jobs(cache)  # the compiles were left to the background
+    _wait(cache)
+    assert list(cache.glob("point-*.so"))
+    subprocess.run([*args, "--out", str(tmp_path / "warm")], env=env, check=True,
+                   capture_output=True)  # fmt: skip
+    assert not cmod.pending_jobs(cache)
+    cold = _numbers(json.loads((tmp_path / "cold" / "summary.json").read_text()))
+    warm = _numbers(json.loads((tmp_path / "warm" / "summary.json").read_text()))
+    assert cold.keys() == warm.keys()
+    for k, a in cold.items():
+        b = warm[k]
+        if isinstance(a, float) and isinstance(b, float):
+            assert b == pytest.approx(a, rel=1e-9, abs=1e-9), k
+        else:
+            assert a == b, k
