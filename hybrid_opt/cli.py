@@ -45,7 +45,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from hybrid_opt import __version__
-from hybrid_opt._runtime.interrupts import handle_signals, pending
+from hybrid_opt._runtime.interrupts import deferred, handle_signals, pending
 from hybrid_opt.errors import HybridOptError, InputError, Interrupted
 from hybrid_opt.outputs import check_out, comparison_table, default_out_dir
 
@@ -363,10 +363,14 @@ def cmd_bench(args) -> int:
 
 
 def cmd_batch(args) -> int:
+    from hybrid_opt._runtime import forked
     from hybrid_opt.runs import run_batch  # imports Dask only when a cluster is used
 
     methods = parse_methods(args.method)
     check_out(args.out, inside=True)  # results.csv and summary.json go into the folder
+    cores = forked.processors()
+    if args.workers is not None and cores < args.workers <= 512:  # a local cluster's cap
+        _say(f"hybrid-opt: --workers {args.workers}: {cores} used (one per processor)")
     summary = run_batch(
         args.inputs,
         args.out,
@@ -626,7 +630,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with handle_signals():
             try:
-                return args.func(args)
+                code = args.func(args)
             except Exception:
                 # a signal handler raising inside a C extension (CasADi, during TOPP-RA) can
                 # surface as another exception (SystemError): it is the interrupt
@@ -634,6 +638,12 @@ def main(argv: list[str] | None = None) -> int:
                 if stopped is not None:
                     raise stopped from None
                 raise
+            stopped = pending()
+            if stopped is not None:  # its exception was swallowed where it was raised (a
+                # weakref callback, a __del__) and the run went on: the exit still tells it
+                _say(f"hybrid-opt: {stopped} (the run had gone on to its end): stopped")
+                return stopped.exit_code
+            return code
     except Interrupted as exc:
         _say(f"hybrid-opt: {exc}: stopped; the earlier outputs are as they were")
         return exc.exit_code
@@ -687,15 +697,75 @@ def console() -> None:
     matplotlib: 0.2-0.3 s of a solve on a 2-core machine) and the join of
     non-daemon threads (``batch`` closes its Dask client and cluster before ``main``
     returns).
+
+    The standard streams are made safe first (:func:`_standard_streams`). A signal is
+    honoured to the last instruction: one received outside :func:`main`'s own handling
+    (while the arguments are read, or once the run has ended) makes the exit ``128 +
+    signum``, never 0, with one line and no traceback; the exit handlers and the final
+    flush are not cut by it.
     """
-    code = main()
-    atexit._run_exitfuncs()  # CPython's own (private) runner: os._exit would skip the handlers
-    for stream in (sys.stdout, sys.stderr):  # after the handlers: what they wrote too
+    _standard_streams()
+    with handle_signals():
+        try:
+            code = main()
+        except Interrupted as exc:  # outside main's own handling (its arguments, its end)
+            _say(f"hybrid-opt: {exc}: stopped")
+            code = exc.exit_code
+        try:
+            with deferred():
+                atexit._run_exitfuncs()  # CPython's own runner: os._exit would skip them
+                _flush_streams()  # after the handlers: what they wrote too
+        except Interrupted as exc:  # received after the run: the exit still says so
+            _say(f"hybrid-opt: {exc}: stopped")
+            _flush_streams()
+            code = exc.exit_code
+        stopped = pending()  # one whose exception an exit handler swallowed
+        if stopped is not None and code != stopped.exit_code:
+            _say(f"hybrid-opt: {stopped}: stopped")
+            _flush_streams()
+            code = stopped.exit_code
+        os._exit(code)  # within the handlers: no instant is left to Python's own
+
+
+def _flush_streams() -> None:
+    for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
-        except (OSError, ValueError):  # a closed pipe or stream: no one to tell
+        except (OSError, ValueError, AttributeError):  # closed, or no stream: no one to tell
             pass
-    os._exit(code)
+
+
+#: the standard descriptors, the ``sys`` stream each one backs and how it is opened
+_STANDARD = (
+    (0, "stdin", os.O_RDONLY, "r"),
+    (1, "stdout", os.O_WRONLY, "w"),
+    (2, "stderr", os.O_WRONLY, "w"),
+)
+
+
+def _standard_streams() -> None:
+    """A closed standard descriptor (``check p.yaml >&-``) opened on the null device, so
+    that nothing written to it fails and no file the run opens takes its number (a child
+    would write into that file); stdout and stderr write what their encoding cannot
+    (``PYTHONIOENCODING=ascii`` and a problem named in Unicode) as backslash escapes."""
+    for fd, name, flags, mode in _STANDARD:
+        try:
+            os.fstat(fd)
+        except OSError:  # closed
+            try:
+                null = os.open(os.devnull, flags)
+            except OSError:
+                continue
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+            if getattr(sys, name) is None:
+                setattr(sys, name, open(fd, mode, closefd=False, errors="backslashreplace"))
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text file of the io module
+            pass
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -38,7 +38,9 @@ __all__ = [
     "call",
     "disabled",
     "enabled",
+    "pool_initializer",
     "processors",
+    "resource_tracker_without_sighup",
     "share",
     "start",
 ]
@@ -302,19 +304,63 @@ def start(work: Callable[[Path], object], timeout_s: float | None = None) -> For
     return Forked(pid, folder, timeout_s)
 
 
-def _die_with(parent: int) -> None:
+def _die_with(parent: int) -> bool:
     """Have the kernel kill this child when its parent dies, even by SIGKILL (Linux's
-    ``PR_SET_PDEATHSIG``; elsewhere nothing); a parent already gone ends the child now."""
+    ``PR_SET_PDEATHSIG``); a parent already gone ends the child now. False where the kernel
+    has no such request (then nothing is done)."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            return False
     except (OSError, AttributeError):
-        return
+        return False
     if os.getppid() != parent:  # it died before the request was made
         os._exit(1)
+    return True
+
+
+#: how often a pool worker without ``PR_SET_PDEATHSIG`` looks for its parent (s)
+PARENT_POLL_S = 0.5
+
+
+def pool_initializer(parent: int, init: Callable[..., object] | None, *args: object) -> None:
+    """The ``initializer`` of a process pool whose workers must die with the process that
+    started them (``parent``, its pid), even when it is killed by SIGKILL: a worker busy
+    on a long task would otherwise run on for the task's length, and a worker waiting for
+    one for ever. Then ``init(*args)``, the pool's own initializer, if any.
+
+    On Linux the kernel kills the worker the instant its parent dies
+    (``PR_SET_PDEATHSIG``); elsewhere a daemon thread of the worker ends it within
+    :data:`PARENT_POLL_S` of seeing another parent.
+    """
+    if not _die_with(parent):
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    if init is not None:
+        init(*args)
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
 
 
 def _flush() -> None:
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):  # a closed or replaced stream: nothing to flush
             stream.flush()
+
+
+def resource_tracker_without_sighup() -> None:
+    """Start multiprocessing's resource tracker (the process a pool's or a Dask cluster's
+    queues and locks register with; once per process) with SIGHUP blocked. It ignores SIGINT
+    and SIGTERM by itself; a hangup of the process group would end it, and the one started
+    in its place print a ``KeyError`` traceback for each name it never knew. Call it before
+    starting the pool."""
+    from multiprocessing import resource_tracker
+
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGHUP})
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)

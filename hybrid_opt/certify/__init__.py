@@ -14,6 +14,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_certificate": ["Certificate", "DENSE_FACTOR", "certify_path", "dense_u"],
         "_condition": ["PoseCheck", "Violation", "check_poses", "joint_label", "pair_label"],
         "_delta_set": ["DeltaSet", "delta_admissible_set"],
+        "_pose_batch": ["delta_sets_batch"],
         "_sign_proof": ["SignProof", "prove_ratio_negative"],
     },
 )

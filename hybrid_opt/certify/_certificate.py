@@ -22,9 +22,8 @@ from hybrid_opt.certify._condition import PoseCheck, Violation, check_poses, vio
 from hybrid_opt.certify._delta_hull import hull_within
 from hybrid_opt.certify._path_proof import PathProof, prove_path
 from hybrid_opt.kinematics import DELTA_SLACK
-from hybrid_opt.paths import PlannedPath, nominal_of
-from hybrid_opt.paths._arguments import require_path
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.paths import PlannedPath, nominal_of, require_path
+from hybrid_opt.problem import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem

@@ -23,12 +23,12 @@ from hybrid_opt.kinematics import (
     JOINT_NAMES,
     PAIRS,
     as_deltas,
+    as_poses,
     joint_angles_batch,
     leg_forces_batch,
     pair_distances_batch,
 )
-from hybrid_opt.kinematics._numeric import as_poses
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.problem import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem

@@ -14,6 +14,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_argument_types": ["require"],
         "_compiled": ["COMPILED_MIN", "Kernel", "kernel_for", "legs_and_ratios"],
         "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],
@@ -43,6 +44,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
         "_numeric": [
             "DELTA_SLACK",
             "as_deltas",
+            "as_poses",
             "joint_angles_batch",
             "leg_forces_batch",
             "mat_array",

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybrid_opt.errors import InputError, KinematicsError
-from hybrid_opt.kinematics._arguments import describe, require
+from hybrid_opt.kinematics._argument_types import describe, require
 from hybrid_opt.kinematics._model import (
     NUMPY_OPS,
     hexapod_leg_vectors,

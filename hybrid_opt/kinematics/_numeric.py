@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybrid_opt.errors import InputError
-from hybrid_opt.kinematics._arguments import describe
+from hybrid_opt.kinematics._argument_types import describe
 from hybrid_opt.kinematics._model import NUMPY_OPS, Geometry, inverse_kinematics, split_pose
 
 CHUNK = 8192

@@ -96,7 +96,11 @@ UNITS: dict[str, str] = {
     "min_clearance": "mm",
     # workspace.csv
     "feasible": "-",
+    "verdict": "-",
     **dict.fromkeys(["delta_best", "delta_z_best", "delta_alpha_best", "delta_beta_best"], "-"),
+    **dict.fromkeys(
+        ["delta_witness", "delta_z_witness", "delta_alpha_witness", "delta_beta_witness"], "-"
+    ),
     "margin_best": "-",
     "admissible_fraction": "-",
     "delta_intervals": "-",

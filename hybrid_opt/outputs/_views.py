@@ -99,7 +99,7 @@ def write_task_views(
     fps: float = DEFAULT_FPS,
 ) -> dict[str, str]:
     """Write a task's ``animation.html`` (every segment on one timeline, the waypoints marked
-    in the scene and the stops on the time slider: :func:`~hybrid_opt.outputs._task_scene.
+    in the scene and the stops on the time slider: :func:`~hybrid_opt.outputs._task_frames.
     task_scene`) and ``report.html`` (its waypoints and each method's segments) into
     ``directory``.
 
@@ -120,7 +120,7 @@ def write_task_views(
     dict
         As :func:`write_views`.
     """
-    from hybrid_opt.outputs._task_scene import task_scene
+    from hybrid_opt.outputs._task_frames import task_scene
 
     timed = any(t is not None for t in profiles.values())
     return _write(

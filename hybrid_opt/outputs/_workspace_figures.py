@@ -11,10 +11,21 @@ from hybrid_opt._runtime.atomic import replace_atomic
 __all__ = ["plot_workspace"]
 
 _MAX_SLICES = 6
+#: colours of the poses feasible only between grid Deltas and of the undecided ones
+_BETWEEN, _UNDECIDED = "#ff7f0e", "#d62728"
 
 
 def plot_workspace(
-    folder: Path, grid, feasible, margin_best, deltas, per_delta, diag, n, title: str = ""
+    folder: Path,
+    grid,
+    feasible,
+    margin_best,
+    deltas,
+    per_delta,
+    diag,
+    n,
+    title: str = "",
+    verdict=None,
 ) -> None:
     """Write ``workspace_slices.png`` and ``workspace_volume.png`` into ``folder``.
 
@@ -34,15 +45,25 @@ def plot_workspace(
         Grid poses.
     title : str
         The figures' title (the robot, the source file, the feasible count).
+    verdict : np.ndarray of int, shape (N,), optional
+        Each pose's verdict (1 feasible, 0 undecided, -1 proven infeasible): the slices then
+        mark the poses feasible only between grid Deltas and the undecided ones, with a
+        legend of the three verdicts.
     """
+    from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import ListedColormap
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
+
+    viridis = colormaps["viridis"]
 
     shape = grid.shape
     xs, ys, zs = (np.asarray(a) for a in grid.axes[:3])
     # z slices of the best margin over x-y (the first value of any angle axis on the grid)
     m = np.asarray(margin_best, dtype=float).reshape(shape)[(..., *([0] * 3))]
     f = np.asarray(feasible).reshape(shape)[(..., *([0] * 3))]
+    v = None if verdict is None else np.asarray(verdict).reshape(shape)[(..., *([0] * 3))]
     picks = np.unique(np.linspace(0, len(zs) - 1, min(_MAX_SLICES, len(zs))).round().astype(int))
     cols = min(3, len(picks))
     rows = int(np.ceil(len(picks) / cols))
@@ -62,11 +83,36 @@ def plot_workspace(
         im = ax.imshow(
             img, origin="lower", extent=ext, aspect="auto", cmap="viridis", vmin=0, vmax=lim
         )
+        if v is not None:  # 1: feasible only between grid Deltas, 0: undecided
+            marks = np.where(f[:, :, kz], np.nan, np.where(v[:, :, kz] == 1, 1.0, np.nan))
+            marks = np.where(v[:, :, kz] == 0, 0.0, marks).T
+            ax.imshow(
+                marks,
+                origin="lower",
+                extent=ext,
+                aspect="auto",
+                cmap=ListedColormap([_UNDECIDED, _BETWEEN]),
+                vmin=0,
+                vmax=1,
+            )
         ax.set_title(f"z = {zs[kz]:.4g} mm")
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
     if im is not None:
-        fig.colorbar(im, ax=fig.axes, label="best normalised margin (blank: no Delta works)")
+        blank = "blank: proven infeasible" if v is not None else "blank: no Delta works"
+        fig.colorbar(im, ax=fig.axes, label=f"best normalised margin ({blank})")
+    if v is not None:
+        fig.legend(
+            handles=[
+                Patch(color=viridis(0.6), label="feasible at a grid Delta (margin)"),
+                Patch(color=_BETWEEN, label="feasible only between grid Deltas (proven)"),
+                Patch(color=_UNDECIDED, label="undecided (proof budget)"),
+                Patch(facecolor="white", edgecolor="0.5", label="infeasible (proven)"),
+            ],
+            loc="outside lower center",
+            ncols=4,
+            fontsize=8,
+        )
     if title:
         fig.suptitle(f"{title}: best margin over x-y at each z")
     _save(fig, folder / "workspace_slices.png")
@@ -79,6 +125,9 @@ def plot_workspace(
     any_frac = float(np.mean(feasible))
     label = "with some Delta of the grid" + (" (per freedom)" if len(deltas) != len(diag) else "")
     ax.axhline(any_frac, color="k", ls="--", label=f"{label}: {any_frac:.1%}")
+    if verdict is not None:
+        proven = float(np.mean(np.asarray(verdict) == 1))
+        ax.axhline(proven, color="C1", ls=":", label=f"feasible (verdict): {proven:.1%}")
     ax.set_xlabel("Delta")
     ax.set_ylabel("fraction of the grid singularity-free")
     ax.set_ylim(0, 1.02)

@@ -32,7 +32,7 @@ from hybrid_opt.certify import (
     delta_admissible_set,
     prove_ratio_negative,
 )
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.problem import require_problem
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem

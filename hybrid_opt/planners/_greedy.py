@@ -36,7 +36,7 @@ from hybrid_opt.paths import (
 )
 from hybrid_opt.planners._endpoints import scalar_verdict
 from hybrid_opt.planners._nominal import infeasible_result
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.problem import require_problem
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:

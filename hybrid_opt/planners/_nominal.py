@@ -18,7 +18,7 @@ from hybrid_opt.paths import (
     sample_u,
 )
 from hybrid_opt.planners._endpoints import Feasibility, scalar_verdict
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.problem import require_problem
 from hybrid_opt.results import PlannerInfo, PlanResult, Status
 
 if TYPE_CHECKING:

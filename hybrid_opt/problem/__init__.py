@@ -10,10 +10,12 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_problem_argument": ["require_problem"],
         "_fields": ["LIMITS"],
         "_loading": ["load_problem", "load_robot", "problem_from_dict", "robot_from_dict"],
         "_task": ["Task", "load_task", "task_from_dict"],
         "_validated": ["Problem"],
         "_yaml": ["load_yaml_file"],
+        "_yaml_bytes": ["read_regular_file"],
     },
 )

@@ -15,9 +15,10 @@ import os
 import re
 import stat
 
+from hybrid_opt.errors import InputError
 from hybrid_opt.problem._yaml_refusal import _MSG_LIMIT, _one_line, _Refused
 
-__all__ = ["_check_characters", "_decode", "_read_bytes", "_read_capped"]
+__all__ = ["_check_characters", "_decode", "_read_bytes", "_read_capped", "read_regular_file"]
 
 # characters YAML 1.2 does not allow in a stream (section 5.1), besides NUL
 _FORBIDDEN_RE = re.compile("[^\t\n\r\x20-\x7e\x85\xa0-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
@@ -156,3 +157,19 @@ def _check_characters(text: str) -> None:
             f"contains the control character U+{ord(bad.group()):04X} at line {line}, "
             f"column {column}, which YAML does not allow",
         )
+
+
+def read_regular_file(path: str | os.PathLike, max_bytes: int, shown: str | None = None) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``: a FIFO, a device or a folder is
+    refused before it is opened (nothing blocks), and what was opened is checked again.
+
+    Raises
+    ------
+    InputError
+        ``"<shown>: <why>"`` (``shown``: how the file is named in the message; default its
+        path): not a regular file, unreadable, a NUL in its name, or too large.
+    """
+    try:
+        return _read_bytes(os.fspath(path), max_bytes)
+    except _Refused as exc:
+        raise InputError(f"{shown or os.fspath(path)}: {exc.message}") from None

@@ -40,8 +40,7 @@ from typing import Any
 
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
-from hybrid_opt.outputs import check_out, column_units, csv_header
-from hybrid_opt.outputs._staging import hold_lock
+from hybrid_opt.outputs import check_out, column_units, csv_header, hold_lock
 from hybrid_opt.runs._batch_csv import (
     ERROR_STATUSES,
     RESULT_COLUMNS,
@@ -179,8 +178,8 @@ def run_batch(
     timing, plots : bool
         As ``solve``'s ``--no-timing`` / ``--no-plots`` (off when False).
     workers : int or None
-        Worker processes of a new ``LocalCluster`` (one thread each; default the number
-        of cores); 0 runs in this process, without Dask.
+        Worker processes of a new ``LocalCluster`` (one thread each; default, and at
+        most, the processors this process may run on); 0 runs in this process, without Dask.
     scheduler : str or None
         Address of an existing Dask scheduler (``tcp://host:port``); its workers must
         import hybrid_opt and be able to write ``out`` (a shared file system).

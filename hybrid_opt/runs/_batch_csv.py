@@ -13,9 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from hybrid_opt.errors import InputError
-from hybrid_opt.outputs._staging import shown
-from hybrid_opt.problem._yaml_bytes import _read_bytes
-from hybrid_opt.problem._yaml_refusal import _Refused
+from hybrid_opt.outputs import shown
+from hybrid_opt.problem import read_regular_file
 
 __all__ = [
     "ERROR_STATUSES",
@@ -122,9 +121,7 @@ def read_results(path: str | Path) -> list[dict]:
     """
     path = Path(path)
     try:
-        text = _read_bytes(os.fspath(path), MAX_RESULTS_BYTES).decode("utf-8")
-    except _Refused as exc:
-        raise InputError(f"{shown(path)}: {exc.message}") from None
+        text = read_regular_file(path, MAX_RESULTS_BYTES, shown(path)).decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputError(f"{shown(path)}: not UTF-8 text (byte offset {exc.start})") from None
     if text and not text.endswith("\n"):

@@ -10,6 +10,8 @@ import uuid
 from collections.abc import Iterator, Sequence
 from typing import Any
 
+from hybrid_opt._runtime import forked
+from hybrid_opt._runtime.interrupts import deferred
 from hybrid_opt.errors import InputError
 from hybrid_opt.runs._batch_jobs import (
     BatchJob,
@@ -19,7 +21,7 @@ from hybrid_opt.runs._batch_jobs import (
     run_problem,
 )
 
-__all__ = ["local_cluster"]
+__all__ = ["cluster_workers", "local_cluster"]
 
 
 def _in_process(jobs: Sequence[BatchJob]) -> Iterator[ProblemOutcome]:
@@ -27,17 +29,30 @@ def _in_process(jobs: Sequence[BatchJob]) -> Iterator[ProblemOutcome]:
         yield run_problem(job)
 
 
+def cluster_workers(workers: int) -> int:
+    """The worker processes of a local cluster asked ``workers``: at most one per processor
+    this process may run on (:func:`hybrid_opt._runtime.forked.processors`). A problem keeps
+    one processor busy, so more workers would only share them, each paying its start-up
+    (64 on 2 processors: Dask's start-up times out and floods stderr with its errors)."""
+    return max(1, min(workers, forked.processors()))
+
+
 def local_cluster(workers: int):
-    """A ``LocalCluster`` of ``workers`` processes, one thread each, on loopback, quiet."""
+    """A ``LocalCluster`` of ``workers`` processes (at most :func:`cluster_workers`), one
+    thread each, on loopback, quiet; its workers ignore SIGINT and SIGHUP
+    (:mod:`hybrid_opt.runs._batch_worker`: the batch's own process stops on them, and closes
+    the cluster)."""
     from distributed import LocalCluster
 
+    forked.resource_tracker_without_sighup()
     return LocalCluster(
-        n_workers=workers,
+        n_workers=cluster_workers(workers),
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
         dashboard_address=None,
         silence_logs=logging.ERROR,
+        preload=["hybrid_opt.runs._batch_worker"],
     )
 
 
@@ -72,15 +87,23 @@ def _client(workers: int, scheduler: str | None) -> Iterator[Any]:
         finally:
             client.close()
         return
-    cluster = local_cluster(workers)
+    # a signal must not cut the cluster's start or close: a cluster half started would be
+    # closed again by Dask's exit handler, which fails (an AssertionError on its workers'
+    # status) and leaves worker processes behind; the interrupt is raised once it is done
+    cluster = client = None
     try:
-        client = Client(cluster)
-        try:
-            yield client
-        finally:
-            client.close()
+        with deferred():
+            cluster = local_cluster(workers)
+            client = Client(cluster)
+        yield client
     finally:
-        cluster.close()
+        with deferred():
+            try:
+                if client is not None:
+                    client.close()
+            finally:
+                if cluster is not None:
+                    cluster.close()
 
 
 def _dask_stream(client: Any, jobs: Sequence[BatchJob]) -> Iterator[ProblemOutcome]:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 from hybrid_opt._runtime import forked
 from hybrid_opt.errors import TimingError
-from hybrid_opt.kinematics._arguments import require
+from hybrid_opt.kinematics import require
 from hybrid_opt.outputs import (
     is_plan_file,
     joint_figures,
@@ -30,7 +30,7 @@ from hybrid_opt.outputs import (
 )
 from hybrid_opt.paths import PlannedPath
 from hybrid_opt.planners import PLANNERS, methods_for, timed_greedy_path
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.problem import require_problem
 from hybrid_opt.results import MethodRun, Metrics, PlanResult, RunResult, TimingOutcome
 
 if TYPE_CHECKING:

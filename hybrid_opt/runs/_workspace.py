@@ -2,9 +2,10 @@
 
 ``hybrid-opt workspace ROBOT_OR_PROBLEM --grid x=lo:hi:n ...`` evaluates every grid pose
 at every value of a Delta grid with the vectorised numeric model
-(:meth:`hybrid_opt.kinematics.Robot.evaluate`), in chunks of poses spread over worker
-processes, and writes ``workspace.csv`` (one row per pose), ``workspace.json`` (the grid,
-the margins, the reachable fraction per Delta, the timings) and two figures.
+(:meth:`hybrid_opt.kinematics.Robot.evaluate`), proves the verdict of every pose no grid
+value admits, in chunks of poses spread over worker processes, and writes ``workspace.csv``
+(one row per pose), ``workspace.json`` (the grid, the margins, the reachable fraction per
+Delta, the verdict counts, the timings) and two figures.
 
 The condition is :func:`hybrid_opt.certify.check_poses`'s: every leg within
 ``[l_min + stroke, l_max - stroke]``, ``det_hex_ratio >= margins.det_hex_ratio``,
@@ -25,11 +26,16 @@ tilt within its limit (``joint_limits_deg``, the order of
 their sum ``clearance_min_mm``, the least axis distance; margin ``(gap - clearance) /
 diameter``). Without them the map is the plain condition's.
 
-**The Delta intervals are sampled**, not proven: ``delta_intervals`` joins runs of
-consecutive admissible grid values (``lo:hi`` are grid values; a true interval may reach
-up to one grid step further, and a window narrower than a step can be missed).
-``hybrid-opt check`` gives proven intervals at a problem's start and goal
-(:func:`hybrid_opt.certify.delta_admissible_set`, about 0.05 s per pose: too slow for a map).
+**Verdicts are proven** (:mod:`hybrid_opt.runs._workspace_proof`): ``feasible`` is the
+sampled answer (some grid Delta admissible), ``verdict`` the proven one. A pose admissible at
+a grid Delta is ``feasible`` with that value as its witness; every other pose goes through an
+interval branch and bound over Delta (all of a chunk's such poses in one numpy batch per
+level, the same condition with its force, joint and clearance rows): ``infeasible`` when every
+Delta in ``delta_bounds`` is proven inadmissible, ``feasible`` when a box of Deltas is proven
+admissible (the witness inside it: a window narrower than the grid step), ``undecided`` when
+its box budget runs out. ``delta_intervals`` are proven too: every Delta of a listed interval
+is admissible (each run of admissible scalar grid values proven as one interval, or the
+windows found between grid values); a true interval may reach up to a grid step further.
 
 Limits (:data:`MAX_POSES`, :data:`MAX_EVALUATIONS`) are checked before any work, and a
 refusal states the estimate.
@@ -49,10 +55,12 @@ from typing import Any
 
 import numpy as np
 
+from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
 from hybrid_opt.runs._workspace_eval import _chunk, _init_worker
 from hybrid_opt.runs._workspace_grid import AXES, Grid, Margins, _delta_grid, parse_grid
+from hybrid_opt.runs._workspace_proof import INTERVAL_BOXES, VERDICT_SEARCH, VERDICTS
 
 __all__ = ["MAX_EVALUATIONS", "MAX_POSES", "WorkspaceResult", "run_workspace"]
 
@@ -63,6 +71,8 @@ MAX_EVALUATIONS = 60_000_000
 #: evaluations per second per core assumed by a refusal's estimate (measured 0.9-1.2 M)
 _RATE_ESTIMATE = 1.0e6
 _CHUNK_POSES = 8192
+#: the least chunk a map is cut into to give every worker work (poses)
+_MIN_SPLIT = 1024
 
 
 @dataclass(frozen=True)
@@ -78,6 +88,11 @@ class WorkspaceResult:
         Delta values tried per pose (K for a scalar grid, K^3 per freedom).
     feasible : int
         Poses singularity-free for some Delta of the grid.
+    proven_feasible : int
+        Poses of verdict ``feasible``: those of the grid and those whose window between
+        grid values the proof found.
+    undecided : int
+        Poses of verdict ``undecided`` (neither feasible nor proven infeasible).
     evaluations : int
         ``poses * deltas``.
     compute_s : float
@@ -103,6 +118,8 @@ class WorkspaceResult:
     cpu_s: float
     workers: int
     requested: int | None = None
+    proven_feasible: int = 0
+    undecided: int = 0
 
     @property
     def poses_per_s_per_core(self) -> float:
@@ -113,7 +130,10 @@ class WorkspaceResult:
         """One line for the terminal."""
         return (
             f"workspace: {self.poses} poses x {self.deltas} Deltas = {self.evaluations} "
-            f"evaluations; {self.feasible} feasible ({self.feasible / self.poses:.1%}); "
+            f"evaluations; {self.proven_feasible} feasible ({self.proven_feasible / self.poses:.1%}"
+            f"; {self.proven_feasible - self.feasible} of them between grid Deltas), "
+            f"{self.poses - self.proven_feasible - self.undecided} proven infeasible, "
+            f"{self.undecided} undecided; "
             f"{self.compute_s:.1f} s on {self.workers} worker(s){self._why_fewer()} "
             f"({self.poses_per_s_per_core:,.0f} poses/s per core), {self.wall_s:.1f} s in all; "
             f"results in {self.out}"
@@ -252,6 +272,8 @@ def run_workspace(
         chunk = max(1, int(chunk))
     except (TypeError, ValueError):
         raise InputError(f"chunk: {chunk!r}: give a positive integer") from None
+    if n_workers > 1:  # a chunk per worker at least (the proofs' share varies by region)
+        chunk = min(chunk, max(_MIN_SPLIT, -(-n // n_workers)))
     ranges = [(lo, min(n, lo + chunk)) for lo in range(0, n, chunk)]
     t0 = time.perf_counter()
     init = (robot, margins, g, deltas, diag)
@@ -261,11 +283,12 @@ def run_workspace(
         used = 1
     else:
         used = min(n_workers, len(ranges))
+        forked.resource_tracker_without_sighup()
         with ProcessPoolExecutor(
             max_workers=used,
             mp_context=get_context("spawn"),
-            initializer=_init_worker,
-            initargs=init,
+            initializer=forked.pool_initializer,  # the workers die with this process
+            initargs=(os.getpid(), _init_worker, *init),
         ) as pool:
             parts = list(pool.map(_chunk, *zip(*ranges, strict=True)))
     compute_s = time.perf_counter() - t0
@@ -274,17 +297,21 @@ def run_workspace(
     per_delta = np.sum([p["per_delta"] for p in parts], axis=0)
     cpu_s = float(sum(p["seconds"] for p in parts))
     per_freedom = delta_mode != "scalar"
-    header = "x,y,z,alpha,beta,gamma,feasible," + (
+    verdict = np.concatenate([p["verdict"] for p in parts])
+    counts = {w: int(np.sum(verdict == c)) for c, w in VERDICTS.items()}
+    header = "x,y,z,alpha,beta,gamma,feasible,verdict," + (
         "delta_z_best,delta_alpha_best,delta_beta_best,margin_best,admissible_fraction,"
-        "delta_intervals\n"
+        "delta_z_witness,delta_alpha_witness,delta_beta_witness,delta_intervals\n"
         if per_freedom
-        else "delta_best,margin_best,delta_intervals\n"
+        else "delta_best,margin_best,delta_witness,delta_intervals\n"
     )
     result = WorkspaceResult(
         out=Path(out),
         poses=n,
         deltas=k,
         feasible=int(feasible.sum()),
+        proven_feasible=counts["feasible"],
+        undecided=counts["undecided"],
         evaluations=evals,
         compute_s=compute_s,
         wall_s=0.0,
@@ -310,13 +337,28 @@ def run_workspace(
         "delta_mode": delta_mode,
         "delta_values": sorted(set(deltas[:, 0].tolist())),
         "delta_intervals_note": (
-            "sampled on the Delta grid (step "
-            f"{(margins.delta_bounds[1] - margins.delta_bounds[0]) / (diag.size - 1):.4g}); "
-            "hybrid-opt check proves intervals at a problem's ends"
+            "proven: every Delta of a listed interval is admissible; for a pose admissible "
+            "on the Delta grid (step "
+            f"{(margins.delta_bounds[1] - margins.delta_bounds[0]) / (diag.size - 1):.4g}) "
+            "each run of admissible scalar grid values proven as one interval (a true "
+            "interval may reach up to a step further); for a pose feasible only between grid "
+            "values, the windows the proof found"
         ),
         "poses": n,
         "feasible": result.feasible,
         "feasible_fraction": result.feasible / n,
+        "verdicts": counts,
+        "verdict_note": (
+            "feasible: admissible at the witness Delta (a grid value, or one proven inside a "
+            "window between grid values); infeasible: proven for every Delta in delta_bounds "
+            "by interval branch and bound; undecided: the proof's box budget ran out "
+            f"({VERDICT_SEARCH[per_freedom][1]} boxes per pose)"
+        ),
+        "proof_boxes": int(sum(p["boxes"] for p in parts)),
+        "proof_boxes_per_pose": {
+            "verdict": VERDICT_SEARCH[per_freedom][1],
+            "intervals": INTERVAL_BOXES,
+        },
         "fraction_per_delta": {
             ",".join(f"{v:.6g}" for v in deltas[j]) if per_freedom else f"{deltas[j, 0]:.6g}": (
                 int(per_delta[j]) / n
@@ -337,11 +379,20 @@ def run_workspace(
             from hybrid_opt.outputs import plot_workspace
 
             title = (
-                f"{robot.name} ({Path(str(source)).name}): {int(feasible.sum())} of {n} poses "
-                f"singularity-free for some Delta"
+                f"{robot.name} ({Path(str(source)).name}): {counts['feasible']} of {n} poses "
+                f"singularity-free for some Delta, {counts['undecided']} undecided"
             )
             plot_workspace(
-                folder, g, feasible, margin_best, deltas, per_delta, diag, n, title=title
+                folder,
+                g,
+                feasible,
+                margin_best,
+                deltas,
+                per_delta,
+                diag,
+                n,
+                title=title,
+                verdict=verdict,
             )
         write_atomic(folder / "workspace.json", json.dumps(meta, indent=2) + "\n")
 

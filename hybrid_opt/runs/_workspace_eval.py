@@ -18,8 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from hybrid_opt.kinematics import joint_angles_batch, leg_forces_batch, pair_distances_batch
+from hybrid_opt.kinematics import (
+    joint_angles_batch,
+    leg_forces_batch,
+    legs_and_ratios,
+    pair_distances_batch,
+)
 from hybrid_opt.runs._workspace_grid import Grid, Margins
+from hybrid_opt.runs._workspace_proof import VERDICTS, proof_limits, prove_chunk
 
 __all__ = ["evaluate_chunk"]
 
@@ -28,7 +34,8 @@ _STATE: dict[str, Any] = {}
 
 def _init_worker(robot, margins: Margins, grid: Grid, deltas: np.ndarray, diag: np.ndarray):
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _STATE.update(robot=robot, margins=margins, grid=grid, deltas=deltas, diag=diag)
+    limits = proof_limits(robot, margins)
+    _STATE.update(robot=robot, margins=margins, grid=grid, deltas=deltas, diag=diag, limits=limits)
 
 
 def _fmt_interval(bits: tuple[bool, ...], values: np.ndarray) -> str:
@@ -71,7 +78,21 @@ def evaluate_chunk(
     """
     p, k = poses.shape[0], deltas.shape[0]
     flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
-    ev = robot.evaluate(flat_poses, flat_deltas)
+    ok, margin = _evaluate_flat(robot, margins, flat_poses, flat_deltas, k)
+    return ok.reshape(p, k), margin.reshape(p, k)
+
+
+def evaluate_pairs(
+    robot, margins: Margins, poses: np.ndarray, deltas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The condition of each pose at its own Delta: ``ok`` and the normalised margin, (n,)
+    each, for poses (n, 6) (mm, rad) and deltas (n, 3) (exact: no entry is left as a bound)."""
+    return _evaluate_flat(robot, margins, poses, deltas, 1)
+
+
+def _evaluate_flat(robot, margins: Margins, flat_poses, flat_deltas, k: int):
+    """:func:`evaluate_chunk` on flat (pose, Delta) pairs, pose major with ``k`` per pose."""
+    ev = legs_and_ratios(robot, flat_poses, flat_deltas)  # the compiled kernel for big chunks
     legs, rh, rt = ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]
     lo = robot.leg_min + margins.stroke
     hi = robot.leg_max - margins.stroke
@@ -96,7 +117,7 @@ def evaluate_chunk(
         margin = np.minimum(margin, np.min(1.0 - size / caps, axis=1))
     if margins.joint_limits is not None or margins.leg_diameter is not None:
         ok, margin = _joint_terms(robot, margins, flat_poses, flat_deltas, ok, margin, k)
-    return ok.reshape(p, k), margin.reshape(p, k)
+    return ok, margin
 
 
 def _joint_tests(robot, margins: Margins) -> list:
@@ -196,35 +217,42 @@ def _chunk(lo: int, hi: int) -> dict[str, Any]:
     rows = np.arange(poses.shape[0])
     margin_best = margin[rows, best]
     d_best = deltas[best]
-    # sampled scalar intervals: one string per distinct pattern of admissible diagonal values
-    diag_ok = ok[:, diag]
-    values = deltas[diag, 0]
-    if diag.size <= 62:
-        codes = diag_ok.astype(np.int64) @ (np.int64(1) << np.arange(diag.size, dtype=np.int64))
-        _, first, inv = np.unique(codes, return_index=True, return_inverse=True)
-        texts = [_fmt_interval(tuple(diag_ok[i].tolist()), values) for i in first.tolist()]
-        intervals = [texts[i] for i in inv.ravel().tolist()]
-    else:  # a very fine Delta grid: format each row
-        intervals = [_fmt_interval(tuple(r), values) for r in diag_ok.tolist()]
     per_freedom = deltas.shape[0] != diag.size
+    proof = prove_chunk(
+        st["robot"],
+        st["margins"],
+        st["limits"],
+        poses,
+        feasible,
+        d_best,
+        ok[:, diag],
+        deltas[diag, 0],
+        per_freedom,
+    )
+    intervals = proof["intervals"]
+    verdicts = [VERDICTS[v] for v in proof["verdict"].tolist()]
+    wit = proof["witness"]
     cols = [poses[:, j].tolist() for j in range(6)]
     feas = feasible.astype(int).tolist()
     mb = margin_best.tolist()
     if per_freedom:
         dz, da, db = (d_best[:, j].tolist() for j in range(3))
+        wz, wa, wb = (_fmt_column(wit[:, j]) for j in range(3))
         frac = ok.mean(axis=1).tolist()
         lines = [
-            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{p:.6g},{q:.6g},{r:.6g},"
-            f"{m:.6g},{fr:.6g},{iv}\n"
-            for x, y, z, a, b, g, f, p, q, r, m, fr, iv in zip(
-                *cols, feas, dz, da, db, mb, frac, intervals, strict=True
+            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{v},{p:.6g},{q:.6g},{r:.6g},"
+            f"{m:.6g},{fr:.6g},{w1},{w2},{w3},{iv}\n"
+            for x, y, z, a, b, g, f, v, p, q, r, m, fr, w1, w2, w3, iv in zip(
+                *cols, feas, verdicts, dz, da, db, mb, frac, wz, wa, wb, intervals, strict=True
             )
         ]
     else:
         dbest = d_best[:, 0].tolist()
         lines = [
-            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{d:.6g},{m:.6g},{iv}\n"
-            for x, y, z, a, b, g, f, d, m, iv in zip(*cols, feas, dbest, mb, intervals, strict=True)
+            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{v},{d:.6g},{m:.6g},{w},{iv}\n"
+            for x, y, z, a, b, g, f, v, d, m, w, iv in zip(
+                *cols, feas, verdicts, dbest, mb, _fmt_column(wit[:, 0]), intervals, strict=True
+            )
         ]
     return {
         "lo": lo,
@@ -232,5 +260,20 @@ def _chunk(lo: int, hi: int) -> dict[str, Any]:
         "feasible": feasible,
         "margin_best": margin_best.astype(np.float32),
         "per_delta": ok.sum(axis=0),
+        "verdict": proof["verdict"],
+        "boxes": int(proof["boxes"].sum()),
         "seconds": time.process_time() - t0,
     }
+
+
+def _fmt_column(values: np.ndarray) -> list[str]:
+    """Witness Deltas as text: ``.6g`` where that reads back as the same float, else the
+    shortest text that does (the very Delta proven or evaluated); empty where nan."""
+    out = []
+    for v in values.tolist():
+        if v != v:
+            out.append("")
+        else:
+            s = f"{v:.6g}"
+            out.append(s if float(s) == v else repr(v))
+    return out

@@ -148,10 +148,20 @@ def _delta_grid(mode: str, n: int | None, bounds: tuple[float, float]) -> np.nda
         k = 21 if n is None else n
         if isinstance(k, bool) or not 2 <= k <= 1001:
             raise InputError(f"--deltas: {k}: give 2..1001 values for a scalar Delta")
-        d = np.linspace(lo, hi, k)
+        d = _short_values(lo, hi, k)
         return np.repeat(d[:, None], 3, axis=1)
     k = 6 if n is None else n
     if isinstance(k, bool) or not 2 <= k <= 21:
         raise InputError(f"--deltas: {k}: give 2..21 values per freedom")
-    d = np.linspace(lo, hi, k)
+    d = _short_values(lo, hi, k)
     return np.stack(np.meshgrid(d, d, d, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def _short_values(lo: float, hi: float, k: int) -> np.ndarray:
+    """``k`` values from ``lo`` to ``hi``, each inner one the float of its 12-digit decimal
+    (0.3, not linspace's 0.30000000000000004): the Deltas evaluated are those the files
+    print."""
+    d = np.linspace(lo, hi, k)
+    inner = np.array([float(f"{v:.12g}") for v in d[1:-1].tolist()])
+    d[1:-1] = np.clip(inner, lo, hi)
+    return d

@@ -31,9 +31,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.errors import InputError, TimingError
-from hybrid_opt.paths import PlannedPath
-from hybrid_opt.paths._arguments import require_path
-from hybrid_opt.problem._arguments import require_problem
+from hybrid_opt.paths import PlannedPath, require_path
+from hybrid_opt.problem import require_problem
 from hybrid_opt.timing._forces import (
     checked_forces,
     dynamic_forces,

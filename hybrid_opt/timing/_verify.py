@@ -14,7 +14,7 @@ import numpy as np
 
 from hybrid_opt.errors import KinematicsError, TimingError
 from hybrid_opt.kinematics import forward_kinematics
-from hybrid_opt.problem._fields import LIMITS
+from hybrid_opt.problem import LIMITS
 
 if TYPE_CHECKING:
     from hybrid_opt.kinematics import Robot

@@ -226,7 +226,15 @@ def test_no_import_circle_in_any_scope():
 
 def test_the_top_level_keeps_only_the_public_api_errors_results_testing_and_the_cli():
     top = sorted(p.name for p in (ROOT / PACKAGE).iterdir() if p.is_file())
-    assert top == ["__init__.py", "__init__.pyi", "cli.py", "errors.py", "results.py", "testing.py"]
+    assert top == [
+        "__init__.py",
+        "__init__.pyi",
+        "__main__.py",  # the console script's entry point
+        "cli.py",
+        "errors.py",
+        "results.py",
+        "testing.py",
+    ]
 
 
 def test_module_names_are_unique_and_name_no_function_they_export():

@@ -38,7 +38,7 @@ def _agree(problem, rows, deltas, rng, n=40):
                 runs.append([deltas[k], deltas[k]])
             if ok:
                 runs[-1][1] = deltas[k]
-        assert r["delta_intervals"] == ";".join(f"{a:.6g}:{b:.6g}" for a, b in runs), r
+        _proven_within(problem, pose, r["delta_intervals"], runs)
         k = int(np.argmin(np.abs(deltas - float(r["delta_best"]))))
         best = chk.take([k]).worst()["normalised_margin"]
         assert float(r["margin_best"]) == pytest.approx(best, rel=1e-5, abs=1e-6)
@@ -46,6 +46,19 @@ def _agree(problem, rows, deltas, rng, n=40):
             assert chk.ok[k]
             others = [chk.take([j]).worst()["normalised_margin"] for j in np.flatnonzero(chk.ok)]
             assert best == pytest.approx(max(others), abs=1e-9)
+
+
+def _proven_within(problem, pose, text, runs):
+    """The proven intervals ``lo:hi;...`` of a row lie each inside a run of admissible grid
+    values (a pose admissible on the grid) and are admissible at their ends and middle."""
+    for part in filter(None, text.split(";")):
+        a, b = map(float, part.split(":"))
+        if runs:
+            # (the grid's values are linspace's to 1e-15: the map evaluates 0.35, not
+            # 0.35000000000000003)
+            assert any(lo - 1e-12 <= a <= b <= hi + 1e-12 for lo, hi in runs), (pose, part)
+        probe = np.array([a, 0.5 * (a + b), b])
+        assert ho.check_poses(problem, np.repeat(pose[None], 3, axis=0), probe).ok.all()
 
 
 def test_points_agree_with_check_poses_problem_margins(tmp_path):
@@ -91,7 +104,11 @@ def test_per_freedom_contains_scalar(tmp_path):
     rs, rp = _rows(tmp_path / "s" / "workspace.csv"), _rows(tmp_path / "p" / "workspace.csv")
     for a, b in zip(rs, rp, strict=True):
         assert int(b["feasible"]) >= int(a["feasible"])  # the diagonal is among the boxes
-        assert a["delta_intervals"] == b["delta_intervals"]  # same scalar values
+        if int(a["feasible"]):  # the same scalar runs, proven alike
+            assert a["delta_intervals"] == b["delta_intervals"]
+        else:  # a scalar window is a box of the 3-D search
+            assert b["delta_intervals"] == ""
+            assert a["verdict"] != "feasible" or b["verdict"] != "infeasible"
         assert float(b["margin_best"]) >= float(a["margin_best"]) - 1e-6
     assert p.feasible >= s.feasible
 
@@ -127,7 +144,10 @@ def test_cli_workspace(tmp_path, capsys):
     assert rc == 0
     assert "9 poses x 21 Deltas" in capsys.readouterr().out
     header = (tmp_path / "workspace.csv").read_text().splitlines()[0]
-    assert header == ("x,y,z,alpha,beta,gamma,feasible,delta_best,margin_best,delta_intervals")
+    assert header == (
+        "x,y,z,alpha,beta,gamma,feasible,verdict,delta_best,margin_best,delta_witness,"
+        "delta_intervals"
+    )
 
 
 def test_sampled_intervals_lie_in_the_proven_set(tmp_path):

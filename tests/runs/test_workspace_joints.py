@@ -74,8 +74,9 @@ def test_joint_limits_and_clearance_each_remove_poses(tmp_path):
 def test_every_pose_agrees_with_check_poses(tmp_path):
     """Every row of a problem's map (joint limits per set, a diameter and a clearance
     margin) against check_poses at every grid Delta: feasible exactly when some Delta is
-    admissible, the same sampled intervals, and the best margin the full evaluation's (the
-    largest over the admissible Deltas, or for an infeasible pose over all Deltas)."""
+    admissible, proven intervals inside the sampled runs, and the best margin the full
+    evaluation's (the largest over the admissible Deltas, or for an infeasible pose over all
+    Deltas)."""
     robot = _robot(tmp_path, "jd", joints="{max_angle_deg: 30, tripod_upper: 20}", diameter=44)
     source = _problem(tmp_path, "p", robot, clearance=4)
     problem = ho.load_problem(source)
@@ -100,8 +101,10 @@ def test_every_pose_agrees_with_check_poses(tmp_path):
                 runs[-1][1] = k
             else:
                 runs.append([k, k])
-        want = ";".join(f"{deltas[a]:.6g}:{deltas[b]:.6g}" for a, b in runs)
-        assert r["delta_intervals"] == want, r
+        for part in filter(None, r["delta_intervals"].split(";")):  # proven: inside a run
+            lo, hi = map(float, part.split(":"))  # (or a window between grid values)
+            inside = (deltas[a] - 1e-12 <= lo <= hi <= deltas[b] + 1e-12 for a, b in runs)
+            assert not runs or any(inside), r
         best = worst[i][ok[i]].max() if ok[i].any() else worst[i].max()
         assert float(r["margin_best"]) == pytest.approx(best, rel=1e-5, abs=1e-6), r
         k = int(np.argmin(np.abs(deltas - float(r["delta_best"]))))

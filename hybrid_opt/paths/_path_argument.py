@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from hybrid_opt.kinematics._arguments import require
+from hybrid_opt.kinematics import require
 from hybrid_opt.paths._planned import PlannedPath
 
 __all__ = ["require_path"]

@@ -3,7 +3,7 @@ an :class:`~hybrid_opt.errors.InputError` of one line that names the argument, i
 ``AttributeError`` deep inside.
 
 The layers above import :func:`require` from here (a problem in
-:mod:`hybrid_opt.problem._arguments`, a path in :mod:`hybrid_opt.paths._arguments`).
+:mod:`hybrid_opt.problem._problem_argument`, a path in :mod:`hybrid_opt.paths._path_argument`).
 """
 
 from __future__ import annotations
