@@ -28,6 +28,7 @@ BENCHMARKS = (
     "joints",
     "jerk",
     "speed",
+    "coldstart",
     "batch",
 )
 

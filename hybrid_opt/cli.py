@@ -475,6 +475,7 @@ BENCH_CHOICES = (
     "joints",
     "jerk",
     "speed",
+    "coldstart",
     "batch",
     "all",
 )

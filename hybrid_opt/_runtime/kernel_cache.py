@@ -15,7 +15,7 @@ manifest beside the libraries records which derivatives each function's library 
 
 By default a library the cache lacks is compiled **in the background**: a detached process
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
-session of its own so that it outlives the command and its signals) builds it from the
+process group of its own so that it outlives the command and its signals) builds it from the
 function's serialised graph, while the command goes on with the SX function. The first run
 on an empty cache is then about as fast as the virtual machine, and every later run loads
 the library. A job file per library, created exclusively, makes concurrent first runs (two
@@ -434,7 +434,11 @@ def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Pa
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
-            start_new_session=True,  # outlives the command, out of reach of its signals
+            # a process group of its own: the terminal's Ctrl-C and hangup go to the command's
+            # group, not to it (it ignores them too); not a session of its own, which would
+            # give it a scheduling group (autogroup) of its own and an equal share of the CPU
+            # whatever its nice value
+            process_group=0,
             close_fds=True,
             env={**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
         )

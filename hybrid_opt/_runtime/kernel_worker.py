@@ -1,18 +1,21 @@
 """The background compile of one kernel library: ``python -m hybrid_opt._runtime.kernel_worker
-JOB`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a session
-of its own).
+JOB`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a process
+group of its own).
 
-It lowers its CPU priority to the least (``nice`` 19), so that it takes the processor only
-when the command that started it does not, bounds its CPU time by the compile's timeout, and
-then builds the job's library (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing
-is printed: it has no terminal; a failed build leaves no library and no job, and the next run
-that needs the library schedules it again.
+It ignores the terminal's interrupt and hangup (the command they stop has handed its compile
+over), takes the least CPU priority there is (``SCHED_IDLE`` where Linux has it, and ``nice``
+19, both inherited by the compiler), so that it runs on processor time the command that
+started it leaves idle, bounds its CPU time by the compile's timeout, and then builds the
+job's library (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing is printed: it
+has no terminal; a failed build leaves no library and no job, and the next run that needs
+the library schedules it again.
 """
 
 from __future__ import annotations
 
 import os
 import resource
+import signal
 import sys
 
 from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
@@ -22,6 +25,12 @@ __all__ = ["main"]
 
 def main(argv: list[str]) -> int:
     """Build the library of the job file ``argv[0]``; 0 when built, 1 when not."""
+    for sig in (signal.SIGINT, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass  # not Linux: nice alone
     try:
         os.nice(19)
         _, hard = resource.getrlimit(resource.RLIMIT_CPU)

@@ -53,6 +53,16 @@ def task_out(request, tmp_path_factory):
     return task, outcome, out
 
 
+@pytest.fixture(scope="module")
+def square_out(tmp_path_factory):
+    """The square task's files (every method), for the edits below."""
+    body, methods = RUNS["square"]
+    out = tmp_path_factory.mktemp("verify-square-edits")
+    task = task_from_dict(copy.deepcopy(body))
+    outcome = run_task(task, methods, out=out, plots=False)
+    return task, outcome, out
+
+
 def _columns(file) -> dict[str, np.ndarray]:
     data = np.genfromtxt(file, delimiter=",", names=True)
     return {k: np.asarray(data[k]) for k in data.dtype.names}
@@ -86,13 +96,11 @@ def test_every_file_a_task_run_writes_passes(task_out):
             assert any(n.startswith("segments meet at their stops") for n in names)
 
 
-def test_a_speed_broken_only_between_two_rows_of_the_second_segment_is_found(task_out, tmp_path):
+def test_a_speed_broken_only_between_two_rows_of_the_second_segment_is_found(square_out, tmp_path):
     """Leg 3's speed limit set just above its fastest row in segment 1; one set-point of
     segment 1 moved so that the speed between it and the row before exceeds the limit while
     every row's own v column holds: the failure is at that gap, numbered as in the file."""
-    task, _, out = task_out
-    if task.name != "task-square":
-        pytest.skip("one task is enough")
+    task, _, out = square_out
     cols = _columns(out / "optimal_profile.csv")
     seg, t, l3 = cols["segment"], cols["t"], cols["l3"]
     speed = np.diff(l3) / np.diff(t)
@@ -124,12 +132,10 @@ def test_a_speed_broken_only_between_two_rows_of_the_second_segment_is_found(tas
     assert f"[{task.segment_label(1)}: speed under linear interpolation" in first.message
 
 
-def test_a_step_of_the_legs_at_a_stop_fails(task_out, tmp_path):
+def test_a_step_of_the_legs_at_a_stop_fails(square_out, tmp_path):
     """Segment 1's first path row with leg 1 moved 0.01 mm: the segments no longer meet;
     that is the first failure (between the two segments' rows)."""
-    task, _, out = task_out
-    if task.name != "task-square":
-        pytest.skip("one task is enough")
+    task, _, out = square_out
     cols = _columns(out / "nominal_path.csv")
     first_row = int(np.flatnonzero(cols["segment"] == 1)[0])
     _edit(out / "nominal_path.csv", tmp_path / "nominal_path.csv", first_row, "l1",
@@ -141,10 +147,8 @@ def test_a_step_of_the_legs_at_a_stop_fails(task_out, tmp_path):
     assert first.value == pytest.approx(0.01, abs=1e-9)
 
 
-def test_files_and_problems_that_do_not_match_are_refused(task_out, tmp_path, capsys):
-    task, _, out = task_out
-    if task.name != "task-square":
-        pytest.skip("one task is enough")
+def test_files_and_problems_that_do_not_match_are_refused(square_out, tmp_path, capsys):
+    task, _, out = square_out
     task_file = tmp_path / "t.yaml"
     task_file.write_text(yaml.safe_dump(copy.deepcopy(SQUARE)))
     # a task's CSV against a single problem
