@@ -29,6 +29,7 @@ BENCHMARKS = (
     "jerk",
     "speed",
     "coldstart",
+    "warmsolve",
     "batch",
 )
 

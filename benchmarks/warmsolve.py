@@ -59,7 +59,10 @@ def _extract_base(into: Path) -> Path | None:
         fh.write(proc.stdout)
         fh.seek(0)
         with tarfile.open(fileobj=fh) as tar:
-            tar.extractall(tree, filter="data")
+            if hasattr(tarfile, "data_filter"):  # Python 3.11.4 on
+                tar.extractall(tree, filter="data")
+            else:
+                tar.extractall(tree)  # the checkout's own history
     return tree if (tree / "hybrid_opt" / "__init__.py").is_file() else None
 
 
@@ -106,7 +109,6 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
     print(f"warmsolve: solve paper.yaml, warm kernel cache, against {BASE_COMMIT} ({pairs} pairs)")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        os.environ_cache = None  # noqa: B018 (no such attribute is read: a plain marker)
         env_base = {"HYBRID_OPT_CACHE": str(tmp / "cache"), "HYBRID_OPT_COMPILE": "now"}
         base_tree = _extract_base(tmp)
         runs = {}
@@ -115,8 +117,12 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
                 continue
             args, env, cwd = _command(tree, problem, tmp / f"out_{label}")
             env.update(env_base)
-            runs[label] = (args, env, cwd, _package(env, cwd))
-        for label, (args, env, cwd, _) in runs.items():  # fill the cache, import once
+            package = _package(env, cwd)
+            if tree is not None and not package.startswith(str(tree)):
+                print(f"  the base's package is not the one imported ({package}): not run")
+                continue
+            runs[label] = (args, env, cwd, package)
+        for args, env, cwd, _ in runs.values():  # fill the cache, import once
             _timed(args, env, cwd)
         rows: dict[str, list[tuple[float, float, int]]] = {label: [] for label in runs}
         for _ in range(pairs):
@@ -128,7 +134,6 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
     out: dict = {
         "current_wall_s": float(np.median(cur[:, 0])),
         "current_cpu_s": float(np.median(cur[:, 1])),
-        "current_exit": sorted({r[2] for r in rows["current"]}),
         "current_package": runs["current"][3],
     }
     if "base" in rows:
@@ -154,8 +159,12 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
             f"the base's stored figure {REFERENCE_WALL_S:g} s (no checkout to extract "
             f"{BASE_COMMIT} from): x{ratio:.2f}"
         )
-    verdict = "met" if ratio <= TARGET else "NOT met"
-    out["met"] = ratio <= TARGET
+    failed = {k: sorted({r[2] for r in v} - {0}) for k, v in rows.items()}
+    failed = {k: v for k, v in failed.items() if v}
+    if failed:  # a solve that ended in an error is no figure of the solve
+        print(f"  exit codes other than 0: {failed}")
+    verdict = "met" if ratio <= TARGET and not failed else "NOT met"
+    out["met"] = verdict == "met"
     print(
         f"  solve paper.yaml, warm cache: current {out['current_wall_s']:.2f} s wall, "
         f"{out['current_cpu_s']:.2f} s CPU; {versus}: {verdict} (target <= {TARGET:g}x)"

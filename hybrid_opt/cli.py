@@ -476,6 +476,7 @@ BENCH_CHOICES = (
     "jerk",
     "speed",
     "coldstart",
+    "warmsolve",
     "batch",
     "all",
 )

@@ -204,7 +204,9 @@ def plot_forces(directory: Path, problem: Problem, profiles: dict) -> Path | Non
 
 
 @_literal_text
-def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> list[Path]:
+def plot_results(
+    directory, problem: Problem, results: dict, profiles: dict, meanwhile=None
+) -> list[Path]:
     """Write every figure into ``directory``; returns their paths (platforms, delta,
     measures, profiles).
 
@@ -212,6 +214,11 @@ def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> 
     (about half the drawing: 0.42 + 0.10 s of CPU on the paper's example, against 0.35 +
     0.20 s for platforms and measures) while this process draws the other two; a child
     that fails or hangs leaves its figures to this process.
+
+    ``meanwhile`` (a callable, or None) is called in this process once the child is
+    started, before this process's own figures, so that its work overlaps the child's
+    drawing (:func:`hybrid_opt.runs.write`: the CSV files, 0.05-0.09 s on the paper's
+    example); what it raises is raised here, the child killed first.
     """
     directory = Path(directory)
 
@@ -226,6 +233,8 @@ def plot_results(directory, problem: Problem, results: dict, profiles: dict) -> 
 
     child = forked.start(theirs)
     try:
+        if meanwhile is not None:
+            meanwhile()
         ours = [
             plot_platforms(directory, problem, results),
             plot_measures(directory, problem, results),

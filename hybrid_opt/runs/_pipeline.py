@@ -96,12 +96,13 @@ SOLO = ("optimal_fast",)
 #: a planning child still running after this long (s) is given up (a deadlock: it would
 #: otherwise be as slow as this process) and its work done here
 PLAN_TIMEOUT_S = 3600.0
-#: what the figures import (0.35-0.65 s of CPU by the machine's speed), imported by
-#: :func:`run` while forked children plan and time the paths
+#: what the figures (0.35-0.65 s of CPU by the machine's speed) and the views (0.02 s)
+#: import, imported by :func:`run` while forked children plan and time the paths
 PLOT_IMPORTS = (
     "matplotlib.figure",
     "matplotlib.backends.backend_agg",
     "hybrid_opt.outputs._figures",
+    "hybrid_opt.outputs._views",
 )
 
 
@@ -268,7 +269,8 @@ def write(
     (``<method>_path.csv``, or ``<method>_path_uncertified.csv`` when it is not certified),
     ``<method>_profile.csv`` of each timed (so certified) method and (``plots``) the figures
     (two processors: delta.png and profiles.png drawn by a forked child,
-    :func:`hybrid_opt.outputs.plot_results`) and the views. ``summary.json`` records the
+    :func:`hybrid_opt.outputs.plot_results`, while this process writes the CSV files and
+    draws the other two) and the views. ``summary.json`` records the
     file each method's path and profile went to (``path_file``, ``profile_file``) and what
     became of each view (``views``).
 
@@ -300,15 +302,25 @@ NO_VIEWS = {"animation.html": "skipped: no plots", "report.html": "skipped: no p
 def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
     problem = outcome.problem
     files = run_files(outcome)  # refuses a profile of a path that is not certified
-    for method, run in outcome.runs.items():
-        write_path_csv(directory, problem, run.result.path, certified=run.result.certified)
-        if files[method]["profile_file"] is not None:
-            write_profile_csv(directory, method, run.timing.profile)
+    written = []
+
+    def tables() -> None:
+        """Each method's path CSV and, where timed, its profile CSV."""
+        for method, run in outcome.runs.items():
+            write_path_csv(directory, problem, run.result.path, certified=run.result.certified)
+            if files[method]["profile_file"] is not None:
+                write_profile_csv(directory, method, run.timing.profile)
+        written.append(True)
+
     views = dict(NO_VIEWS)
     if plots:
         from hybrid_opt.outputs import plot_results
 
-        plot_results(directory, problem, outcome.results, outcome.profiles)
+        # the CSV files are written while a forked child draws two of the figures
+        plot_results(directory, problem, outcome.results, outcome.profiles, meanwhile=tables)
+    if not written:  # no figures (or a plot_results that did not call it back)
+        tables()
+    if plots:
         from hybrid_opt.outputs import write_views  # animation.html, report.html (never raises)
 
         views = write_views(directory, outcome)

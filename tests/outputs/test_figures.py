@@ -92,3 +92,50 @@ def test_nothing_to_draw_in_the_child_is_no_figure(drawn, tmp_path, monkeypatch)
     paths = plotting.plot_results(tmp_path, outcome.problem, outcome.results, {})
     assert "profiles.png" not in [p.name for p in paths]
     assert not (tmp_path / "profiles.png").exists()
+
+
+def test_meanwhile_runs_here_once_while_the_child_draws(drawn, tmp_path, monkeypatch):
+    """``meanwhile`` (the run's CSV files) is called once, in this process, after the child
+    is started and before this process's own figures."""
+    parent = os.getpid()
+    calls = []
+    real_start = forked.start
+
+    def start(work, *args, **kwargs):
+        calls.append("child started")
+        return real_start(work, *args, **kwargs)
+
+    def meanwhile():
+        calls.append(("meanwhile", os.getpid(), (tmp_path / "platforms.png").exists()))
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(forked, "start", start)
+    paths = plotting.plot_results(
+        tmp_path, drawn.problem, drawn.results, drawn.profiles, meanwhile=meanwhile
+    )
+    assert calls == ["child started", ("meanwhile", parent, False)]
+    assert sorted(p.name for p in paths) == FIGURES
+
+
+def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, tmp_path, monkeypatch):
+    children = []
+    real_start = forked.start
+
+    def start(work, *args, **kwargs):
+        child = real_start(work, *args, **kwargs)
+        children.append(child)
+        return child
+
+    def meanwhile():
+        raise OSError("disk full")
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(forked, "start", start)
+    with pytest.raises(OSError, match="disk full"):
+        plotting.plot_results(
+            tmp_path, drawn.problem, drawn.results, drawn.profiles, meanwhile=meanwhile
+        )
+    assert len(children) == 1 and children[0] is not None
+    assert children[0]._status == -9  # killed, reaped
+    assert not children[0].folder.exists()
+    assert not list(tmp_path.iterdir())  # nothing drawn here
