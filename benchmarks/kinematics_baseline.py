@@ -1,6 +1,7 @@
-"""The numpy kinematics as it stood before the proofs (commit fb96c76's parent): legs and
-both determinants of a batch, kept verbatim as the baseline of ``hybrid-opt bench
-kinematics`` (the library's numpy path must be at least as fast). Not used by the library.
+"""A reference numpy kinematics without the interval and dual arithmetic of the shared model
+(the code of commit fb96c76's parent): legs and both determinants of a batch, the baseline
+of ``hybrid-opt bench kinematics`` (the library's numpy path must be at least as fast). Not
+used by the library.
 """
 
 from __future__ import annotations

@@ -18,8 +18,10 @@ of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priorit
 process group of its own so that it outlives the command and its signals) builds it from the
 function's serialised graph, while the command goes on with the SX function. The first run
 on an empty cache is then about as fast as the virtual machine, and every later run loads
-the library. A job file per library, created exclusively, makes concurrent first runs (two
-terminals, batch workers) compile each library once.
+the library. A job file per library, created exclusively and locked by the compile's
+process until it ends, makes concurrent first runs (two terminals, batch workers) compile
+each library once; a job whose lock is free (its process died) is replaced, and a compile
+that failed is not tried again for a day (its reason noted beside the libraries).
 
 Safety: a library is compiled under a temporary name in the cache folder and renamed into
 place (atomic on one file system), and its manifest written after it, so concurrent
@@ -43,6 +45,7 @@ Environment
 
 from __future__ import annotations
 
+import fcntl
 import functools
 import hashlib
 import json
@@ -273,10 +276,16 @@ def _clean_stale(folder: Path) -> None:
             pass
 
 
-def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> None:
+def _build(
+    fn: ca.Function,
+    functions: Iterable[ca.Function],
+    target: Path,
+    timeout: float = COMPILE_TIMEOUT_S,
+) -> None:
     """Generate C for ``functions`` (with the ``fwd1_`` of each one that is differentiated
     further: CasADi enables the derivatives of a loaded function only then) and compile it
-    to ``target`` through a temporary file in the same folder, renamed into place."""
+    to ``target`` through a temporary file in the same folder, renamed into place; the
+    compiler is stopped after ``timeout`` s."""
     t0 = time.perf_counter()
     _clean_stale(target.parent)
     funcs = {f.name(): f for f in functions}
@@ -297,7 +306,7 @@ def _build(fn: ca.Function, functions: Iterable[ca.Function], target: Path) -> N
             [cc, *_flags(fn), str(source), "-o", str(lib), "-lm"],
             check=True,
             capture_output=True,
-            timeout=COMPILE_TIMEOUT_S,
+            timeout=timeout,
         )
         replace_atomic(lib, target)
     stats.compiled += 1
@@ -356,6 +365,14 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         target = folder / f"{fn.name()}-{key}-{set_key}.so"
         if not target.is_file():
             if compile_mode() == "background":
+                failed = _failed_before(target)
+                if failed is not None:
+                    _FAILED.add(key)
+                    _notice(
+                        f"compiling {fn.name()} failed in the background ({failed}): CasADi's "
+                        "virtual machine is used"
+                    )
+                    return None
                 _schedule(fn, names, target, manifest_path)
                 return None  # the SX function until the library is in place
             _build(fn, functions, target)
@@ -380,12 +397,22 @@ def _write_manifest(manifest_path: Path, names: list[str], target: Path) -> None
     write_atomic(manifest_path, json.dumps(record))
 
 
-#: a job file older than this (s) belongs to a background compile that died: replaced
-_JOB_STALE_S = 2 * COMPILE_TIMEOUT_S
+#: the wall time a background compile may take (s): it runs on idle processor time only, so
+#: it may wait long on a busy machine; its CPU time is capped at :data:`COMPILE_TIMEOUT_S`
+BACKGROUND_TIMEOUT_S = 3600
+#: how long a failed background compile is not tried again (s)
+FAILED_RETRY_S = 86400.0
+#: the names a job may give its library and manifest (plain names in the cache folder)
+_LIBRARY_NAME = re.compile(r"^[A-Za-z0-9_]+-[0-9a-f]{24}-[0-9a-f]{12}\.so$")
+_MANIFEST_NAME = re.compile(r"^[A-Za-z0-9_]+-[0-9a-f]{24}\.json$")
 
 
 def _job_path(target: Path) -> Path:
     return target.parent / f".job-{target.stem}.json"
+
+
+def _failed_path(target: Path) -> Path:
+    return target.parent / f".failed-{target.stem}.txt"
 
 
 def pending_jobs(folder: Path | None = None) -> list[Path]:
@@ -397,11 +424,45 @@ def pending_jobs(folder: Path | None = None) -> list[Path]:
         return []
 
 
+def _open_job(job: Path) -> int | None:
+    """A new job file, created exclusively and locked (the lock is the compile's: its process
+    holds it to the end), or None when a live compile holds one. A job file whose lock is
+    free belongs to a compile that died: it is replaced."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    for _ in range(2):
+        try:
+            fd = os.open(job, flags, 0o600)
+        except FileExistsError:
+            try:
+                old = os.open(job, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+            except OSError:
+                continue  # gone meanwhile: try to create it again
+            try:
+                fcntl.flock(old, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return None  # a live compile holds it
+            finally:
+                os.close(old)
+            job.unlink(missing_ok=True)  # its compile died: replaced
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # taken by another between create and lock: theirs
+            os.close(fd)
+            return None
+        return fd
+    return None
+
+
 def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Path) -> None:
     """Leave the compile of ``target`` to a background process: a job file (the function's
     serialised graph, the derivatives, where the library and its manifest go) created
-    exclusively, so only one process starts the compile of a library; none when another's
-    is under way (its job file younger than :data:`_JOB_STALE_S`)."""
+    exclusively and locked, the lock handed to the compile's process (which holds it until
+    it ends), so that only one process compiles a library at a time and a compile that died
+    is noticed by the next process that needs its library."""
+    fd = _open_job(_job_path(target))
+    if fd is None:
+        return  # another process compiles it
     job = _job_path(target)
     body = json.dumps(
         {
@@ -413,67 +474,90 @@ def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Pa
         }
     )
     try:
-        fd = os.open(job, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
-    except FileExistsError:
-        try:
-            age = time.time() - job.lstat().st_mtime
-        except OSError:
-            return
-        if age < _JOB_STALE_S:
-            return  # another process compiles it
-        job.unlink(missing_ok=True)
-        try:
-            fd = os.open(job, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
-        except FileExistsError:
-            return
-    try:
-        with os.fdopen(fd, "w") as out:
-            out.write(body)
-        subprocess.Popen(
-            [sys.executable, "-m", "hybrid_opt._runtime.kernel_worker", str(job)],
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            # a process group of its own: the terminal's Ctrl-C and hangup go to the command's
-            # group, not to it (it ignores them too); not a session of its own, which would
-            # give it a scheduling group (autogroup) of its own and an equal share of the CPU
-            # whatever its nice value
-            process_group=0,
-            close_fds=True,
-            env={**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
+        os.write(fd, body.encode())
+        os.set_inheritable(fd, True)
+        devnull = os.devnull
+        os.posix_spawn(
+            sys.executable,
+            [sys.executable, "-m", "hybrid_opt._runtime.kernel_worker", str(job), str(fd)],
+            {**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
+            file_actions=[
+                (os.POSIX_SPAWN_OPEN, 0, devnull, os.O_RDONLY, 0),
+                (os.POSIX_SPAWN_OPEN, 1, devnull, os.O_WRONLY, 0),
+                (os.POSIX_SPAWN_OPEN, 2, devnull, os.O_WRONLY, 0),
+            ],
+            # a process group of its own: the terminal's Ctrl-C and hangup go to the
+            # command's group, not to it (it ignores them too); not a session of its own,
+            # which would give it a scheduling group (autogroup) of its own and an equal
+            # share of the CPU whatever its nice value
+            setpgroup=0,
         )
     except BaseException:
         job.unlink(missing_ok=True)
         raise
+    finally:
+        os.close(fd)  # the compile's process holds its own copy of the lock
     stats.scheduled += 1
 
 
-def build_job(job: Path) -> Path:
+def _failed_before(target: Path) -> str | None:
+    """The reason a background compile of ``target`` failed, when it did within
+    :data:`FAILED_RETRY_S` (not tried again until then), else None."""
+    marker = _failed_path(target)
+    try:
+        if time.time() - marker.lstat().st_mtime > FAILED_RETRY_S:
+            return None
+        return marker.read_text()[:200].strip() or "unknown error"
+    except OSError:
+        return None
+
+
+def build_job(job: Path, lock_fd: int | None = None) -> Path:
     """Carry out a background compile (:mod:`~hybrid_opt._runtime.kernel_worker`): build the
-    job's library and write its manifest, then remove the job file (also when the build
-    fails: the next process that needs the library schedules it again). Returns the
-    library's path.
+    job's library and write its manifest, then remove the job file, while holding its lock
+    (``lock_fd``, handed over by the process that scheduled it). A build that fails leaves a
+    ``.failed-*`` note with its first line (no process tries again for
+    :data:`FAILED_RETRY_S`). Returns the library's path.
 
     Raises
     ------
     OSError, ValueError, RuntimeError, subprocess.SubprocessError
-        The job cannot be read or the compile failed.
+        The job cannot be read, names a file it may not, or the compile failed.
     """
     job = Path(job)
+    folder = job.parent
+    target = None
     try:
+        if lock_fd is not None:
+            fcntl.flock(lock_fd, fcntl.LOCK_EX)  # held already: a no-op that checks it
         spec = json.loads(job.read_text())
-        folder = job.parent
+        if not (
+            isinstance(spec.get("target"), str)
+            and _LIBRARY_NAME.match(spec["target"])
+            and isinstance(spec.get("manifest"), str)
+            and _MANIFEST_NAME.match(spec["manifest"])
+            and isinstance(spec.get("derivatives"), list)
+            and all(isinstance(n, str) for n in spec["derivatives"])
+        ):
+            raise ValueError(f"{job.name}: not a job of the kernel cache")
+        target = folder / spec["target"]
         fn = ca.Function.deserialize(spec["function"])
         functions = [fn] + [
             g for g in (_derive(fn, n) for n in spec["derivatives"]) if g is not None
         ]
-        target = folder / spec["target"]
         if not target.is_file():
-            _build(fn, functions, target)
+            _build(fn, functions, target, timeout=BACKGROUND_TIMEOUT_S)
         _write_manifest(folder / spec["manifest"], list(spec["derivatives"]), target)
         return target
+    except Exception as exc:
+        if target is not None:
+            try:
+                write_atomic(_failed_path(target), _first_line(exc) + "\n")
+            except OSError:
+                pass
+        raise
     finally:
-        job.unlink(missing_ok=True)
+        job.unlink(missing_ok=True)  # under its lock: nobody else replaced it
 
 
 def _first_line(exc: BaseException) -> str:

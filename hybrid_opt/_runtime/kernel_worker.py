@@ -24,7 +24,8 @@ __all__ = ["main"]
 
 
 def main(argv: list[str]) -> int:
-    """Build the library of the job file ``argv[0]``; 0 when built, 1 when not."""
+    """Build the library of the job file ``argv[0]``, holding its lock (the descriptor
+    ``argv[1]``, handed over); 0 when built, 1 when not."""
     for sig in (signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
     try:
@@ -39,7 +40,7 @@ def main(argv: list[str]) -> int:
     except (OSError, ValueError):
         pass  # a priority or a limit this system refuses: the compile is still bounded in time
     try:
-        build_job(argv[0])
+        build_job(argv[0], int(argv[1]) if len(argv) > 1 else None)
     except Exception:  # no terminal to tell; the next run schedules it again
         return 1
     return 0

@@ -6,6 +6,7 @@ and its rows are allocated at once)."""
 from __future__ import annotations
 
 import math
+import numbers
 
 from hybrid_opt.errors import ProblemFileError
 from hybrid_opt.problem._fields import LIMITS
@@ -36,7 +37,7 @@ def check_dwells(dwells, rate_hz: float, source: str, fields: list[str]) -> tupl
     limit = LIMITS["profile_rows"]
     out, rows = [], 0.0
     for field, d in zip(fields, dwells, strict=True):
-        if isinstance(d, bool) or not isinstance(d, int | float) or not 0.0 <= d < math.inf:
+        if isinstance(d, bool) or not isinstance(d, numbers.Real) or not 0.0 <= d < math.inf:
             raise ProblemFileError(source, field, f"must be a finite number >= 0 s, got {d!r}")
         periods = float(d) * rate_hz  # may be inf (1e308 s at 10 kHz): no int of it
         rows += math.ceil(periods) if periods <= limit else periods

@@ -38,20 +38,6 @@ def _init_worker(robot, margins: Margins, grid: Grid, deltas: np.ndarray, diag: 
     _STATE.update(robot=robot, margins=margins, grid=grid, deltas=deltas, diag=diag, limits=limits)
 
 
-def _fmt_interval(bits: tuple[bool, ...], values: np.ndarray) -> str:
-    runs, k, n = [], 0, len(bits)
-    while k < n:
-        if bits[k]:
-            j = k
-            while j + 1 < n and bits[j + 1]:
-                j += 1
-            runs.append(f"{values[k]:.6g}:{values[j]:.6g}")
-            k = j + 1
-        else:
-            k += 1
-    return ";".join(runs)
-
-
 def evaluate_chunk(
     robot, margins: Margins, poses: np.ndarray, deltas: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -80,14 +66,6 @@ def evaluate_chunk(
     flat_poses, flat_deltas = np.repeat(poses, k, axis=0), np.tile(deltas, (p, 1))
     ok, margin = _evaluate_flat(robot, margins, flat_poses, flat_deltas, k)
     return ok.reshape(p, k), margin.reshape(p, k)
-
-
-def evaluate_pairs(
-    robot, margins: Margins, poses: np.ndarray, deltas: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The condition of each pose at its own Delta: ``ok`` and the normalised margin, (n,)
-    each, for poses (n, 6) (mm, rad) and deltas (n, 3) (exact: no entry is left as a bound)."""
-    return _evaluate_flat(robot, margins, poses, deltas, 1)
 
 
 def _evaluate_flat(robot, margins: Margins, flat_poses, flat_deltas, k: int):

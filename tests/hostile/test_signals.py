@@ -133,6 +133,7 @@ def test_sigint_anywhere_in_the_start_up_never_prints_a_traceback():
             continue
         _clean(err)
         assert p.returncode in (130, -signal.SIGINT), err
+    assert len(codes) >= 12, codes  # most signals landed before the end (else nothing is tested)
     assert codes.count(130) >= len(codes) // 2, codes
 
 

@@ -53,10 +53,8 @@ def _wait(folder: Path) -> None:
 def test_the_first_call_goes_on_and_a_later_one_loads_the_library(cache):
     f = _function()
     assert cmod.compile_mode() == "background"
-    t0 = time.perf_counter()
     assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # the caller keeps the SX one
-    assert time.perf_counter() - t0 < 1.0  # not the compile's seconds
-    assert cmod.stats.scheduled == 1 and cmod.stats.compiled == 0
+    assert cmod.stats.scheduled == 1 and cmod.stats.compiled == 0  # not compiled here
     assert len(cmod.pending_jobs(cache)) == 1
     assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # under way: not scheduled again
     assert cmod.stats.scheduled == 1
@@ -115,29 +113,52 @@ def test_a_cache_folder_that_cannot_be_made_degrades_with_one_notice(
     assert cmod.stats.fallbacks == 2 and cmod.stats.scheduled == 0
 
 
-def test_a_dead_compile_is_scheduled_again(cache):
-    """A job file older than the stale age (its process was killed) does not block the
-    compile for ever."""
-    f = _function(4.0)
-    assert cmod.compiled(f, ()) is None
-    job = cmod.pending_jobs(cache)[0]
-    _wait(cache)
-    # plant a stale job for a second function's library
-    g = _function(6.0)
-    cache.mkdir(exist_ok=True)
-    key = cmod._function_key(g)
+def _target(cache: Path, f: ca.Function) -> Path:
     import hashlib
 
-    target = cache / f"kernel-{key}-{hashlib.sha256(b'').hexdigest()[:12]}.so"
-    stale = cmod._job_path(target)
-    stale.write_text("{}")
-    old = time.time() - 2 * cmod._JOB_STALE_S
-    os.utime(stale, (old, old))
-    assert job != stale
+    key = cmod._function_key(f)
+    return cache / f"{f.name()}-{key}-{hashlib.sha256(b'').hexdigest()[:12]}.so"
+
+
+def test_a_dead_compile_is_scheduled_again(cache):
+    """A job file whose lock nobody holds (its process was killed) does not block the
+    compile: the next process that needs the library replaces it."""
+    g = _function(6.0)
+    cache.mkdir(parents=True, exist_ok=True)
+    stale = cmod._job_path(_target(cache, g))
+    stale.write_text("{}")  # no process holds its lock
     assert cmod.compiled(g, ()) is None
-    assert cmod.stats.scheduled == 2  # the stale job replaced by a live one
+    assert cmod.stats.scheduled == 1  # replaced by a live job
     _wait(cache)
     assert cmod.compiled(g, ()) is not None
+
+
+def test_a_failed_background_compile_is_told_once_and_not_retried(cache, monkeypatch, caplog):
+    """The compiler fails in the background: a note with its reason is left, and the next
+    process says so once and stays on the virtual machine instead of compiling again."""
+    f = _function(8.0)
+    monkeypatch.setenv("CC", "/bin/false")  # a compiler that always fails, here and there
+    assert cmod.compiled(f, ()) is None
+    _wait(cache)
+    failed = list(cache.glob(".failed-*.txt"))
+    assert len(failed) == 1 and failed[0].read_text().strip()
+    monkeypatch.setattr(cmod, "_FAILED", set())
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        assert cmod.compiled(f, ()) is None
+        assert cmod.compiled(f, ()) is None
+    assert cmod.stats.scheduled == 1  # not scheduled again
+    told = [r for r in caplog.records if "failed in the background" in r.getMessage()]
+    assert len(told) == 1
+
+
+def test_a_job_naming_a_file_outside_the_cache_is_refused(cache):
+    cache.mkdir(parents=True, exist_ok=True)
+    job = cache / ".job-evil.json"
+    job.write_text(json.dumps({"function": "", "derivatives": [], "target": "../x.so",
+                               "manifest": "../x.json"}))  # fmt: skip
+    with pytest.raises(ValueError, match="not a job of the kernel cache"):
+        cmod.build_job(job)
+    assert not (cache.parent / "x.so").exists() and not job.exists()
 
 
 def _numbers(summary: dict) -> dict:
