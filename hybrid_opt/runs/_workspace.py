@@ -58,6 +58,7 @@ import numpy as np
 from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
+from hybrid_opt.kinematics import COMPILED_MIN, kernel_for
 from hybrid_opt.runs._workspace_eval import _chunk, _init_worker
 from hybrid_opt.runs._workspace_grid import AXES, Grid, Margins, _delta_grid, parse_grid
 from hybrid_opt.runs._workspace_proof import INTERVAL_BOXES, VERDICT_SEARCH, VERDICTS
@@ -283,6 +284,8 @@ def run_workspace(
         used = 1
     else:
         used = min(n_workers, len(ranges))
+        if chunk * len(deltas) >= COMPILED_MIN:
+            kernel_for(robot)  # compiled once here (when the cache lacks it), loaded by each worker
         forked.resource_tracker_without_sighup()
         with ProcessPoolExecutor(
             max_workers=used,
