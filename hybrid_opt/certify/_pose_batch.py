@@ -8,8 +8,11 @@ every pose still open as one numpy batch (each box carries its pose, mm and rad)
 interval model's cost per array operation is paid once per level, not once per pose. Before
 the full evaluation, a box is tested on the plain interval enclosure of the nine legs (about
 a tenth of the cost): a box with a leg beyond its stroke limit for every Delta inside is
-proven inadmissible without the determinants, forces, joints or pair distances, and a wide
-scalar box with a leg that straddles its limit is cut again before it is evaluated in full.
+proven inadmissible without the determinants, forces, joints or pair distances, and a
+scalar box with a leg that straddles its limit is cut again (on the legs alone while wide,
+then where the plain enclosures of every margin leave it open) before it is evaluated in
+full. The plain enclosure of ``det H`` is taken in a form with less dependency than the
+model's (:func:`_plain_kinematics`).
 
 A box proven admissible has every Delta inside singularity-free; a box proven inadmissible
 has one margin < 0 for every Delta inside; a box left at the resolution or at its pose's box
@@ -49,6 +52,18 @@ from hybrid_opt.kinematics import (
     down,
     inverse_kinematics,
     up,
+)
+from hybrid_opt.kinematics._model import (
+    _cross,
+    _dot,
+    _matvec,
+    _plus,
+    _sub,
+    det3_columns,
+    det6_laplace,
+    hexapod_leg_vectors,
+    split_pose,
+    tripod_leg_vectors,
 )
 
 __all__ = ["DeltaSets", "delta_sets_batch"]
@@ -146,6 +161,7 @@ def delta_sets_batch(
     max_boxes: int = 64,
     stop_when_feasible: bool = False,
     pretest: str = "legs",
+    narrow: float = _NARROW,
     force_caps=None,
     load=None,
     joint_limits=None,
@@ -184,9 +200,14 @@ def delta_sets_batch(
     pretest : {"legs", "plain", "none"}
         What each box is tested on before the full evaluation: ``legs``, the plain interval
         enclosure of the legs (proves boxes inadmissible; worth it where most are);
-        ``plain``, the plain enclosure of every margin, on the start boxes (proves boxes
-        admissible, at about a quarter of the full evaluation's cost; worth it where most
-        are); ``none``.
+        ``plain``, the plain enclosure of every margin, on the start boxes and on the slices
+        of a box cut on it alone (proves boxes admissible, at about a quarter of the full
+        evaluation's cost; worth it where most are); ``none``.
+    narrow : float
+        A scalar box the pretest leaves open is cut again without the full evaluation
+        while it is wider than this fraction of the bounds' widest side (with ``legs``, a
+        box straddling a stroke limit gets the plain test first once it is no wider than
+        the larger of this and 1/64).
     Returns
     -------
     DeltaSets
@@ -216,6 +237,8 @@ def delta_sets_batch(
     resolution = _resolution(bounds, resolution)
     if pretest not in ("legs", "plain", "none"):
         raise InputError(f"pretest: {pretest!r}: give legs, plain or none")
+    if not 0.0 < narrow <= 1.0:
+        raise InputError(f"narrow: {narrow!r}: give a fraction in (0, 1]")
     parts = tuple(int(k) for k in np.atleast_1d(parts))
     if not parts or min(parts) < 2 or isinstance(max_boxes, bool) or int(max_boxes) < 1:
         raise InputError("parts must be >= 2 and max_boxes >= 1")
@@ -232,7 +255,11 @@ def delta_sets_batch(
     used = np.zeros(n_poses, dtype=np.int64)
     adm, adm_pose, und, und_pose = [], [], [], []
     level = 0
-    narrow = float(np.max(bounds[:, 1] - bounds[:, 0])) * _NARROW
+    span = float(np.max(bounds[:, 1] - bounds[:, 0]))
+    narrow, coarse = max(span * narrow, resolution), max(span * narrow, span * _NARROW, resolution)
+    # the plain pretest: on the start boxes and the slices of a box cut on it alone (a box
+    # the full evaluation left open is seldom proven on the plain enclosures of its slices)
+    plain_ok = np.ones(len(lo), dtype=bool)
     while len(lo):
         # a pose's budget: its boxes beyond it are left undecided
         count = np.bincount(owner, minlength=n_poses)
@@ -240,14 +267,13 @@ def delta_sets_batch(
         if over.any():
             und.append(np.stack([lo[over], hi[over]], axis=-1))
             und_pose.append(owner[over])
-            lo, hi, owner = lo[~over], hi[~over], owner[~over]
+            lo, hi, owner, plain_ok = lo[~over], hi[~over], owner[~over], plain_ok[~over]
             if not len(lo):
                 break
         used += np.bincount(owner, minlength=n_poses)
-        # the plain test on the start boxes only: a box the full evaluation left open is
-        # seldom proven on the plain enclosures of its slices
-        test = "none" if pretest == "plain" and level > 0 else pretest
-        ok, dead, dim = _level(robot, pose_arr, lo, hi, owner, limits, resolution, test, narrow)
+        ok, dead, dim, cut_plain = _level(
+            robot, pose_arr, lo, hi, owner, limits, resolution, pretest, narrow, plain_ok, coarse
+        )
         boxes = np.stack([lo, hi], axis=-1)
         adm.append(boxes[ok])
         adm_pose.append(owner[ok])
@@ -267,10 +293,11 @@ def delta_sets_batch(
             break
         cut = parts[min(level, len(parts) - 1)]
         level += 1
-        # the pose rides along as one more column, never cut (_split drops empty slices)
-        own = owner[go, None].astype(float)
+        # the pose and the plain pretest's flag ride along as two more columns, never cut
+        # (_split drops empty slices)
+        own = np.stack([owner[go].astype(float), cut_plain[go].astype(float)], axis=1)
         lo, hi = _split(np.hstack([lo[go], own]), np.hstack([hi[go], own]), dim[go], cut)
-        owner = lo[:, d].astype(np.int64)
+        owner, plain_ok = lo[:, d].astype(np.int64), lo[:, d + 1] > 0.5
         lo, hi = lo[:, :d], hi[:, :d]
     empty = np.zeros((0, d, 2))
     none = np.zeros(0, dtype=np.int64)
@@ -286,15 +313,21 @@ def delta_sets_batch(
     )
 
 
-def _level(robot, poses, lo, hi, owner, limits, resolution, pretest: str, narrow: float):
-    """One level: ``ok`` (proven admissible), ``dead`` (proven inadmissible) and the side to
-    cut (-1: none wider than the resolution) of each box (M,), in batches of :data:`_BATCH`.
+def _level(robot, poses, lo, hi, owner, limits, resolution, pretest, narrow, plain_ok, coarse):
+    """One level: ``ok`` (proven admissible), ``dead`` (proven inadmissible), the side to
+    cut (-1: none wider than the resolution) and whether the box was cut on the plain
+    pretest alone, of each box (M,), in batches of :data:`_BATCH`. ``plain_ok`` (M,): the
+    boxes the ``plain`` pretest applies to.
 
     With the ``legs`` pretest a scalar box whose legs' plain enclosure straddles a stroke
-    limit is cut again without the full evaluation while it is wider than ``narrow`` (its
-    cuts' leg tests cost less than the full evaluation would), and a box whose legs hold is
-    given the plain test of every margin before the full evaluation. A box the plain tests
-    decide gets no side to cut (it is not cut)."""
+    limit is cut again without the full evaluation while it is wider than ``coarse``, and
+    below that, when the plain test of every margin leaves it open, while it is wider than
+    ``narrow`` (its cuts' tests cost less than the full evaluation would: the box holding
+    one leg's crossing of its limit is mostly proven inadmissible by another leg once narrow
+    enough); a box whose legs hold is given the plain test before the full evaluation. With
+    the ``plain`` pretest a scalar box it leaves open is likewise cut again while wider than
+    ``narrow``.
+    A box the plain tests decide gets no side to cut (it is not cut)."""
     m, d = lo.shape
     ok = np.zeros(m, dtype=bool)
     dead = np.zeros(m, dtype=bool)
@@ -303,19 +336,31 @@ def _level(robot, poses, lo, hi, owner, limits, resolution, pretest: str, narrow
     if pretest == "legs":
         dead, fine = _legs_test(robot, poses, lo, hi, owner, limits)
         full = ~dead
+        width = hi[:, 0] - lo[:, 0]
         if d == 1:
-            cut = full & ~fine & ((hi[:, 0] - lo[:, 0]) > narrow)
+            cut = full & ~fine & (width > coarse)
             dim[cut] = 0
             full &= ~cut
-        plain = np.flatnonzero(full & fine)  # the legs hold: test the rest plainly first
+        # the legs hold (or a narrow scalar box straddles a limit): test the rest plainly
+        plain = np.flatnonzero(full & (fine | (d == 1)))
         if plain.size:
             p_ok, p_dead = _plain_test(robot, poses, lo[plain], hi[plain], owner[plain], limits)
             ok[plain], dead[plain] = p_ok, p_dead & ~p_ok
             full[plain] = ~(p_ok | p_dead)
-    elif pretest == "plain":
-        ok, dead = _plain_test(robot, poses, lo, hi, owner, limits)
-        dead &= ~ok
+        if d == 1:
+            cut = full & ~fine & (width > narrow)
+            dim[cut] = 0
+            full &= ~cut
+    elif pretest == "plain" and plain_ok.any():
+        sel = np.flatnonzero(plain_ok)
+        p_ok, p_dead = _plain_test(robot, poses, lo[sel], hi[sel], owner[sel], limits)
+        ok[sel], dead[sel] = p_ok, p_dead & ~p_ok
         full = ~(ok | dead)
+        if d == 1:
+            cut = full & plain_ok & ((hi[:, 0] - lo[:, 0]) > narrow)
+            dim[cut] = 0
+            full &= ~cut
+    cut_plain = dim == 0 if pretest == "plain" and d == 1 else np.zeros(m, dtype=bool)
     todo = np.flatnonzero(full)
     for s in range(0, len(todo), _BATCH):
         idx = todo[s : s + _BATCH]
@@ -333,7 +378,7 @@ def _level(robot, poses, lo, hi, owner, limits, resolution, pretest: str, narrow
         ok[idx] = b_ok
         dead[idx] = dead_rows.any(axis=0) & ~b_ok
         dim[idx] = _split_dim(batch, ~good_rows, lo[idx], hi[idx], resolution)
-    return ok, dead, dim
+    return ok, dead, dim, cut_plain
 
 
 def _legs_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.ndarray]:
@@ -351,13 +396,53 @@ def _legs_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.ndar
             delta = (x, x, x)  # one quantity: the scalar Delta of all three freedoms
         else:
             delta = tuple(Interval(lo[sl, j].copy(), hi[sl, j].copy()) for j in range(3))
-        kin = inverse_kinematics(INTERVAL_OPS, robot.geometry, pts, delta)
-        legs = concatenate([kin.hex_legs, kin.tri_legs])
+        legs = _leg_enclosure(robot.geometry, pts, delta)
         below = legs - limits.lo[:, None]
         above = limits.hi[:, None] - legs
         dead[sl] = np.any(below.hi < 0.0, axis=0) | np.any(above.hi < 0.0, axis=0)
         fine[sl] = np.all(below.lo >= 0.0, axis=0) & np.all(above.lo >= 0.0, axis=0)
     return dead, fine
+
+
+def _leg_enclosure(geo, pts: tuple, delta: tuple) -> Interval:
+    """The nine legs (9, M), mm, of :func:`~hybrid_opt.kinematics.inverse_kinematics` on
+    intervals, without the rows of H and the columns of J_T: the same operations on the
+    same operands, so the same enclosures (the tripod's rotation is the split's own
+    ``R_AE``)."""
+    ops = INTERVAL_OPS
+    sp = split_pose(ops, geo, pts, delta)
+    vec, _ = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)
+    v = _sub(_matvec(sp.r_ae, ops.joints(geo.upper_joints)), ops.joints(geo.lower_joints))
+    v = (v[0], v[1], _plus(v[2], sp.q_tri[0] + geo.h_tri))
+    return concatenate([ops.sqrt(_dot(vec, vec)), ops.sqrt(_dot(v, v))])
+
+
+def _plain_kinematics(geo, pts: tuple, delta: tuple) -> tuple[Interval, Interval, Interval]:
+    """Plain interval enclosures of the nine legs (9, M), mm, and of ``det H`` (M,), mm^3,
+    and ``det J_T`` (M,), mm^2, over the boxes.
+
+    The legs and ``det J_T`` are :func:`~hybrid_opt.kinematics.inverse_kinematics`' own
+    operations. ``det H`` is evaluated in a form equal to it in real arithmetic with less
+    dependency: column i of H is ``[L_i ; (R_A a_i) x L_i] / l_i`` and
+    ``(R_A a_i) x L_i = (R_A a_i) x (p_A - b_i)`` (the lever arm is part of ``L_i``), so
+    ``det H = det [L_i ; (R_A a_i) x (p_A - b_i)] * prod_i 1 / l_i``."""
+    ops = INTERVAL_OPS
+    sp = split_pose(ops, geo, pts, delta)
+    vec, arm = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)
+    hex_legs = ops.sqrt(_dot(vec, vec))
+    moment = _cross(arm, _sub(sp.p_a, ops.joints(geo.base_joints)))
+    inv = 1.0 / hex_legs
+    scale = inv[0]
+    for i in range(1, 6):
+        scale = scale * inv[i]
+    det_hex = det6_laplace([*vec, *moment]) * scale
+    v, dv = tripod_leg_vectors(ops, geo, sp.q_tri)
+    tri_legs = ops.sqrt(_dot(v, v))
+    inv_t = 1.0 / tri_legs
+    det_tri = det3_columns(
+        [[c[j] for j in range(3)] for c in (_dot(v, dv[k]) * inv_t for k in range(3))]
+    )
+    return concatenate([hex_legs, tri_legs]), det_hex, det_tri
 
 
 def _plain_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.ndarray]:
@@ -378,11 +463,12 @@ def _plain_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.nda
             delta = (x, x, x)
         else:
             delta = tuple(Interval(lo[sl, j].copy(), hi[sl, j].copy()) for j in range(3))
-        kin = inverse_kinematics(INTERVAL_OPS, robot.geometry, pts, delta)
-        legs = concatenate([kin.hex_legs, kin.tri_legs])
+        legs, det_hex, det_tri = _plain_kinematics(robot.geometry, pts, delta)
         below, above = legs - limits.lo[:, None], limits.hi[:, None] - legs
-        rh = kin.det_hex() / float(robot.det_hex_home)
-        rt = kin.det_tri() / float(robot.det_tri_home)
+        rh = det_hex / float(robot.det_hex_home)
+        rt = det_tri / float(robot.det_tri_home)
+        if limits.forces or limits.joint_limits is not None:
+            kin = inverse_kinematics(INTERVAL_OPS, robot.geometry, pts, delta)
         mh, mt = rh - limits.eps_hex, rt - limits.eps_tri
         good = np.all(below.lo >= 0.0, axis=0) & np.all(above.lo >= 0.0, axis=0)
         good &= (mh.lo >= 0.0) & (rh.lo > 0.0) & (mt.lo >= 0.0) & (rt.lo > 0.0)

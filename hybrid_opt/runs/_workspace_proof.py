@@ -30,13 +30,23 @@ FEASIBLE, UNDECIDED, INFEASIBLE = 1, 0, -1
 VERDICTS = {FEASIBLE: "feasible", UNDECIDED: "undecided", INFEASIBLE: "infeasible"}
 #: a verdict's search per Delta mode (per_freedom False, True): slices per level (the last
 #: repeated) and the budget of boxes per pose. A scalar search decides most poses on the
-#: whole bounds and the rest near a narrow window or a crossing of two margins, so few
-#: levels of growing cuts; a 3-D box is cut side by side
-VERDICT_SEARCH = {False: ((4,), 512), True: ((4, 4, 8), 4096)}
-#: a sampled run's proof: the grid steps of a start box at most (a long run is cut at grid
-#: values: narrower boxes are proven on the plain enclosures more often), slices per level
-#: and the budget of boxes per pose
-RUN_CELLS, INTERVAL_PARTS, INTERVAL_BOXES = 5, (2,), 24
+#: legs' enclosures of the first three levels' slices and the rest near a narrow window or
+#: a crossing of two margins, where wide cuts mean few levels (a level costs mostly its
+#: fixed number of array operations there); a 3-D box is cut side by side
+VERDICT_SEARCH = {False: ((4, 4, 4, 16), 512), True: ((4, 4, 8), 4096)}
+#: a scalar verdict box whose legs' enclosure straddles a stroke limit is cut on the legs
+#: alone while wider than this fraction of the Delta bounds: the box holding one leg's
+#: crossing of its limit is mostly proven inadmissible by another leg once narrow enough,
+#: at a fraction of a full evaluation's cost
+VERDICT_NARROW = 2.0**-16
+#: a sampled run's proof: the grid steps of a start box at most (a longer run is cut at
+#: grid values), slices per level and the budget of boxes per pose. Most runs of the
+#: default 21 values are proven whole on the plain enclosures; a run they leave open is cut
+#: on them alone (``INTERVAL_NARROW``)
+RUN_CELLS, INTERVAL_PARTS, INTERVAL_BOXES = 20, (2,), 24
+#: a run's box the plain enclosures leave open is cut on them alone while wider than this
+#: fraction of the Delta bounds, then evaluated in full
+INTERVAL_NARROW = 1.0 / 64
 
 
 def proof_limits(robot, margins: Margins) -> dict:
@@ -113,6 +123,7 @@ def prove_chunk(
             parts=VERDICT_SEARCH[per_freedom][0],
             max_boxes=VERDICT_SEARCH[per_freedom][1],
             stop_when_feasible=True,
+            narrow=VERDICT_NARROW,
         )
         boxes[open_] += sets.boxes
         verdict[open_[sets.feasible]] = FEASIBLE
@@ -132,6 +143,7 @@ def prove_chunk(
             parts=INTERVAL_PARTS,
             max_boxes=INTERVAL_BOXES,
             pretest="plain",  # runs of admissible grid values: mostly admissible boxes
+            narrow=INTERVAL_NARROW,
         )
         boxes += sets.boxes
         found = [
@@ -187,18 +199,28 @@ def _format(n: int, boxes: np.ndarray, owner: np.ndarray) -> list[str]:
     if len(boxes) == 0:
         return out
     order = np.lexsort((boxes[:, 0], owner))
-    boxes, owner = boxes[order], owner[order]
-    merged: list[list] = []
-    for (lo, hi), p in zip(boxes.tolist(), owner.tolist(), strict=True):
-        if merged and merged[-1][0] == p and lo <= merged[-1][2]:
-            merged[-1][2] = max(merged[-1][2], hi)
-        else:
-            merged.append([p, lo, hi])
-    parts: dict[int, list[str]] = {}
-    for p, lo, hi in merged:
-        parts.setdefault(p, []).append(_inward(lo, hi))
-    for p, texts in parts.items():
-        out[p] = ";".join(texts)
+    lo, hi, owner = boxes[order, 0], boxes[order, 1], owner[order]
+    # a box starts a merged interval unless it touches the widest reach of its pose's boxes
+    # before it: that reach as an exact running maximum of the ranks of the upper ends,
+    # offset per pose (the poses are sorted, so the maximum restarts with each pose)
+    by_hi = np.argsort(hi, kind="stable")
+    rank = np.empty(len(hi), dtype=np.int64)
+    rank[by_hi] = np.arange(len(hi))
+    reach = np.maximum.accumulate(rank + owner * len(hi)) - owner * len(hi)
+    start = np.ones(len(lo), dtype=bool)
+    start[1:] = (owner[1:] != owner[:-1]) | (lo[1:] > hi[by_hi[reach[:-1]]])
+    first = np.flatnonzero(start)
+    texts: dict[tuple[float, float], str] = {}  # most ends are grid values: few distinct
+    for p, a, b in zip(
+        owner[first].tolist(),
+        lo[first].tolist(),
+        np.maximum.reduceat(hi, first).tolist(),
+        strict=True,
+    ):
+        key = (a, b)
+        if key not in texts:
+            texts[key] = _inward(a, b)
+        out[p] = f"{out[p]};{texts[key]}" if out[p] else texts[key]
     return out
 
 
