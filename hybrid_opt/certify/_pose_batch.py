@@ -96,6 +96,9 @@ class DeltaSets:
     boxes : np.ndarray of int, shape (P,)
         Boxes evaluated per pose (the leg pre-test and the full evaluation count one).
     time_s : float
+    whole : bool
+        Whether the whole of ``bounds`` was searched for every pose (no ``start`` boxes):
+        only then can a pose be proven infeasible.
     """
 
     poses: int
@@ -106,6 +109,7 @@ class DeltaSets:
     undecided_pose: np.ndarray
     boxes: np.ndarray
     time_s: float
+    whole: bool = True
 
     @property
     def feasible(self) -> np.ndarray:
@@ -116,7 +120,11 @@ class DeltaSets:
 
     @property
     def infeasible(self) -> np.ndarray:
-        """(P,) bool: every Delta of the bounds proven inadmissible."""
+        """(P,) bool: every Delta of the bounds proven inadmissible (none when only ``start``
+        boxes were searched: a pose whose start boxes are all inadmissible is not proven
+        infeasible outside them)."""
+        if not self.whole:
+            return np.zeros(self.poses, dtype=bool)
         open_ = self.feasible.copy()
         open_[self.undecided_pose] = True
         return ~open_
@@ -310,6 +318,7 @@ def delta_sets_batch(
         undecided_pose=np.concatenate(und_pose) if und_pose else none,
         boxes=used,
         time_s=time.perf_counter() - t0,
+        whole=start is None,
     )
 
 

@@ -141,7 +141,8 @@ def prove_chunk(
             delta_bounds=margins.delta_bounds,
             start=runs,
             parts=INTERVAL_PARTS,
-            max_boxes=INTERVAL_BOXES,
+            # the budget is per pose: a long run on a fine grid is many pieces, each its own
+            max_boxes=INTERVAL_BOXES * max(1, int(np.bincount(runs[2]).max())),
             pretest="plain",  # runs of admissible grid values: mostly admissible boxes
             narrow=INTERVAL_NARROW,
         )

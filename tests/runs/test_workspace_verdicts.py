@@ -172,3 +172,33 @@ def test_the_batched_proof_agrees_with_a_fine_scan_and_the_one_pose_proof(poses)
         # both are proofs: they can differ only where one of them is left undecided
         assert not (one.proven_empty and sets.feasible[i])
         assert not (one.feasible and sets.infeasible[i])
+
+
+def test_start_boxes_alone_prove_no_pose_infeasible():
+    """Poses searched only within start boxes that are all inadmissible are not proven
+    infeasible: the rest of delta_bounds was not searched."""
+    from hybrid_opt.certify import delta_sets_batch
+    from hybrid_opt.problem import load_robot
+
+    robot = load_robot(PROBLEMS / "robots" / "default.yaml")
+    poses = np.zeros((2, 6))
+    lo = robot.leg_min + 40.0  # a stroke margin no Delta meets at home
+    kw = dict(lo_legs=lo, hi_legs=robot.leg_max, eps_hex=0.1, eps_tri=0.1)
+    whole = delta_sets_batch(robot, poses, **kw)
+    assert whole.infeasible.all()  # proven over the whole bounds
+    start = (np.array([[0.2], [0.4]]), np.array([[0.3], [0.5]]), np.array([0, 1]))
+    part = delta_sets_batch(robot, poses, **kw, start=start)
+    assert not part.feasible.any() and not part.infeasible.any()
+
+
+@pytest.mark.parametrize("n_deltas", [21, 1001])
+def test_a_fine_delta_grid_keeps_its_proven_interval(tmp_path, n_deltas):
+    """Home, every Delta admissible: the proven interval is the whole of delta_bounds on a
+    coarse grid and on a fine one (a long run is many pieces; the budget is per piece)."""
+    from hybrid_opt.runs import run_workspace
+
+    run_workspace(PROBLEMS / "robots" / "default.yaml", ["x=0", "y=0", "z=0"],
+                  tmp_path / "m", n_deltas=n_deltas, workers=0, plots=False)  # fmt: skip
+    rows = list(csv.DictReader((tmp_path / "m" / "workspace.csv").open()))
+    assert len(rows) == 1 and rows[0]["verdict"] == "feasible"
+    assert rows[0]["delta_intervals"] == "0:1"
