@@ -46,27 +46,24 @@ from hybrid_opt.certify._margins import _HEX, _TRI, _force_margins, _Limits, for
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import (
     INTERVAL_OPS,
+    VECTOR_OPS,
     Interval,
     check_float_environment,
     concatenate,
-    down,
-    inverse_kinematics,
-    up,
-)
-from hybrid_opt.kinematics._model import (
-    _cross,
-    _dot,
-    _matvec,
-    _plus,
-    _sub,
     det3_columns,
     det6_laplace,
+    down,
     hexapod_leg_vectors,
+    inverse_kinematics,
     split_pose,
     tripod_leg_vectors,
+    up,
 )
 
 __all__ = ["DeltaSets", "delta_sets_batch"]
+
+_plus, _sub, _dot = VECTOR_OPS.plus, VECTOR_OPS.sub, VECTOR_OPS.dot
+_cross, _matvec = VECTOR_OPS.cross, VECTOR_OPS.matvec
 
 #: the width (a fraction of the bounds) down to which a scalar box whose legs straddle a
 #: stroke limit is cut on the leg test alone

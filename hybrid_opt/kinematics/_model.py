@@ -15,6 +15,7 @@ are in mm, angles in rad.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -136,6 +137,12 @@ def _cross(u: Vec, v: Vec) -> Vec:
 
 def _matvec(m: Mat, v: Vec) -> Vec:
     return (_dot(m[0], v), _dot(m[1], v), _dot(m[2], v))
+
+
+#: the model's vector operations, for any scalar type the model runs on (numpy arrays, CasADi
+#: SX, intervals and duals): for code of other stages that builds enclosures from the same
+#: expressions as the model (:mod:`hybrid_opt.certify._pose_batch`)
+VECTOR_OPS = SimpleNamespace(plus=_plus, sub=_sub, dot=_dot, cross=_cross, matvec=_matvec)
 
 
 def _transpose(m: Mat) -> Mat:

@@ -112,6 +112,17 @@ def test_a_signal_during_the_imports_ends_the_command_with_its_code(sig):
     assert done.stdout == ""
 
 
+def _interpreter_start(err: str) -> bool:
+    """A KeyboardInterrupt raised while the interpreter's runpy was still finding the module
+    to run: every frame of its traceback frozen (runpy, importlib), none of the project's."""
+    frames = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("File ")]
+    return (
+        err.rstrip().endswith("KeyboardInterrupt")
+        and bool(frames)
+        and all(f.startswith('File "<frozen ') for f in frames)
+    )
+
+
 @pytest.mark.slow
 def test_sigint_anywhere_in_the_start_up_never_prints_a_traceback():
     """SIGINT after delays spread over a whole `check` (about 0.5 s). Only the interpreter's
@@ -130,6 +141,8 @@ def test_sigint_anywhere_in_the_start_up_never_prints_a_traceback():
         codes.append(p.returncode)
         if "Fatal Python error" in err:  # the interpreter's start (site), not ours
             assert p.returncode == 1 and "hybrid_opt/" not in err, err
+            continue
+        if _interpreter_start(err):  # runpy still looking for the module: not ours either
             continue
         _clean(err)
         assert p.returncode in (130, -signal.SIGINT), err
