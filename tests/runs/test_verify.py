@@ -10,6 +10,8 @@ import shutil
 
 import numpy as np
 import pytest
+from _csv_edits import columns as _columns
+from _csv_edits import edit_cell as _edit
 
 import hybrid_opt as ho
 from conftest import PROBLEMS
@@ -28,25 +30,10 @@ def payload_out(tmp_path_factory):
     return out
 
 
-def _edit(src, dst, row: int, column: str, value: float) -> None:
-    """Copy a CSV with one cell changed (``row`` 0 = the first data row)."""
-    lines = src.read_text().splitlines()
-    header = lines[0].split(",")
-    cells = lines[row + 1].split(",")
-    cells[header.index(column)] = repr(float(value))
-    lines[row + 1] = ",".join(cells)
-    dst.write_text("\n".join(lines) + "\n")
-
-
 def _write(file, names, rows) -> None:
     """A CSV at full precision (repr of every float)."""
     body = [",".join(repr(float(x)) for x in row) for row in rows]
     file.write_text("\n".join([",".join(names), *body]) + "\n")
-
-
-def _columns(file) -> dict[str, np.ndarray]:
-    data = np.genfromtxt(file, delimiter=",", names=True)
-    return {k: np.asarray(data[k]) for k in data.dtype.names}
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,8 @@ import shutil
 import numpy as np
 import pytest
 import yaml
+from _csv_edits import columns as _columns
+from _csv_edits import edit_cell as _edit
 from _tasks import LOADED, SQUARE
 
 import hybrid_opt as ho
@@ -43,20 +45,6 @@ def square_out(tmp_path_factory):
     task = task_from_dict(copy.deepcopy(body))
     outcome = run_task(task, methods, out=out, plots=False)
     return task, outcome, out
-
-
-def _columns(file) -> dict[str, np.ndarray]:
-    data = np.genfromtxt(file, delimiter=",", names=True)
-    return {k: np.asarray(data[k]) for k in data.dtype.names}
-
-
-def _edit(src, dst, row: int, column: str, value: float) -> None:
-    lines = src.read_text().splitlines()
-    header = lines[0].split(",")
-    cells = lines[row + 1].split(",")
-    cells[header.index(column)] = repr(float(value))
-    lines[row + 1] = ",".join(cells)
-    dst.write_text("\n".join(lines) + "\n")
 
 
 def test_every_file_a_task_run_writes_passes(task_out):
