@@ -113,13 +113,14 @@ def test_a_signal_during_the_imports_ends_the_command_with_its_code(sig):
 
 
 def _interpreter_start(err: str) -> bool:
-    """A KeyboardInterrupt raised while the interpreter's runpy was still finding the module
-    to run: every frame of its traceback frozen (runpy, importlib), none of the project's."""
+    """A KeyboardInterrupt raised while the interpreter was still starting (runpy finding
+    the module to run, site's import hooks): a traceback none of whose frames is the
+    project's."""
     frames = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("File ")]
     return (
         err.rstrip().endswith("KeyboardInterrupt")
         and bool(frames)
-        and all(f.startswith('File "<frozen ') for f in frames)
+        and not any("hybrid_opt" in f for f in frames)
     )
 
 
@@ -142,7 +143,7 @@ def test_sigint_anywhere_in_the_start_up_never_prints_a_traceback():
         if "Fatal Python error" in err:  # the interpreter's start (site), not ours
             assert p.returncode == 1 and "hybrid_opt/" not in err, err
             continue
-        if _interpreter_start(err):  # runpy still looking for the module: not ours either
+        if _interpreter_start(err):  # the interpreter still starting: not ours either
             continue
         _clean(err)
         assert p.returncode in (130, -signal.SIGINT), err
