@@ -113,15 +113,13 @@ def test_a_signal_during_the_imports_ends_the_command_with_its_code(sig):
 
 
 def _interpreter_start(err: str) -> bool:
-    """A KeyboardInterrupt raised while the interpreter was still starting (runpy finding
-    the module to run, site's import hooks): a traceback none of whose frames is the
-    project's."""
+    """A KeyboardInterrupt raised before the entry module's first line: while the interpreter
+    was still starting (runpy finding the module to run, site's import hooks) or loading the
+    package's door (``hybrid_opt/__init__.py``, which Python imports before the entry module
+    and which runs no handler of its own): no frame of the project but that door."""
     frames = [ln.strip() for ln in err.splitlines() if ln.strip().startswith("File ")]
-    return (
-        err.rstrip().endswith("KeyboardInterrupt")
-        and bool(frames)
-        and not any("hybrid_opt" in f for f in frames)
-    )
+    ours = [f for f in frames if "hybrid_opt" in f and "hybrid_opt/__init__.py" not in f]
+    return err.rstrip().endswith("KeyboardInterrupt") and bool(frames) and not ours
 
 
 @pytest.mark.slow
