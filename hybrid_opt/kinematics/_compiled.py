@@ -20,9 +20,7 @@ import ctypes
 import functools
 import hashlib
 import logging
-import os
 import platform
-import shutil
 import subprocess
 import tempfile
 import time
@@ -32,6 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+# the kernel cache's own compiler lookup, compiler identity and digest (one definition)
+from hybrid_opt._runtime.kernel_cache import _compiler, _compiler_id, _digest
 from hybrid_opt.kinematics._numeric import as_deltas, as_poses
 
 if TYPE_CHECKING:
@@ -64,11 +64,6 @@ def _flags() -> tuple[str, ...]:
     if platform.machine() in ("x86_64", "AMD64") and " avx2" in info:
         flags.append("-mavx2")
     return tuple(flags)
-
-
-def _compiler() -> str | None:
-    cc = os.environ.get("CC") or "gcc"
-    return shutil.which(cc) or shutil.which("cc")
 
 
 @dataclass(frozen=True)
@@ -125,22 +120,6 @@ def kernel_source(robot: Robot) -> str:
     legs, det_hex, det_tri = kinematics_expressions(robot.geometry, pose, delta)
     outs = ca.cse([legs, det_hex / robot.det_hex_home, det_tri / robot.det_tri_home])
     return batch_source(ca.Function("kinematics", [pose, delta], outs), _ENTRY)
-
-
-@functools.lru_cache(maxsize=4)
-def _compiler_id(cc: str) -> str:
-    try:
-        run = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
-        return (run.stdout.splitlines() or [""])[0]
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
-def _digest(path: Path) -> str | None:
-    try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
-        return None
 
 
 def _load(library: Path, compile_s: float) -> Kernel:
