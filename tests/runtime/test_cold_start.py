@@ -17,6 +17,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+from _cache import fresh_cache, small_function
 
 from conftest import PROBLEMS
 from hybrid_opt._runtime import kernel_cache as cmod
@@ -27,20 +28,10 @@ WAIT_S = 120
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
-    folder = tmp_path / "cache"
-    monkeypatch.setenv("HYBRID_OPT_CACHE", str(folder))
-    monkeypatch.setenv("HYBRID_OPT_COMPILE", "background")
-    monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
-    monkeypatch.setattr(cmod, "_LOADED", {})
-    monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
-    monkeypatch.setattr(cmod, "_FAILED", set())
-    return folder
+    return fresh_cache(tmp_path, monkeypatch, "background")
 
 
-def _function(scale: float = 2.0) -> ca.Function:
-    x = ca.SX.sym("x", 3)
-    y = ca.vertcat(ca.sin(x[0]) * x[1] * scale, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
-    return ca.Function("kernel", [x], [y])
+_function = small_function
 
 
 def _wait(folder: Path) -> None:
