@@ -33,8 +33,15 @@ def _solve(problem: Path, out: Path, cache: Path) -> float:
     env = {**os.environ, "HYBRID_OPT_CACHE": str(cache), "HYBRID_OPT_COMPILE": "background"}
     args = [sys.executable, "-m", "hybrid_opt", "solve", str(problem), "--out", str(out)]
     t0 = time.perf_counter()
-    subprocess.run(args, env=env, capture_output=True, check=False)
-    return time.perf_counter() - t0
+    # a session of its own, as a terminal's command has: its compiles start when it ends
+    done = subprocess.run(
+        args, env=env, capture_output=True, text=True, check=False, start_new_session=True
+    )
+    elapsed = time.perf_counter() - t0
+    if done.returncode != 0:  # a failed solve would be timed as a fast one
+        tail = (done.stderr or done.stdout).strip().splitlines()[-1:]
+        raise RuntimeError(f"solve {problem.name} exited {done.returncode}: {' '.join(tail)}")
+    return elapsed
 
 
 def _wait(cache: Path) -> float:

@@ -16,7 +16,8 @@ manifest beside the libraries records which derivatives each function's library 
 By default a library the cache lacks is compiled **in the background**: a detached process
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
 process group of its own so that it outlives the command and its signals) builds it from the
-function's serialised graph, while the command goes on with the SX function. The first run
+function's serialised graph once the command has ended (or after ``HYBRID_OPT_COMPILE_WAIT``
+seconds of a long one), while the command goes on with the SX function. The first run
 on an empty cache is then about as fast as the virtual machine, and every later run loads
 the library. A job file per library, created exclusively and locked by the compile's
 process until it ends, makes concurrent first runs (two terminals, batch workers) compile
@@ -32,6 +33,9 @@ function is used, after a one-line notice.
 
 Environment
 -----------
+``HYBRID_OPT_COMPILE_WAIT``
+    How long (s) a background compile waits for the command that asked for it to end
+    before it starts beside it (default 30; :mod:`~hybrid_opt._runtime.kernel_worker`).
 ``HYBRID_OPT_CACHE``
     The cache folder (default ``$XDG_CACHE_HOME/hybrid_opt``, else ``~/.cache/hybrid_opt``).
 ``HYBRID_OPT_COMPILE``
@@ -479,7 +483,14 @@ def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Pa
         devnull = os.devnull
         os.posix_spawn(
             sys.executable,
-            [sys.executable, "-m", "hybrid_opt._runtime.kernel_worker", str(job), str(fd)],
+            [
+                sys.executable,
+                "-m",
+                "hybrid_opt._runtime.kernel_worker",
+                str(job),
+                str(fd),
+                str(os.getpgrp()),  # the command: compiled once it has ended
+            ],
             {**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
             file_actions=[
                 (os.POSIX_SPAWN_OPEN, 0, devnull, os.O_RDONLY, 0),

@@ -1,14 +1,20 @@
 """The background compile of one kernel library: ``python -m hybrid_opt._runtime.kernel_worker
-JOB`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a process
-group of its own).
+JOB FD PGID`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a
+process group of its own).
 
 It ignores the terminal's interrupt and hangup (the command they stop has handed its compile
 over), takes the least CPU priority there is (``SCHED_IDLE`` where Linux has it, and ``nice``
-19, both inherited by the compiler), so that it runs on processor time the command that
-started it leaves idle, bounds its CPU time by the compile's timeout, and then builds the
-job's library (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing is printed: it
-has no terminal; a failed build leaves no library and no job, and the next run that needs
-the library schedules it again.
+19, both inherited by the compiler) before it imports CasADi, and waits for the command
+that started it to end (its process group PGID, a shell's job, to be empty) or for
+``HYBRID_OPT_COMPILE_WAIT`` seconds (default :data:`COMMAND_WAIT_S`), whichever comes
+first. A compile beside the solve that asked for it slows that solve even at the least
+priority (the caches and the memory it shares: the paper's ``fast`` plan on the virtual
+machine 1.19 s alone, 2.19-2.41 s beside its compiles), so it runs once the command is
+done, or beside a long one (a batch) after the wait. Then it bounds its CPU time by the
+compile's timeout and builds the job's library
+(:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing is printed: it has no
+terminal; a failed build leaves no library and no job, and the next run that needs the
+library schedules it again.
 """
 
 from __future__ import annotations
@@ -17,21 +23,56 @@ import os
 import resource
 import signal
 import sys
+import time
 
-from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
+__all__ = ["COMMAND_WAIT_S", "command_wait_s", "main"]
 
-__all__ = ["main"]
+#: the longest a compile waits for the command that asked for it to end (s)
+COMMAND_WAIT_S = 30.0
+#: how often it looks (s)
+_POLL_S = 0.05
+
+
+def command_wait_s() -> float:
+    """``HYBRID_OPT_COMPILE_WAIT`` (s, >= 0), else :data:`COMMAND_WAIT_S`."""
+    try:
+        value = float(os.environ.get("HYBRID_OPT_COMPILE_WAIT", COMMAND_WAIT_S))
+    except ValueError:
+        return COMMAND_WAIT_S
+    return value if value >= 0 else COMMAND_WAIT_S
+
+
+def await_command(pgid: int, wait_s: float) -> bool:
+    """Sleep until no process is left in the group ``pgid`` or ``wait_s`` seconds have
+    passed; True when the group ended."""
+    end = time.monotonic() + wait_s
+    while True:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            pass  # a group of another user's: there, so waited for
+        if time.monotonic() >= end:
+            return False
+        time.sleep(_POLL_S)
 
 
 def main(argv: list[str]) -> int:
     """Build the library of the job file ``argv[0]``, holding its lock (the descriptor
-    ``argv[1]``, handed over); 0 when built, 1 when not."""
+    ``argv[1]``, handed over), once the process group ``argv[2]`` has ended (or after
+    :func:`command_wait_s`); 0 when built, 1 when not."""
     for sig in (signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
     try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
         pass  # not Linux: nice alone
+    if len(argv) > 2:
+        await_command(int(argv[2]), command_wait_s())
+    # CasADi (about 0.15 s of CPU to import) only now, at the least priority
+    from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
+
     try:
         os.nice(19)
         _, hard = resource.getrlimit(resource.RLIMIT_CPU)

@@ -42,9 +42,10 @@ import casadi as ca
 import numpy as np
 
 from hybrid_opt._runtime.interrupts import raise_if_stopped
-from hybrid_opt._runtime.kernel_cache import compiled, derivative_tree
+from hybrid_opt._runtime.kernel_cache import compiled
 from hybrid_opt.paths import bspline_basis, nominal_of, offset_basis
 from hybrid_opt.planners._nlp_declaration import Bound, Declaration, constant
+from hybrid_opt.planners._nlp_derivatives import Kernel, Lifted, differentiated
 
 if TYPE_CHECKING:
     from hybrid_opt.kinematics import Robot
@@ -190,40 +191,43 @@ class OptimalNLP:
         self.st = st
         self.u = np.asarray(st.points)
         self.nd = 3 if st.per_freedom else 1
-        kernels = {"point": self._point_function(robot, self.nd)}
+        functions = {"point": (self._point_function(robot, self.nd), 1)}
         if st.statics:
-            kernels["statics"] = self._statics_function(robot, self.nd, st.statics)
+            functions["statics"] = (self._statics_function(robot, self.nd, st.statics), 2)
         if st.joints:
-            kernels["joint_cos"] = self._row_function(robot, self.nd, "joint")
+            functions["joint_cos"] = (self._row_function(robot, self.nd, "joint"), 1)
         for k in st.pairs:
-            kernels[f"clearance_{k + 1}"] = self._row_function(robot, self.nd, "clearance", k)
+            functions[f"clearance_{k + 1}"] = (
+                self._row_function(robot, self.nd, "clearance", k),
+                1,
+            )
         if st.objective == "fast":
-            kernels["rate"] = self._rate_function(robot, self.nd)
+            functions["rate"] = (self._rate_function(robot, self.nd), 1)
+        kernels = {k: differentiated(f, n_diff) for k, (f, n_diff) in functions.items()}
+        # each function compiled from the cache where it is there (the others are scheduled
+        # for a background compile, or compiled now: HYBRID_OPT_COMPILE), else the SX one
+        built, counts = {}, [0, 0]
+        for k, kernel in kernels.items():
+            fns = [compiled(f, ()) for f in kernel.functions()]
+            counts[0] += sum(f is not None for f in fns)
+            counts[1] += len(fns)
+            built[k] = kernel.with_functions(
+                *(c or f for c, f in zip(fns, kernel.functions(), strict=True))
+            )
         #: how the per-point kernels were evaluated: ``compiled`` (C from the cache, or
-        #: compiled by this build) or ``sx`` (CasADi's virtual machine)
-        self.kernels = "sx"
-        solver = None
-        built = {k: compiled(f, None) for k, f in kernels.items()}
-        if all(f is not None for f in built.values()):
-            try:
-                solver = self._formulate(robot, built)
-                self.kernels = "compiled"
-            except RuntimeError:  # a derivative this NLP needs is not in the library yet
-                solver = None
-        if solver is None:
-            # the SX kernels: CasADi makes the derivatives this NLP needs, which are then
-            # compiled (with those of earlier NLPs) for this and every later build
-            solver = self._formulate(robot, kernels)
-            built = {k: compiled(f, derivative_tree(f)) for k, f in kernels.items()}
-            if all(f is not None for f in built.values()):
-                solver = self._formulate(robot, built)
-                self.kernels = "compiled"
-        self.solver = solver
+        #: compiled by this build), ``sx`` (CasADi's virtual machine) or ``partly compiled``
+        self.kernels = (
+            "compiled" if counts[0] == counts[1] else "sx" if counts[0] == 0 else "partly compiled"
+        )
+        self.solver = self._formulate(robot, built)
         self.build_time_s = time.perf_counter() - t0
 
-    def _formulate(self, robot: Robot, kernels: dict[str, ca.Function]) -> ca.Function:
+    def _formulate(self, robot: Robot, kernels: dict[str, Kernel]) -> ca.Function:
         """Declare the variables and constraints with the per-point ``kernels`` (``point``
-        and, for ``fast``, ``rate``: SX or compiled) and build IPOPT's solver."""
+        and, for ``fast``, ``rate``...: SX or compiled) and build IPOPT's solver, its
+        constraint Jacobian and Lagrangian Hessian from the kernels' own
+        (:mod:`~hybrid_opt.planners._nlp_derivatives`)."""
+        calls = Lifted()
         st, u, nd = self.st, self.u, self.nd
         n = len(u)
         fast = st.objective == "fast"
@@ -296,7 +300,7 @@ class OptimalNLP:
         nom_d = ca.reshape(par[6 * n : 12 * n], 6, n)
         v_max, offset_scale = par[12 * n : 12 * n + 9], par[12 * n + 9]
         zz = ca.MX.sym("Z", m, n)
-        legs, rh, rt, off2 = kernels["point"].map(n)(zz[: 3 + nd, :], nom)
+        legs, rh, rt, off2 = calls.call(kernels["point"], n, [zz[: 3 + nd, :]], [nom])
 
         w = ca.DM(_trapezoid_weights(u))
         j_off = W_OFFSET * ca.dot(w, ca.sum1(zz[0:3, :] ** 2).T) / offset_scale**2
@@ -329,7 +333,7 @@ class OptimalNLP:
             big_t = d.variable(
                 "T", ca.MX.sym("T", 1, n), constant(0.0), constant(INF), lambda s: 1.0, True
             )
-            rates = kernels["rate"].map(n)(zz, nom, nom_d)  # (9, n)
+            (rates,) = calls.call(kernels["rate"], n, [zz], [nom, nom_d])  # (9, n)
             rate = rates / ca.repmat(v_max, 1, n)
             tt = ca.repmat(big_t, 9, 1)
             d.constraint("rate_low", tt - rate, constant(0.0), constant(INF))
@@ -358,14 +362,14 @@ class OptimalNLP:
                 constant(0.0),
                 True,
             )
-            residual = kernels["statics"].map(n)(zz[: 3 + nd, :], nom, forces)
+            (residual,) = calls.call(kernels["statics"], n, [zz[: 3 + nd, :], forces], [nom])
             d.constraint("statics", residual, constant(0.0), constant(0.0))
         if st.joints:
-            cosines = kernels["joint_cos"].map(n)(zz[: 3 + nd, :], nom)  # (18, n)
+            (cosines,) = calls.call(kernels["joint_cos"], n, [zz[: 3 + nd, :]], [nom])  # (18, n)
             for k in st.joints:
                 d.constraint(f"joint_{k + 1}", cosines[k, :], joint_floor(k), constant(INF))
         for k in st.pairs:  # the pair's axis distance (1, n), mm
-            distance = kernels[f"clearance_{k + 1}"].map(n)(zz[: 3 + nd, :], nom)
+            (distance,) = calls.call(kernels[f"clearance_{k + 1}"], n, [zz[: 3 + nd, :]], [nom])
             d.constraint(f"clearance_{k + 1}", distance, clearance_floor, constant(INF))
         d.variable("Z", zz, constant(-INF), constant(INF), lifted_seed, True)  # bounded by links
 
@@ -387,7 +391,8 @@ class OptimalNLP:
             "ipopt.mumps_pivot_order": 0,
             **(UNSCALED if fast else {}),
         }
-        return ca.nlpsol("hybrid_opt", "ipopt", {"x": x, "p": par, "f": f, "g": g}, opts)
+        nlp, derivatives = calls.problem(x, par, f, g)
+        return ca.nlpsol("hybrid_opt", "ipopt", nlp, {**opts, **derivatives})
 
     @staticmethod
     def _lifted_q(z, nom, nd: int):
@@ -407,14 +412,14 @@ class OptimalNLP:
 
     @staticmethod
     def _statics_function(robot: Robot, nd: int, statics: tuple) -> ca.Function:
-        """``(z[3 + nd], nominal pose[6], f[9]) -> residual[9]`` of the static equilibrium
+        """``(z[3 + nd], f[9], nominal pose[6]) -> residual[9]`` of the static equilibrium
         (:func:`~hybrid_opt.kinematics.statics_function`) under the structure's load."""
         from hybrid_opt.kinematics import Load, statics_function
 
         z, nom, f = ca.SX.sym("z", 3 + nd), ca.SX.sym("nom", 6), ca.SX.sym("f", 9)
         q = OptimalNLP._lifted_q(z, nom, nd)
         fn = statics_function(robot.geometry, Load.from_statics_key(statics))
-        return ca.Function("statics_point", [z, nom, f], [fn(q[0:6], q[6:9], f)])
+        return ca.Function("statics_point", [z, f, nom], [fn(q[0:6], q[6:9], f)])
 
     @staticmethod
     def _row_function(robot: Robot, nd: int, kind: str, k: int = 0) -> ca.Function:

@@ -13,6 +13,8 @@ def fresh_cache(tmp_path, monkeypatch, mode: str):
     folder = tmp_path / "cache"
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(folder))
     monkeypatch.setenv("HYBRID_OPT_COMPILE", mode)
+    # a background compile starts at once: the tests' process group (pytest's) lives on
+    monkeypatch.setenv("HYBRID_OPT_COMPILE_WAIT", "0")
     monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
     monkeypatch.setattr(cmod, "_LOADED", {})
     monkeypatch.setattr(cmod, "_NOTICE", {"given": False})

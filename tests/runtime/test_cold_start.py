@@ -179,7 +179,7 @@ def test_a_cold_cache_gives_the_warm_caches_results(tmp_path):
     args = [sys.executable, "-m", "hybrid_opt.cli", "solve", str(PROBLEMS / "paper.yaml")]
     args += ["--method", "optimal", "--no-plots"]
     subprocess.run([*args, "--out", str(tmp_path / "cold")], env=env, check=True,
-                   capture_output=True)  # fmt: skip
+                   capture_output=True, start_new_session=True)  # fmt: skip
     assert cmod.pending_jobs(cache)  # the compiles were left to the background
     _wait(cache)
     assert list(cache.glob("point-*.so"))
@@ -195,3 +195,53 @@ def test_a_cold_cache_gives_the_warm_caches_results(tmp_path):
             assert b == pytest.approx(a, rel=1e-9, abs=1e-9), k
         else:
             assert a == b, k
+
+
+_HOLDER = textwrap.dedent(
+    """
+    import sys, time
+    import casadi as ca
+    from hybrid_opt._runtime import kernel_cache as c
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("kernel", [x], [ca.sin(x[0]) * x[1] * float(sys.argv[1])])
+    assert c.compiled(f, ()) is None and c.stats.scheduled == 1
+    print("scheduled", flush=True)
+    time.sleep(float(sys.argv[2]))
+    """
+)
+
+
+def _holder(cache: Path, scale: float, live_s: float, **env) -> subprocess.Popen:
+    """A command (a session of its own, as a terminal's) that schedules a compile and then
+    lives ``live_s`` seconds."""
+    base = {k: v for k, v in os.environ.items() if k != "HYBRID_OPT_COMPILE_WAIT"}
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _HOLDER, str(scale), str(live_s)],
+        env={**base, "HYBRID_OPT_CACHE": str(cache), "HYBRID_OPT_COMPILE": "background", **env},
+        stdout=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    assert proc.stdout.readline().strip() == "scheduled"
+    return proc
+
+
+def test_a_background_compile_waits_for_the_command_to_end(tmp_path):
+    """The compile starts once the command that scheduled it has ended, not beside it."""
+    cache = tmp_path / "cache"
+    proc = _holder(cache, 11.0, 4.0)
+    time.sleep(3.0)  # a small compile takes well under a second
+    assert cmod.pending_jobs(cache) and not list(cache.glob("kernel-*.so"))
+    assert proc.wait(timeout=60) == 0
+    _wait(cache)
+    assert len(list(cache.glob("kernel-*.so"))) == 1
+
+
+def test_a_long_command_gets_its_compile_after_the_wait(tmp_path):
+    cache = tmp_path / "cache"
+    proc = _holder(cache, 12.0, 60.0, HYBRID_OPT_COMPILE_WAIT="0.5")
+    try:
+        _wait(cache)  # while the command still runs
+        assert proc.poll() is None
+        assert len(list(cache.glob("kernel-*.so"))) == 1
+    finally:
+        proc.kill()
+        proc.wait()

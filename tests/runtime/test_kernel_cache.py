@@ -175,16 +175,13 @@ def test_the_nlp_takes_the_same_iterates_compiled_and_in_the_virtual_machine(
     np.testing.assert_allclose(cc.info.c_off, sx.info.c_off, rtol=0, atol=1e-9)
 
 
-def test_a_library_missing_a_derivative_is_extended(cache, paper):
-    """A library compiled without the derivatives an NLP needs: the NLP is built with the SX
-    kernel, which tells what is needed, and a library with them replaces it."""
+def test_the_nlp_compiles_its_kernels_without_derivatives(cache, paper):
+    """The NLP differentiates its kernels itself (planners/_nlp_derivatives.py): each of the
+    point kernel's three functions (value, Jacobian, Hessian) is a library of its own, with
+    no derivative of CasADi's in it, and a second build loads them all."""
     from hybrid_opt.paths import sample_u
     from hybrid_opt.planners import _optimal_nlp as on
 
-    point = on.OptimalNLP._point_function(paper.robot, 1)
-    assert cmod.compiled(point, ()) is not None  # the function alone
-    manifest = next(cache.glob("point-*.json"))
-    assert json.loads(manifest.read_text())["derivatives"] == []
     st = on.Structure(
         on.robot_fingerprint(paper.robot),
         tuple(sample_u(11)),
@@ -196,9 +193,12 @@ def test_a_library_missing_a_derivative_is_extended(cache, paper):
     )
     nlp = on.OptimalNLP(paper.robot, st)
     assert nlp.kernels == "compiled"
-    needed = json.loads(manifest.read_text())["derivatives"]
-    assert any(n.startswith("adj1_") for n in needed) and any(n.startswith("fwd") for n in needed)
-    assert len(list(cache.glob("point-*.so"))) == 2  # the first one is left for its users
+    manifests = {p.name.split("-")[0]: json.loads(p.read_text()) for p in cache.glob("*.json")}
+    assert {"point", "point_jac", "point_hess"} <= set(manifests)
+    assert all(m["derivatives"] == [] for m in manifests.values())
+    compiled = cmod.stats.compiled
+    assert on.OptimalNLP(paper.robot, st).kernels == "compiled"
+    assert cmod.stats.compiled == compiled  # loaded, not compiled again
 
 
 def test_cache_dir_follows_the_environment(monkeypatch, tmp_path):
