@@ -38,7 +38,9 @@ def _solve(problem: Path, out: Path, cache: Path) -> float:
         args, env=env, capture_output=True, text=True, check=False, start_new_session=True
     )
     elapsed = time.perf_counter() - t0
-    if done.returncode != 0:  # a failed solve would be timed as a fast one
+    # a solve that failed would be timed as a fast one; not certified (3) and not timed (4)
+    # are results (the suite's infeasible problems)
+    if done.returncode not in (0, 3, 4):
         tail = (done.stderr or done.stdout).strip().splitlines()[-1:]
         raise RuntimeError(f"solve {problem.name} exited {done.returncode}: {' '.join(tail)}")
     return elapsed

@@ -49,6 +49,7 @@ Environment
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import functools
 import hashlib
@@ -83,6 +84,7 @@ __all__ = [
     "derivative_tree",
     "pending_jobs",
     "stats",
+    "together",
 ]
 
 _LOG = logging.getLogger(__name__)
@@ -224,12 +226,12 @@ def _compiler_id(cc: str) -> str:
         return ""
 
 
-def _function_key(fn: ca.Function) -> str:
+def _function_key(fn: ca.Function, text: str | None = None) -> str:
     """A digest of what a library depends on: the function's serialised expression graph
     (the robot geometry is in it), CasADi's version, the flags, the compiler, the machine
     (a cache on a home folder shared between machines of other kinds stays right)."""
     h = hashlib.sha256()
-    h.update(fn.serialize().encode())
+    h.update((fn.serialize() if text is None else text).encode())
     cc = _compiler() or ""
     for part in (ca.__version__, " ".join(_flags(fn)), _compiler_id(cc), platform.machine()):
         h.update(b"\0" + part.encode())
@@ -333,7 +335,8 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
     """
     if not compile_enabled():
         return None
-    key = _function_key(fn)
+    text = fn.serialize()  # the key's, and a background compile's
+    key = _function_key(fn, text)
     if key in _FAILED:
         return None
     try:
@@ -377,7 +380,7 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
                         "virtual machine is used"
                     )
                     return None
-                _schedule(fn, names, target, manifest_path)
+                _schedule(text, fn.name(), names, target, manifest_path)
                 return None  # the SX function until the library is in place
             _build(fn, functions, target)
         _write_manifest(manifest_path, names, target)
@@ -458,20 +461,45 @@ def _open_job(job: Path) -> int | None:
     return None
 
 
-def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Path) -> None:
+#: the jobs of a :func:`together` block, spawned when it ends; None outside one
+_BATCH: list | None = None
+
+
+@contextlib.contextmanager
+def together():
+    """The background compiles scheduled inside the block go to one process, started when
+    the block ends (an NLP's kernels: one interpreter's start instead of six)."""
+    global _BATCH
+    if _BATCH is not None:  # nested: the outer block spawns
+        yield
+        return
+    _BATCH = []
+    try:
+        yield
+    finally:
+        jobs, _BATCH = _BATCH, None
+        if jobs:
+            try:
+                _spawn(jobs)
+            except OSError as exc:  # the SX functions stay, as for one compile that fails
+                stats.fallbacks += 1
+                _notice(f"a background compile failed to start ({_first_line(exc)})")
+
+
+def _schedule(text: str, name: str, names: list[str], target: Path, manifest_path: Path) -> None:
     """Leave the compile of ``target`` to a background process: a job file (the function's
-    serialised graph, the derivatives, where the library and its manifest go) created
-    exclusively and locked, the lock handed to the compile's process (which holds it until
-    it ends), so that only one process compiles a library at a time and a compile that died
-    is noticed by the next process that needs its library."""
+    serialised graph ``text``, the derivatives, where the library and its manifest go)
+    created exclusively and locked, the lock handed to the compile's process (which holds it
+    until it ends), so that only one process compiles a library at a time and a compile that
+    died is noticed by the next process that needs its library."""
     fd = _open_job(_job_path(target))
     if fd is None:
         return  # another process compiles it
     job = _job_path(target)
     body = json.dumps(
         {
-            "function": fn.serialize(),
-            "name": fn.name(),
+            "function": text,
+            "name": name,
             "derivatives": names,
             "target": target.name,
             "manifest": manifest_path.name,
@@ -479,19 +507,30 @@ def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Pa
     )
     try:
         os.write(fd, body.encode())
-        os.set_inheritable(fd, True)
+    except BaseException:
+        job.unlink(missing_ok=True)
+        os.close(fd)
+        raise
+    stats.scheduled += 1
+    if _BATCH is not None:
+        _BATCH.append((job, fd))
+    else:
+        _spawn([(job, fd)])
+
+
+def _spawn(jobs: list[tuple[Path, int]]) -> None:
+    """Start the compiles' process (:mod:`~hybrid_opt._runtime.kernel_worker`) for the
+    ``jobs`` (job file, its locked descriptor: handed over) of one cache folder."""
+    try:
+        args = [str(os.getpgrp())]  # the command: compiled once it has ended
+        for job, fd in jobs:
+            os.set_inheritable(fd, True)
+            args += [str(job), str(fd)]
         devnull = os.devnull
         os.posix_spawn(
             sys.executable,
-            [
-                sys.executable,
-                "-m",
-                "hybrid_opt._runtime.kernel_worker",
-                str(job),
-                str(fd),
-                str(os.getpgrp()),  # the command: compiled once it has ended
-            ],
-            {**os.environ, "HYBRID_OPT_CACHE": str(target.parent)},
+            [sys.executable, "-m", "hybrid_opt._runtime.kernel_worker", *args],
+            {**os.environ, "HYBRID_OPT_CACHE": str(jobs[0][0].parent)},
             file_actions=[
                 (os.POSIX_SPAWN_OPEN, 0, devnull, os.O_RDONLY, 0),
                 (os.POSIX_SPAWN_OPEN, 1, devnull, os.O_WRONLY, 0),
@@ -504,11 +543,13 @@ def _schedule(fn: ca.Function, names: list[str], target: Path, manifest_path: Pa
             setpgroup=0,
         )
     except BaseException:
-        job.unlink(missing_ok=True)
+        for job, _ in jobs:
+            job.unlink(missing_ok=True)
+        stats.scheduled -= len(jobs)
         raise
     finally:
-        os.close(fd)  # the compile's process holds its own copy of the lock
-    stats.scheduled += 1
+        for _, fd in jobs:
+            os.close(fd)  # the compile's process holds its own copy of each lock
 
 
 def _failed_before(target: Path) -> str | None:

@@ -1,6 +1,7 @@
-"""The background compile of one kernel library: ``python -m hybrid_opt._runtime.kernel_worker
-JOB FD PGID`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`, detached, in a
-process group of its own).
+"""The background compile of kernel libraries: ``python -m hybrid_opt._runtime.kernel_worker
+PGID JOB FD [JOB FD ...]`` (started by :func:`hybrid_opt._runtime.kernel_cache.compiled`,
+detached, in a process group of its own; one process for the jobs of a
+:func:`~hybrid_opt._runtime.kernel_cache.together` block).
 
 It ignores the terminal's interrupt and hangup (the command they stop has handed its compile
 over), takes the least CPU priority there is (``SCHED_IDLE`` where Linux has it, and ``nice``
@@ -11,7 +12,7 @@ first. A compile beside the solve that asked for it slows that solve even at the
 priority (the caches and the memory it shares: the paper's ``fast`` plan on the virtual
 machine 1.19 s alone, 2.19-2.41 s beside its compiles), so it runs once the command is
 done, or beside a long one (a batch) after the wait. Then it bounds its CPU time by the
-compile's timeout and builds the job's library
+compile's timeout and builds each job's library in turn
 (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing is printed: it has no
 terminal; a failed build leaves no library and no job, and the next run that needs the
 library schedules it again.
@@ -59,32 +60,38 @@ def await_command(pgid: int, wait_s: float) -> bool:
 
 
 def main(argv: list[str]) -> int:
-    """Build the library of the job file ``argv[0]``, holding its lock (the descriptor
-    ``argv[1]``, handed over), once the process group ``argv[2]`` has ended (or after
-    :func:`command_wait_s`); 0 when built, 1 when not."""
+    """Build the library of each job file of ``argv[1:]`` (pairs: the job file, the
+    descriptor of its lock, handed over and held to the end) once the process group
+    ``argv[0]`` has ended (or after :func:`command_wait_s`); 0 when all were built, 1 when
+    one was not."""
     for sig in (signal.SIGINT, signal.SIGHUP):
         signal.signal(sig, signal.SIG_IGN)
     try:
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     except (AttributeError, OSError):
         pass  # not Linux: nice alone
-    if len(argv) > 2:
-        await_command(int(argv[2]), command_wait_s())
+    jobs = list(zip(argv[1::2], (int(fd) for fd in argv[2::2]), strict=False))
+    await_command(int(argv[0]), command_wait_s())
     # CasADi (about 0.15 s of CPU to import) only now, at the least priority
     from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
 
     try:
         os.nice(19)
         _, hard = resource.getrlimit(resource.RLIMIT_CPU)
-        cap = COMPILE_TIMEOUT_S if hard == resource.RLIM_INFINITY else min(COMPILE_TIMEOUT_S, hard)
+        cap = COMPILE_TIMEOUT_S * max(len(jobs), 1)
+        cap = cap if hard == resource.RLIM_INFINITY else min(cap, hard)
         resource.setrlimit(resource.RLIMIT_CPU, (cap, hard))
     except (OSError, ValueError):
         pass  # a priority or a limit this system refuses: the compile is still bounded in time
-    try:
-        build_job(argv[0], int(argv[1]) if len(argv) > 1 else None)
-    except Exception:  # no terminal to tell; the next run schedules it again
-        return 1
-    return 0
+    failed = 0
+    for job, fd in jobs:
+        try:
+            build_job(job, fd)
+        except Exception:  # no terminal to tell; the next run schedules it again
+            failed += 1
+        finally:
+            os.close(fd)  # its lock: the job is done
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ import casadi as ca
 import numpy as np
 
 from hybrid_opt._runtime.interrupts import raise_if_stopped
-from hybrid_opt._runtime.kernel_cache import compiled
+from hybrid_opt._runtime.kernel_cache import compiled, together
 from hybrid_opt.paths import bspline_basis, nominal_of, offset_basis
 from hybrid_opt.planners._nlp_declaration import Bound, Declaration, constant
 from hybrid_opt.planners._nlp_derivatives import Kernel, Lifted, differentiated
@@ -207,8 +207,10 @@ class OptimalNLP:
         # each function compiled from the cache where it is there (the others are scheduled
         # for a background compile, or compiled now: HYBRID_OPT_COMPILE), else the SX one
         built, counts = {}, [0, 0]
+        with together():  # one background process for all of them
+            fns_of = {k: [compiled(f, ()) for f in kn.functions()] for k, kn in kernels.items()}
         for k, kernel in kernels.items():
-            fns = [compiled(f, ()) for f in kernel.functions()]
+            fns = fns_of[k]
             counts[0] += sum(f is not None for f in fns)
             counts[1] += len(fns)
             built[k] = kernel.with_functions(

@@ -245,3 +245,25 @@ def test_a_long_command_gets_its_compile_after_the_wait(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_compiles_scheduled_together_go_to_one_process(cache, monkeypatch):
+    """An NLP's kernels: one background process for all of them, started when the block
+    ends, and every library built."""
+    spawned = []
+    spawn = cmod._spawn
+
+    def recorded(jobs):
+        spawned.append([job.name for job, _ in jobs])
+        spawn(jobs)
+
+    monkeypatch.setattr(cmod, "_spawn", recorded)
+    f, g = _function(21.0), _function(22.0)
+    with cmod.together():
+        assert cmod.compiled(f, ()) is None and cmod.compiled(g, ()) is None
+        assert spawned == []  # not yet
+    assert len(spawned) == 1 and len(spawned[0]) == 2
+    assert cmod.stats.scheduled == 2
+    _wait(cache)
+    assert cmod.compiled(f, ()) is not None and cmod.compiled(g, ()) is not None
+    assert cmod.stats.compiled == 0  # both built by the other process
