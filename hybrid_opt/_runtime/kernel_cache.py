@@ -7,11 +7,11 @@ seconds, so a library is built once per function (its serialised expression grap
 geometry is part of it), CasADi version and compiler flags, and loaded from the cache by
 every later process.
 
-A library holds the function and the derivatives an NLP asks of it: which ones (``fwd4_``,
-``adj1_``, ``fwd4_adj1_`` ...) depends on the NLP's sparsity, so they are *discovered*: the
-NLP is first built with the SX function, the derivatives CasADi made of it are read from its
-cache, and a library with all of them (and those any earlier NLP needed) is compiled. A
-manifest beside the libraries records which derivatives each function's library holds.
+A library holds the function and the derivatives of CasADi's named (``fwd4_``, ``adj1_``,
+``fwd4_adj1_`` ...: :func:`derivative_tree` collects those CasADi has made of a function);
+the optimal NLP asks for none, its kernels' Jacobians and Hessians being functions of their
+own (:mod:`hybrid_opt.planners._nlp_derivatives`). A manifest beside the libraries records
+which derivatives each function's library holds.
 
 By default a library the cache lacks is compiled **in the background**: a detached process
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
