@@ -20,6 +20,7 @@ library schedules it again.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import signal
@@ -90,7 +91,8 @@ def main(argv: list[str]) -> int:
         except Exception:  # no terminal to tell; the next run schedules it again
             failed += 1
         finally:
-            os.close(fd)  # its lock: the job is done
+            with contextlib.suppress(OSError):
+                os.close(fd)  # its lock: the job is done
     return 1 if failed else 0
 
 

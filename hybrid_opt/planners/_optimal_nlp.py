@@ -25,8 +25,9 @@ pair; the joints share a per-point kernel, each pair has its own).
 
 Lifting makes each nonlinear constraint depend on one point's few inputs, so the constraint
 Jacobian and the *exact* Hessian of the Lagrangian (which IPOPT uses: a limited-memory
-Hessian took 25x longer here) are block-diagonal and CasADi computes them with a handful of
-directional sweeps of the mapped per-point function. The NLP is built once per
+Hessian took 25x longer here) are block-diagonal: they are assembled from each per-point
+kernel's own symbolic Jacobian and Hessian (:mod:`~hybrid_opt.planners._nlp_derivatives`),
+mapped over the points. The NLP is built once per
 :class:`Structure` (robot, points, options) and cached; start, goal and v_max are parameters
 and the margins enter as bounds.
 """
