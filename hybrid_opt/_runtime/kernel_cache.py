@@ -93,9 +93,12 @@ _LOG = logging.getLogger(__name__)
 #: kernel) for a ~20 % faster Hessian (docs/performance.md): compiled without optimisation
 CFLAGS = ("-O0", "-shared", "-fPIC")
 #: functions compiled with other flags, by name: the ``fast`` objective's leg rates at -O1
-#: (their Hessian is most of a ``fast`` solve's function time: the paper's ``fast`` plan
-#: x0.90, medians of 25 pairs in one process; the compile ~4x longer, once per library)
-FLAGS_FOR = {"leg_rates": ("-O1", "-shared", "-fPIC")}
+#: (with their Jacobian and Hessian: the paper's ``fast`` plan 0.47-0.50 s against 0.55 s at
+#: -O0, 5 runs each in one process, and no longer to compile: 2.0 against 2.3 s for all its
+#: kernels). The point kernel's at -O1 gained another 0.05 s (0.45 s) for a compile three
+#: times as long (6.5 s): left at -O0
+_O1 = ("-O1", "-shared", "-fPIC")
+FLAGS_FOR = {"leg_rates": _O1, "leg_rates_jac": _O1, "leg_rates_hess": _O1}
 
 
 def _flags(fn: ca.Function) -> tuple[str, ...]:
