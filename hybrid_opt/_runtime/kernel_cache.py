@@ -82,9 +82,11 @@ __all__ = [
     "compile_mode",
     "compiled",
     "derivative_tree",
+    "mapped",
     "pending_jobs",
     "stats",
     "together",
+    "vm_threads",
 ]
 
 _LOG = logging.getLogger(__name__)
@@ -99,6 +101,24 @@ CFLAGS = ("-O0", "-shared", "-fPIC")
 #: times as long (6.5 s): left at -O0
 _O1 = ("-O1", "-shared", "-fPIC")
 FLAGS_FOR = {"leg_rates": _O1, "leg_rates_jac": _O1, "leg_rates_hess": _O1}
+
+
+def vm_threads() -> int:
+    """Threads for a function on CasADi's virtual machine: two where the process may run on
+    two processors (the paper's ``fast`` solve 1.23 s -> 0.78 s of wall time with an empty
+    cache, the same iterates: each point is evaluated alone)."""
+    return min(2, len(os.sched_getaffinity(0)))
+
+
+def mapped(fn: ca.Function, n: int) -> ca.Function:
+    """``fn`` mapped over ``n`` columns: on :func:`vm_threads` threads when it runs on the
+    virtual machine (an SX function); serial when compiled (the threads' hand-over costs
+    more than a compiled kernel's points: the paper's ``fast`` solve 0.40 -> 0.48 s). No
+    columns: ``fn`` itself (CasADi maps no function over none)."""
+    if n < 1:
+        return fn
+    threads = vm_threads() if fn.class_name() == "SXFunction" else 1
+    return fn.map(n, "thread", threads) if threads > 1 else fn.map(n)
 
 
 def _flags(fn: ca.Function) -> tuple[str, ...]:

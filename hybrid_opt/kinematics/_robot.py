@@ -462,7 +462,9 @@ class Robot:
         l, dl, ddl : np.ndarray, shape (M, 9)
             mm, mm per unit of the parameter, and per unit squared.
         """
-        out = self._leg_derivatives_numeric(
-            np.asarray(q, float).T, np.asarray(dq, float).T, np.asarray(ddq, float).T
-        )
+        from hybrid_opt._runtime.kernel_cache import mapped
+
+        q = np.asarray(q, float)
+        fn = mapped(self._leg_derivatives_numeric, q.shape[0])
+        out = fn(q.T, np.asarray(dq, float).T, np.asarray(ddq, float).T)
         return tuple(np.asarray(o).T for o in out)

@@ -25,11 +25,12 @@ so a compiled library needs no derivatives of its own.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+
+from hybrid_opt._runtime.kernel_cache import mapped
 
 __all__ = ["Kernel", "Lifted", "differentiated"]
 
@@ -141,19 +142,10 @@ class Lifted:
         return {"x": x, "p": p, "f": f, "g": g_real}, options
 
 
-def _threads() -> int:
-    """Threads for a kernel on CasADi's virtual machine: two where the process may run on
-    two processors (the paper's ``fast`` solve 1.23 s -> 0.78 s of wall time with an empty
-    cache, the same iterates: each point is evaluated alone)."""
-    return min(2, len(os.sched_getaffinity(0)))
-
-
 def _mapped(c: _Call, fn: ca.Function, *extra: ca.MX) -> list[ca.MX]:
-    """``fn`` mapped over the call's points: on two threads when it runs on the virtual
-    machine (a compiled kernel is faster than the threads' hand-over: serial)."""
-    threads = _threads() if fn.class_name() == "SXFunction" else 1
-    mapped = fn.map(c.n, "thread", threads) if threads > 1 else fn.map(c.n)
-    out = mapped(*c.diff, *c.const, *extra)
+    """``fn`` mapped over the call's points (on two threads on the virtual machine:
+    :func:`~hybrid_opt._runtime.kernel_cache.mapped`)."""
+    out = mapped(fn, c.n)(*c.diff, *c.const, *extra)
     return list(out) if isinstance(out, (list, tuple)) else [out]
 
 

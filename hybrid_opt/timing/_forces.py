@@ -59,7 +59,9 @@ def dynamic_forces(problem: Problem, path: PlannedPath, u, sd, sdd) -> np.ndarra
     sdd = np.asarray(sdd, dtype=float)[:, None]
     qd = dq * sd
     qdd = ddq * sd**2 + dq * sdd
-    fn = _function(problem).map(len(u))
+    from hybrid_opt._runtime.kernel_cache import mapped
+
+    fn = mapped(_function(problem), len(u))
     with np.errstate(all="ignore"):
         out = np.array(fn(q.T, qd.T, qdd.T)).T
     return np.where(np.isnan(out), np.inf, out)

@@ -273,3 +273,18 @@ def test_the_leg_rates_are_compiled_optimised_and_keyed_by_their_flags(cache, mo
     key = cmod._function_key(rates)
     monkeypatch.setattr(cmod, "FLAGS_FOR", {})
     assert cmod._function_key(rates) != key
+
+
+def test_a_function_on_the_virtual_machine_is_mapped_on_threads(cache, monkeypatch):
+    """SX functions map on two threads where the process has two processors (the same
+    values), a compiled one serially; no columns, the function itself."""
+    f = _function()
+    monkeypatch.setattr(cmod, "vm_threads", lambda: 2)
+    assert cmod.mapped(f, 8).class_name() == "ThreadMap"
+    x = np.random.default_rng(5).normal(size=(3, 7))  # an odd count: a helper around one
+    np.testing.assert_array_equal(np.asarray(cmod.mapped(f, 7)(x)), np.asarray(f.map(7)(x)))
+    g = cmod.compiled(f, ())
+    assert g is not None and cmod.mapped(g, 8).class_name() == "Map"
+    monkeypatch.setattr(cmod, "vm_threads", lambda: 1)
+    assert cmod.mapped(f, 8).class_name() == "Map"
+    assert cmod.mapped(f, 0) is f
