@@ -1,17 +1,16 @@
 """CasADi functions compiled to C once and kept in a persistent on-disk cache.
 
-CasADi evaluates an ``SX`` function (and the derivatives it builds of it) in a virtual
+CasADi evaluates an ``SX`` function in a virtual
 machine; the same function generated as C and compiled runs several times faster (the
 optimal planner's per-point kinematics: its Hessian 17x, its Jacobian 10x). Compiling costs
 seconds, so a library is built once per function (its serialised expression graph: the robot
 geometry is part of it), CasADi version and compiler flags, and loaded from the cache by
 every later process.
 
-A library holds the function and the derivatives of CasADi's named (``fwd4_``, ``adj1_``,
-``fwd4_adj1_`` ...: :func:`derivative_tree` collects those CasADi has made of a function);
-the optimal NLP asks for none, its kernels' Jacobians and Hessians being functions of their
-own (:mod:`hybrid_opt.planners._nlp_derivatives`). A manifest beside the libraries records
-which derivatives each function's library holds.
+A library holds one function: nothing differentiates a compiled one (the optimal NLP's
+kernels come with their Jacobians and Hessians as functions of their own,
+:mod:`hybrid_opt.planners._nlp_derivatives`). A manifest beside each library records its
+file and digest.
 
 By default a library the cache lacks is compiled **in the background**: a detached process
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
@@ -26,8 +25,8 @@ that failed is not tried again for a day (its reason noted beside the libraries)
 
 Safety: a library is compiled under a temporary name in the cache folder and renamed into
 place (atomic on one file system), and its manifest written after it, so concurrent
-processes never load a half-written one; each set of derivatives gets its own file name, so
-a library already loaded by another process is never overwritten. Without a C compiler
+processes never load a half-written one; a library already loaded by another process is
+never written over (a rebuilt one is a new file renamed into place). Without a C compiler
 (or with ``HYBRID_OPT_COMPILE=0``, or a cache folder that cannot be written) the SX
 function is used, after a one-line notice.
 
@@ -63,7 +62,6 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,7 +79,6 @@ __all__ = [
     "compile_enabled",
     "compile_mode",
     "compiled",
-    "derivative_tree",
     "mapped",
     "pending_jobs",
     "stats",
@@ -127,8 +124,6 @@ def _flags(fn: ca.Function) -> tuple[str, ...]:
 
 #: a compile taking longer than this is abandoned (the SX function is used)
 COMPILE_TIMEOUT_S = 300
-#: the number of derivative levels collected (the NLP needs the Hessian: two)
-_DEPTH = 3
 
 
 @dataclass
@@ -201,44 +196,6 @@ def _notice(message: str) -> None:
         _LOG.warning("hybrid_opt: %s", message)
 
 
-def derivative_tree(fn: ca.Function) -> dict[str, ca.Function]:
-    """``fn`` and the derivative functions CasADi has made of it so far (its cache, and their
-    caches in turn), by name; maps are skipped (they are MX wrappers, not compiled)."""
-    out: dict[str, ca.Function] = {}
-
-    def walk(f: ca.Function, depth: int):
-        out[f.name()] = f
-        if depth >= _DEPTH:
-            return
-        for name, g in f.cache().items():
-            if g.class_name() == "SXFunction" and name not in out:
-                walk(g, depth + 1)
-
-    walk(fn, 0)
-    return out
-
-
-_TOKEN = re.compile(r"^(fwd|adj)(\d+)$")
-
-
-def _derive(fn: ca.Function, name: str) -> ca.Function | None:
-    """The derivative of ``fn`` called ``name`` (``fwd4_adj1_<fn>``: CasADi's naming), or
-    None when the name is not a chain of forward and reverse derivatives."""
-    suffix = "_" + fn.name()
-    if name == fn.name():
-        return fn
-    if not name.endswith(suffix):
-        return None
-    g = fn
-    for token in reversed(name[: -len(suffix)].split("_")):
-        m = _TOKEN.match(token)
-        if m is None:
-            return None
-        k = int(m.group(2))
-        g = g.forward(k) if m.group(1) == "fwd" else g.reverse(k)
-    return g if g.name() == name else None
-
-
 @functools.lru_cache(maxsize=4)
 def _compiler_id(cc: str) -> str:
     """The compiler's first ``--version`` line (part of a library's key)."""
@@ -269,11 +226,11 @@ def _manifest_path(fn: ca.Function, key: str) -> Path:
 def _read_manifest(path: Path) -> dict:
     try:
         data = json.loads(path.read_text())
-        if isinstance(data, dict) and isinstance(data.get("derivatives"), list):
+        if isinstance(data, dict) and isinstance(data.get("library"), str):
             return data
     except (OSError, ValueError):
         pass
-    return {"derivatives": [], "library": None}
+    return {"library": None}
 
 
 def _digest(path: Path) -> str | None:
@@ -305,30 +262,17 @@ def _clean_stale(folder: Path) -> None:
             pass
 
 
-def _build(
-    fn: ca.Function,
-    functions: Iterable[ca.Function],
-    target: Path,
-    timeout: float = COMPILE_TIMEOUT_S,
-) -> None:
-    """Generate C for ``functions`` (with the ``fwd1_`` of each one that is differentiated
-    further: CasADi enables the derivatives of a loaded function only then) and compile it
-    to ``target`` through a temporary file in the same folder, renamed into place; the
-    compiler is stopped after ``timeout`` s."""
+def _build(fn: ca.Function, target: Path, timeout: float = COMPILE_TIMEOUT_S) -> None:
+    """Generate C for ``fn`` and compile it to ``target`` through a temporary file in the
+    same folder, renamed into place; the compiler is stopped after ``timeout`` s."""
     t0 = time.perf_counter()
     _clean_stale(target.parent)
-    funcs = {f.name(): f for f in functions}
-    for f in list(funcs.values()):
-        if any(other != f.name() and other.endswith("_" + f.name()) for other in funcs):
-            first = f.forward(1)
-            funcs.setdefault(first.name(), first)
     cc = _compiler()
     if cc is None:
         raise OSError("no C compiler")
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
         gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        for f in funcs.values():
-            gen.add(f, True)  # with the Jacobian sparsity, so CasADi colours as for SX
+        gen.add(fn)
         source = Path(gen.generate(tmp + os.sep))
         lib = Path(tmp) / (target.name + ".part")
         subprocess.run(
@@ -342,19 +286,15 @@ def _build(
     stats.compile_time_s += time.perf_counter() - t0
 
 
-def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function | None:
-    """The compiled form of an SX function with (at least) the derivatives ``needed``, from
-    the cache or compiled now; None when nothing is compiled (no compiler, compiling turned
-    off, or the compile failed: the caller keeps the SX function).
+def compiled(fn: ca.Function) -> ca.Function | None:
+    """The compiled form of an SX function, from the cache or compiled now (or scheduled:
+    :func:`compile_mode`); None when it is not at hand (no compiler, compiling turned off, a
+    compile under way or failed: the caller keeps the SX function).
 
     Parameters
     ----------
     fn : casadi.Function
         An SX function (its name names the library).
-    needed : iterable of str, or None
-        Names of derivative functions the library must hold (see :func:`derivative_tree`;
-        empty: the function alone); None to take the library the cache has, if any,
-        without compiling.
     """
     if not compile_enabled():
         return None
@@ -367,46 +307,32 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         folder.mkdir(parents=True, exist_ok=True)
         manifest_path = _manifest_path(fn, key)
         manifest = _read_manifest(manifest_path)
-        have = set(manifest["derivatives"])
         library = folder / str(manifest["library"]) if manifest["library"] else None
-        found = library is not None and library.is_file()
-        loaded = None
-        if found and (needed is None or set(needed) - {fn.name()} <= have):
+        if library is not None and library.is_file():
             # a library that is not the one compiled (truncated, say: loading it could crash
             # the process) is rebuilt; one this process has loaded was checked then
             if str(library) in _LOADED:
-                loaded = _LOADED[str(library)]
-            elif _digest(library) == manifest.get("sha256"):
+                return _LOADED[str(library)]
+            if _digest(library) == manifest.get("sha256"):
                 try:
-                    loaded = _load(fn.name(), library)
+                    return _load(fn.name(), library)
                 except RuntimeError as exc:  # compiled here, not loadable: rebuilt once
                     _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
-                    loaded = None
-            if loaded is None:
-                library.unlink(missing_ok=True)
-                have, needed = set(), set(have) if needed is None else needed
-        if loaded is not None or needed is None:
-            return loaded  # None: nothing cached; the caller discovers what it needs
-        needed = set(needed) - {fn.name()}
-        names = sorted(have | needed)
-        functions = [fn] + [g for g in (_derive(fn, n) for n in names) if g is not None]
-        names = sorted(f.name() for f in functions[1:])
-        set_key = hashlib.sha256(" ".join(names).encode()).hexdigest()[:12]
-        target = folder / f"{fn.name()}-{key}-{set_key}.so"
-        if not target.is_file():
-            if compile_mode() == "background":
-                failed = _failed_before(target)
-                if failed is not None:
-                    _FAILED.add(key)
-                    _notice(
-                        f"compiling {fn.name()} failed in the background ({failed}): CasADi's "
-                        "virtual machine is used"
-                    )
-                    return None
-                _schedule(text, fn.name(), names, target, manifest_path)
-                return None  # the SX function until the library is in place
-            _build(fn, functions, target)
-        _write_manifest(manifest_path, names, target)
+            library.unlink(missing_ok=True)
+        target = folder / f"{fn.name()}-{key}.so"
+        if compile_mode() == "background":
+            failed = _failed_before(target)
+            if failed is not None:
+                _FAILED.add(key)
+                _notice(
+                    f"compiling {fn.name()} failed in the background ({failed}): CasADi's "
+                    "virtual machine is used"
+                )
+                return None
+            _schedule(text, fn.name(), target, manifest_path)
+            return None  # the SX function until the library is in place
+        _build(fn, target)
+        _write_manifest(manifest_path, target)
         return _load(fn.name(), target)
     except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
         stats.fallbacks += 1
@@ -417,9 +343,8 @@ def compiled(fn: ca.Function, needed: Iterable[str] | None = ()) -> ca.Function 
         return None
 
 
-def _write_manifest(manifest_path: Path, names: list[str], target: Path) -> None:
+def _write_manifest(manifest_path: Path, target: Path) -> None:
     record = {
-        "derivatives": names,
         "library": target.name,
         "sha256": _digest(target),
         "casadi": ca.__version__,
@@ -433,7 +358,7 @@ BACKGROUND_TIMEOUT_S = 3600
 #: how long a failed background compile is not tried again (s)
 FAILED_RETRY_S = 86400.0
 #: the names a job may give its library and manifest (plain names in the cache folder)
-_LIBRARY_NAME = re.compile(r"^[A-Za-z0-9_]+-[0-9a-f]{24}-[0-9a-f]{12}\.so$")
+_LIBRARY_NAME = re.compile(r"^[A-Za-z0-9_]+-[0-9a-f]{24}\.so$")
 _MANIFEST_NAME = re.compile(r"^[A-Za-z0-9_]+-[0-9a-f]{24}\.json$")
 
 
@@ -509,9 +434,9 @@ def together():
                 _notice(f"a background compile failed to start ({_first_line(exc)})")
 
 
-def _schedule(text: str, name: str, names: list[str], target: Path, manifest_path: Path) -> None:
+def _schedule(text: str, name: str, target: Path, manifest_path: Path) -> None:
     """Leave the compile of ``target`` to a background process: a job file (the function's
-    serialised graph ``text``, the derivatives, where the library and its manifest go)
+    serialised graph ``text``, where the library and its manifest go)
     created exclusively and locked, the lock handed to the compile's process (which holds it
     until it ends), so that only one process compiles a library at a time and a compile that
     died is noticed by the next process that needs its library."""
@@ -523,7 +448,6 @@ def _schedule(text: str, name: str, names: list[str], target: Path, manifest_pat
         {
             "function": text,
             "name": name,
-            "derivatives": names,
             "target": target.name,
             "manifest": manifest_path.name,
         }
@@ -611,18 +535,13 @@ def build_job(job: Path, lock_fd: int | None = None) -> Path:
             and _LIBRARY_NAME.match(spec["target"])
             and isinstance(spec.get("manifest"), str)
             and _MANIFEST_NAME.match(spec["manifest"])
-            and isinstance(spec.get("derivatives"), list)
-            and all(isinstance(n, str) for n in spec["derivatives"])
         ):
             raise ValueError(f"{job.name}: not a job of the kernel cache")
         target = folder / spec["target"]
         fn = ca.Function.deserialize(spec["function"])
-        functions = [fn] + [
-            g for g in (_derive(fn, n) for n in spec["derivatives"]) if g is not None
-        ]
         if not target.is_file():
-            _build(fn, functions, target, timeout=BACKGROUND_TIMEOUT_S)
-        _write_manifest(folder / spec["manifest"], list(spec["derivatives"]), target)
+            _build(fn, target, timeout=BACKGROUND_TIMEOUT_S)
+        _write_manifest(folder / spec["manifest"], target)
         return target
     except Exception as exc:
         if target is not None:

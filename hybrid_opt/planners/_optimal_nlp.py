@@ -209,7 +209,7 @@ class OptimalNLP:
         # for a background compile, or compiled now: HYBRID_OPT_COMPILE), else the SX one
         built, counts = {}, [0, 0]
         with together():  # one background process for all of them
-            fns_of = {k: [compiled(f, ()) for f in kn.functions()] for k, kn in kernels.items()}
+            fns_of = {k: [compiled(f) for f in kn.functions()] for k, kn in kernels.items()}
         for k, kernel in kernels.items():
             fns = fns_of[k]
             counts[0] += sum(f is not None for f in fns)

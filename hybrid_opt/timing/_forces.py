@@ -46,7 +46,7 @@ def _function(problem: Problem):
         sx = dynamic_forces_function(problem.robot.geometry, problem.load)
         # compiled to C through the kernel cache (about 0.4 s once per robot and load, then
         # 5x the virtual machine); the SX function where nothing compiles
-        fn = _FUNCTIONS[problem] = compiled(sx, ()) or sx
+        fn = _FUNCTIONS[problem] = compiled(sx) or sx
     return fn
 
 

@@ -44,13 +44,13 @@ def _wait(folder: Path) -> None:
 def test_the_first_call_goes_on_and_a_later_one_loads_the_library(cache):
     f = _function()
     assert cmod.compile_mode() == "background"
-    assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # the caller keeps the SX one
+    assert cmod.compiled(f) is None  # the caller keeps the SX one
     assert cmod.stats.scheduled == 1 and cmod.stats.compiled == 0  # not compiled here
     assert len(cmod.pending_jobs(cache)) == 1
-    assert cmod.compiled(f, cmod.derivative_tree(f)) is None  # under way: not scheduled again
+    assert cmod.compiled(f) is None  # under way: not scheduled again
     assert cmod.stats.scheduled == 1
     _wait(cache)
-    g = cmod.compiled(f, cmod.derivative_tree(f))
+    g = cmod.compiled(f)
     assert g is not None and g.class_name() == "External"
     assert (cmod.stats.compiled, cmod.stats.loaded) == (0, 1)  # built by the other process
     for v in np.random.default_rng(3).normal(size=(5, 3)):
@@ -69,7 +69,7 @@ def test_concurrent_first_runs_compile_each_library_once(cache):
         x = ca.SX.sym("x", 3)
         y = ca.vertcat(ca.sin(x[0]) * x[1] * 5.0, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
         f = ca.Function("kernel", [x], [y])
-        g = c.compiled(f, c.derivative_tree(f))
+        g = c.compiled(f)
         print("none" if g is None else g.class_name(), c.stats.scheduled)
         """
     )
@@ -97,18 +97,17 @@ def test_a_cache_folder_that_cannot_be_made_degrades_with_one_notice(
     blocker.write_text("not a folder")
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(blocker / "cache"))
     with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
-        assert cmod.compiled(_function(2.0), ()) is None
-        assert cmod.compiled(_function(3.0), ()) is None
+        assert cmod.compiled(_function(2.0)) is None
+        assert cmod.compiled(_function(3.0)) is None
     notices = [r for r in caplog.records if "virtual machine is used" in r.getMessage()]
     assert len(notices) == 1
     assert cmod.stats.fallbacks == 2 and cmod.stats.scheduled == 0
 
 
 def _target(cache: Path, f: ca.Function) -> Path:
-    import hashlib
 
     key = cmod._function_key(f)
-    return cache / f"{f.name()}-{key}-{hashlib.sha256(b'').hexdigest()[:12]}.so"
+    return cache / f"{f.name()}-{key}.so"
 
 
 def test_a_dead_compile_is_scheduled_again(cache):
@@ -118,10 +117,10 @@ def test_a_dead_compile_is_scheduled_again(cache):
     cache.mkdir(parents=True, exist_ok=True)
     stale = cmod._job_path(_target(cache, g))
     stale.write_text("{}")  # no process holds its lock
-    assert cmod.compiled(g, ()) is None
+    assert cmod.compiled(g) is None
     assert cmod.stats.scheduled == 1  # replaced by a live job
     _wait(cache)
-    assert cmod.compiled(g, ()) is not None
+    assert cmod.compiled(g) is not None
 
 
 def test_a_failed_background_compile_is_told_once_and_not_retried(cache, monkeypatch, caplog):
@@ -129,14 +128,14 @@ def test_a_failed_background_compile_is_told_once_and_not_retried(cache, monkeyp
     process says so once and stays on the virtual machine instead of compiling again."""
     f = _function(8.0)
     monkeypatch.setenv("CC", "/bin/false")  # a compiler that always fails, here and there
-    assert cmod.compiled(f, ()) is None
+    assert cmod.compiled(f) is None
     _wait(cache)
     failed = list(cache.glob(".failed-*.txt"))
     assert len(failed) == 1 and failed[0].read_text().strip()
     monkeypatch.setattr(cmod, "_FAILED", set())
     with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
-        assert cmod.compiled(f, ()) is None
-        assert cmod.compiled(f, ()) is None
+        assert cmod.compiled(f) is None
+        assert cmod.compiled(f) is None
     assert cmod.stats.scheduled == 1  # not scheduled again
     told = [r for r in caplog.records if "failed in the background" in r.getMessage()]
     assert len(told) == 1
@@ -145,7 +144,7 @@ def test_a_failed_background_compile_is_told_once_and_not_retried(cache, monkeyp
 def test_a_job_naming_a_file_outside_the_cache_is_refused(cache):
     cache.mkdir(parents=True, exist_ok=True)
     job = cache / ".job-evil.json"
-    job.write_text(json.dumps({"function": "", "derivatives": [], "target": "../x.so",
+    job.write_text(json.dumps({"function": "", "target": "../x.so",
                                "manifest": "../x.json"}))  # fmt: skip
     with pytest.raises(ValueError, match="not a job of the kernel cache"):
         cmod.build_job(job)
@@ -204,7 +203,7 @@ _HOLDER = textwrap.dedent(
     from hybrid_opt._runtime import kernel_cache as c
     x = ca.SX.sym("x", 3)
     f = ca.Function("kernel", [x], [ca.sin(x[0]) * x[1] * float(sys.argv[1])])
-    assert c.compiled(f, ()) is None and c.stats.scheduled == 1
+    assert c.compiled(f) is None and c.stats.scheduled == 1
     print("scheduled", flush=True)
     time.sleep(float(sys.argv[2]))
     """
@@ -260,10 +259,10 @@ def test_compiles_scheduled_together_go_to_one_process(cache, monkeypatch):
     monkeypatch.setattr(cmod, "_spawn", recorded)
     f, g = _function(21.0), _function(22.0)
     with cmod.together():
-        assert cmod.compiled(f, ()) is None and cmod.compiled(g, ()) is None
+        assert cmod.compiled(f) is None and cmod.compiled(g) is None
         assert spawned == []  # not yet
     assert len(spawned) == 1 and len(spawned[0]) == 2
     assert cmod.stats.scheduled == 2
     _wait(cache)
-    assert cmod.compiled(f, ()) is not None and cmod.compiled(g, ()) is not None
+    assert cmod.compiled(f) is not None and cmod.compiled(g) is not None
     assert cmod.stats.compiled == 0  # both built by the other process

@@ -30,22 +30,16 @@ def cache(tmp_path, monkeypatch):
 _function = small_function
 
 
-def test_a_compiled_function_gives_the_sx_numbers_and_its_derivatives(cache):
+def test_a_compiled_function_gives_the_sx_numbers(cache):
     f = _function()
-    x = ca.MX.sym("x", 3)
-    hess_sx = ca.Function("h", [x], [ca.hessian(ca.sumsqr(f(x)), x)[0]])
-    fd = f.reverse(1).forward(2)  # a forward-over-reverse derivative, as an NLP asks
-    g = cmod.compiled(f, cmod.derivative_tree(f))
+    g = cmod.compiled(f)
     assert g is not None and g.class_name() == "External"
-    assert fd.name() in json.loads(next(cache.glob("kernel-*.json")).read_text())["derivatives"]
-    hess_c = ca.Function("h", [x], [ca.hessian(ca.sumsqr(g(x)), x)[0]])
+    manifest = json.loads(next(cache.glob("kernel-*.json")).read_text())
+    assert (cache / manifest["library"]).is_file()
     rng = np.random.default_rng(1)
     for _ in range(5):
         v = rng.normal(size=3)
         np.testing.assert_allclose(np.asarray(g(v)), np.asarray(f(v)), rtol=0, atol=1e-14)
-        np.testing.assert_allclose(
-            np.asarray(hess_c(v)), np.asarray(hess_sx(v)), rtol=1e-13, atol=1e-13
-        )
     assert cmod.stats.compiled == 1
 
 
@@ -86,7 +80,7 @@ def test_concurrent_compiles_leave_one_whole_library(cache):
         x = ca.SX.sym("x", 3)
         y = ca.vertcat(ca.sin(x[0]) * x[1] * 5.0, ca.sqrt(x[2] ** 2 + 1.0) + x[0] * x[2])
         f = ca.Function("kernel", [x], [y])
-        g = c.compiled(f, c.derivative_tree(f))
+        g = c.compiled(f)
         print(g.class_name(), float(g([1, 2, 3])[0]))
         """
     )
@@ -114,7 +108,7 @@ def test_a_corrupt_library_is_rebuilt(cache):
     part.write_bytes(lib.read_bytes()[:1000])
     os.replace(part, lib)
     cmod._LOADED.clear()
-    g = cmod.compiled(f, None)
+    g = cmod.compiled(f)
     assert g is not None and float(g([1, 2, 3])[0]) == pytest.approx(np.sin(1.0) * 4)
     assert cmod.stats.compiled == 2
 
@@ -177,8 +171,8 @@ def test_the_nlp_takes_the_same_iterates_compiled_and_in_the_virtual_machine(
 
 def test_the_nlp_compiles_its_kernels_without_derivatives(cache, paper):
     """The NLP differentiates its kernels itself (planners/_nlp_derivatives.py): each of the
-    point kernel's three functions (value, Jacobian, Hessian) is a library of its own, with
-    no derivative of CasADi's in it, and a second build loads them all."""
+    point kernel's three functions (value, Jacobian, Hessian) is a library of its own, and a
+    second build loads them all."""
     from hybrid_opt.paths import sample_u
     from hybrid_opt.planners import _optimal_nlp as on
 
@@ -195,7 +189,7 @@ def test_the_nlp_compiles_its_kernels_without_derivatives(cache, paper):
     assert nlp.kernels == "compiled"
     manifests = {p.name.split("-")[0]: json.loads(p.read_text()) for p in cache.glob("*.json")}
     assert {"point", "point_jac", "point_hess"} <= set(manifests)
-    assert all(m["derivatives"] == [] for m in manifests.values())
+    assert all((cache / m["library"]).is_file() for m in manifests.values())
     compiled = cmod.stats.compiled
     assert on.OptimalNLP(paper.robot, st).kernels == "compiled"
     assert cmod.stats.compiled == compiled  # loaded, not compiled again
@@ -227,7 +221,7 @@ def test_a_library_that_cannot_be_loaded_is_rebuilt(cache, caplog):
     manifest.write_text(json.dumps(record))
     cmod._LOADED.clear()
     with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
-        g = cmod.compiled(f, None)
+        g = cmod.compiled(f)
     assert g is not None and float(g([1, 2, 3])[0]) == pytest.approx(np.sin(1.0) * 14)
     assert "loading" in caplog.text and "rebuilt" in caplog.text
     assert cmod.stats.compiled == 2
@@ -283,7 +277,7 @@ def test_a_function_on_the_virtual_machine_is_mapped_on_threads(cache, monkeypat
     assert cmod.mapped(f, 8).class_name() == "ThreadMap"
     x = np.random.default_rng(5).normal(size=(3, 7))  # an odd count: a helper around one
     np.testing.assert_array_equal(np.asarray(cmod.mapped(f, 7)(x)), np.asarray(f.map(7)(x)))
-    g = cmod.compiled(f, ())
+    g = cmod.compiled(f)
     assert g is not None and cmod.mapped(g, 8).class_name() == "Map"
     monkeypatch.setattr(cmod, "vm_threads", lambda: 1)
     assert cmod.mapped(f, 8).class_name() == "Map"
