@@ -1,11 +1,10 @@
 """CasADi functions compiled to C once and kept in a persistent on-disk cache.
 
-CasADi evaluates an ``SX`` function in a virtual
-machine; the same function generated as C and compiled runs several times faster (the
-optimal planner's per-point kinematics: its Hessian 17x, its Jacobian 10x). Compiling costs
-seconds, so a library is built once per function (its serialised expression graph: the robot
-geometry is part of it), CasADi version and compiler flags, and loaded from the cache by
-every later process.
+CasADi evaluates an ``SX`` function in a virtual machine; the same function generated as C
+and compiled runs several times faster (the paper's ``fast`` solve: the NLP's Hessian 0.51
+-> 0.09 s, its Jacobian 0.28 -> 0.06 s). Compiling costs seconds, so a library is built
+once per function (its serialised expression graph: the robot geometry is part of it),
+CasADi version and compiler flags, and loaded from the cache by every later process.
 
 A library holds one function: nothing differentiates a compiled one (the optimal NLP's
 kernels come with their Jacobians and Hessians as functions of their own,
@@ -16,7 +15,8 @@ By default a library the cache lacks is compiled **in the background**: a detach
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
 process group of its own so that it outlives the command and its signals) builds it from the
 function's serialised graph once the command has ended (or after ``HYBRID_OPT_COMPILE_WAIT``
-seconds of a long one), while the command goes on with the SX function. The first run
+seconds of a long one; at once where the last compile of that library died, as when a
+container ends with its command), while the command goes on with the SX function. The first run
 on an empty cache is then about as fast as the virtual machine, and every later run loads
 the library. A job file per library, created exclusively and locked by the compile's
 process until it ends, makes concurrent first runs (two terminals, batch workers) compile
@@ -104,7 +104,8 @@ def vm_threads() -> int:
     """Threads for a function on CasADi's virtual machine: two where the process may run on
     two processors (the paper's ``fast`` solve 1.23 s -> 0.78 s of wall time with an empty
     cache, the same iterates: each point is evaluated alone)."""
-    return min(2, len(os.sched_getaffinity(0)))
+    affinity = getattr(os, "sched_getaffinity", None)  # Linux
+    return min(2, len(affinity(0)) if affinity is not None else os.cpu_count() or 1)
 
 
 def mapped(fn: ca.Function, n: int) -> ca.Function:
@@ -329,7 +330,7 @@ def compiled(fn: ca.Function) -> ca.Function | None:
                     "virtual machine is used"
                 )
                 return None
-            _schedule(text, fn.name(), target, manifest_path)
+            _schedule(text, fn.name(), target, manifest_path, key)
             return None  # the SX function until the library is in place
         _build(fn, target)
         _write_manifest(manifest_path, target)
@@ -371,19 +372,40 @@ def _failed_path(target: Path) -> Path:
 
 
 def pending_jobs(folder: Path | None = None) -> list[Path]:
-    """The background compiles not finished yet (their job files) in the cache folder."""
+    """The background compiles not finished yet in the cache folder: their job files whose
+    lock a live process holds (the file of a compile that died is not one: the next run
+    that needs its library replaces it)."""
     folder = cache_dir() if folder is None else Path(folder)
     try:
-        return sorted(folder.glob(".job-*.json"))
+        jobs = sorted(folder.glob(".job-*.json"))
     except OSError:
         return []
+    return [job for job in jobs if _held(job)]
 
 
-def _open_job(job: Path) -> int | None:
+def _held(job: Path) -> bool:
+    """Whether a live process holds the job file's lock (True when it cannot be told)."""
+    try:
+        fd = os.open(job, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except FileNotFoundError:
+        return False
+    except OSError:
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
+def _open_job(job: Path) -> tuple[int, bool] | None:
     """A new job file, created exclusively and locked (the lock is the compile's: its process
-    holds it to the end), or None when a live compile holds one. A job file whose lock is
-    free belongs to a compile that died: it is replaced."""
+    holds it to the end), and whether it replaced one; None when a live compile holds one. A
+    job file whose lock is free belongs to a compile that died: it is replaced."""
     flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+    replaced = False
     for _ in range(2):
         try:
             fd = os.open(job, flags, 0o600)
@@ -399,13 +421,14 @@ def _open_job(job: Path) -> int | None:
             finally:
                 os.close(old)
             job.unlink(missing_ok=True)  # its compile died: replaced
+            replaced = True
             continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:  # taken by another between create and lock: theirs
             os.close(fd)
             return None
-        return fd
+        return fd, replaced
     return None
 
 
@@ -431,18 +454,20 @@ def together():
                 _spawn(jobs)
             except OSError as exc:  # the SX functions stay, as for one compile that fails
                 stats.fallbacks += 1
+                _FAILED.update(key for *_, key in jobs)
                 _notice(f"a background compile failed to start ({_first_line(exc)})")
 
 
-def _schedule(text: str, name: str, target: Path, manifest_path: Path) -> None:
+def _schedule(text: str, name: str, target: Path, manifest_path: Path, key: str) -> None:
     """Leave the compile of ``target`` to a background process: a job file (the function's
     serialised graph ``text``, where the library and its manifest go)
     created exclusively and locked, the lock handed to the compile's process (which holds it
     until it ends), so that only one process compiles a library at a time and a compile that
     died is noticed by the next process that needs its library."""
-    fd = _open_job(_job_path(target))
-    if fd is None:
+    opened = _open_job(_job_path(target))
+    if opened is None:
         return  # another process compiles it
+    fd, replaced = opened
     job = _job_path(target)
     body = json.dumps(
         {
@@ -460,17 +485,22 @@ def _schedule(text: str, name: str, target: Path, manifest_path: Path) -> None:
         raise
     stats.scheduled += 1
     if _BATCH is not None:
-        _BATCH.append((job, fd))
+        _BATCH.append((job, fd, replaced, key))
     else:
-        _spawn([(job, fd)])
+        _spawn([(job, fd, replaced, key)])
 
 
-def _spawn(jobs: list[tuple[Path, int]]) -> None:
+def _spawn(jobs: list[tuple[Path, int, bool, str]]) -> None:
     """Start the compiles' process (:mod:`~hybrid_opt._runtime.kernel_worker`) for the
-    ``jobs`` (job file, its locked descriptor: handed over) of one cache folder."""
+    ``jobs`` (job file, its locked descriptor: handed over, whether it replaced a dead
+    one, the function's key) of one cache folder. It waits for this command to end, unless
+    a job replaced one whose compile died: a process killed with its command (a container's
+    or a CI job's end) would never compile if it always waited, so that one starts at once."""
     try:
-        args = [str(os.getpgrp())]  # the command: compiled once it has ended
-        for job, fd in jobs:
+        died_before = any(replaced for _, _, replaced, _ in jobs)
+        # the command's process group: compiled once it has ended; 0: at once
+        args = ["0" if died_before else str(max(os.getpgrp(), 0))]
+        for job, fd, *_ in jobs:
             os.set_inheritable(fd, True)
             args += [str(job), str(fd)]
         devnull = os.devnull
@@ -490,12 +520,12 @@ def _spawn(jobs: list[tuple[Path, int]]) -> None:
             setpgroup=0,
         )
     except BaseException:
-        for job, _ in jobs:
+        for job, *_ in jobs:
             job.unlink(missing_ok=True)
         stats.scheduled -= len(jobs)
         raise
     finally:
-        for _, fd in jobs:
+        for _, fd, *_ in jobs:
             os.close(fd)  # the compile's process holds its own copy of each lock
 
 

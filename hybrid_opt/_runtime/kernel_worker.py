@@ -4,18 +4,19 @@ detached, in a process group of its own; one process for the jobs of a
 :func:`~hybrid_opt._runtime.kernel_cache.together` block).
 
 It ignores the terminal's interrupt and hangup (the command they stop has handed its compile
-over), takes the least CPU priority there is (``SCHED_IDLE`` where Linux has it, and ``nice``
-19, both inherited by the compiler) before it imports CasADi, and waits for the command
-that started it to end (its process group PGID, a shell's job, to be empty) or for
-``HYBRID_OPT_COMPILE_WAIT`` seconds (default :data:`COMMAND_WAIT_S`), whichever comes
-first. A compile beside the solve that asked for it slows that solve even at the least
-priority (the caches and the memory it shares: the paper's ``fast`` plan on the virtual
-machine 1.19 s alone, 2.19-2.41 s beside its compiles), so it runs once the command is
-done, or beside a long one (a batch) after the wait. Then it bounds its CPU time by the
-compile's timeout and builds each job's library in turn
+over), takes the least CPU priority there is (``SCHED_IDLE`` where Linux has it, before it
+imports CasADi; then ``nice`` 19; both inherited by the compiler), and waits for the command
+that started it to end (its process group PGID, a shell's job, to be empty; PGID 0: no
+wait) or for ``HYBRID_OPT_COMPILE_WAIT`` seconds (default :data:`COMMAND_WAIT_S`, at most
+:data:`MAX_WAIT_S`), whichever comes first. A compile beside the solve that asked for it
+slows that solve even at the least priority (the caches and the memory it shares: the
+paper's ``fast`` plan on the virtual machine 1.19 s alone, 2.19-2.41 s beside its
+compiles), so it runs once the command is done, or beside a long one (a batch) after the
+wait. Then it bounds its CPU time by the compile's timeout and builds each job's library in
+turn
 (:func:`~hybrid_opt._runtime.kernel_cache.build_job`). Nothing is printed: it has no
-terminal; a failed build leaves no library and no job, and the next run that needs the
-library schedules it again.
+terminal; a failed build leaves no library, no job and a ``.failed-*`` note with its reason
+(no run tries it again for a day).
 """
 
 from __future__ import annotations
@@ -27,21 +28,24 @@ import signal
 import sys
 import time
 
-__all__ = ["COMMAND_WAIT_S", "command_wait_s", "main"]
+__all__ = ["COMMAND_WAIT_S", "MAX_WAIT_S", "command_wait_s", "main"]
 
 #: the longest a compile waits for the command that asked for it to end (s)
 COMMAND_WAIT_S = 30.0
+#: the most ``HYBRID_OPT_COMPILE_WAIT`` may ask (s): a waiting compile holds its jobs' locks
+MAX_WAIT_S = 3600.0
 #: how often it looks (s)
 _POLL_S = 0.05
 
 
 def command_wait_s() -> float:
-    """``HYBRID_OPT_COMPILE_WAIT`` (s, >= 0), else :data:`COMMAND_WAIT_S`."""
+    """``HYBRID_OPT_COMPILE_WAIT`` (s, 0 to :data:`MAX_WAIT_S`), else
+    :data:`COMMAND_WAIT_S`."""
     try:
         value = float(os.environ.get("HYBRID_OPT_COMPILE_WAIT", COMMAND_WAIT_S))
     except ValueError:
         return COMMAND_WAIT_S
-    return value if value >= 0 else COMMAND_WAIT_S
+    return min(value, MAX_WAIT_S) if value >= 0 else COMMAND_WAIT_S  # NaN: >= is False
 
 
 def await_command(pgid: int, wait_s: float) -> bool:
@@ -72,7 +76,8 @@ def main(argv: list[str]) -> int:
     except (AttributeError, OSError):
         pass  # not Linux: nice alone
     jobs = list(zip(argv[1::2], (int(fd) for fd in argv[2::2]), strict=False))
-    await_command(int(argv[0]), command_wait_s())
+    if int(argv[0]) > 0:
+        await_command(int(argv[0]), command_wait_s())
     # CasADi (about 0.15 s of CPU to import) only now, at the least priority
     from hybrid_opt._runtime.kernel_cache import COMPILE_TIMEOUT_S, build_job
 
@@ -88,7 +93,7 @@ def main(argv: list[str]) -> int:
     for job, fd in jobs:
         try:
             build_job(job, fd)
-        except Exception:  # no terminal to tell; the next run schedules it again
+        except Exception:  # no terminal to tell: build_job left its .failed-* note
             failed += 1
         finally:
             with contextlib.suppress(OSError):

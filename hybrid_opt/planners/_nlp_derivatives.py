@@ -110,6 +110,9 @@ class Lifted:
         placeholders, and ``jac_g`` and ``hess_lag`` assembled from the kernels' derivatives
         (with ``no_nlp_grad``: CasADi's gradient of the Lagrangian would differentiate the
         kernels)."""
+        for c in self.calls:
+            if any(ca.depends_on(arg, x) for arg in c.const):
+                raise ValueError(f"{c.kernel.value.name()}: a constant input depends on x")
         ys = [y for c in self.calls for y in c.outputs]
         y_all = ca.vertcat(*[ca.vec(y) for y in ys])
         real = [out for c in self.calls for out in _mapped(c, c.kernel.value)]
@@ -157,7 +160,10 @@ def _variable_index(c: _Call, x: ca.MX) -> np.ndarray:
         rows, cols = jac.sparsity().get_triplet()
         index = np.full(arg.numel(), -1)
         index[np.asarray(rows, dtype=int)] = cols
-        ones = not ca.depends_on(jac, x) and np.all(np.asarray(ca.evalf(jac.nz[:])) == 1.0)
+        try:  # a selection's Jacobian is constant ones (evalf: no symbol left in it)
+            ones = bool(np.all(np.asarray(ca.evalf(jac.nz[:])) == 1.0))
+        except RuntimeError:
+            ones = False
         if len(rows) != arg.numel() or (index < 0).any() or not ones:
             raise ValueError(f"{c.kernel.value.name()}: an input is not a selection of variables")
         parts.append(index.reshape(arg.shape, order="F"))

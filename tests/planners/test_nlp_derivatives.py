@@ -123,3 +123,14 @@ def test_a_kernel_input_that_is_not_a_variable_is_refused():
     x = ca.vec(zz)
     with pytest.raises(ValueError, match="not a selection"):
         calls.problem(x, ca.MX.sym("p", 0), ca.sumsqr(x), ca.vec(y))
+
+
+def test_a_constant_input_that_depends_on_the_variables_is_refused():
+    z, c = ca.SX.sym("z", 2), ca.SX.sym("c", 2)
+    kernel = nd.differentiated(ca.Function("k", [z, c], [z[0] * z[1] * c[0]]), 1)
+    zz = ca.MX.sym("Z", 2, 3)
+    calls = nd.Lifted()
+    (y,) = calls.call(kernel, 3, [zz], [zz**2])
+    x = ca.vec(zz)
+    with pytest.raises(ValueError, match="constant input depends"):
+        calls.problem(x, ca.MX.sym("p", 0), ca.sumsqr(x), ca.vec(y))

@@ -253,7 +253,7 @@ def test_compiles_scheduled_together_go_to_one_process(cache, monkeypatch):
     spawn = cmod._spawn
 
     def recorded(jobs):
-        spawned.append([job.name for job, _ in jobs])
+        spawned.append([job.name for job, *_ in jobs])
         spawn(jobs)
 
     monkeypatch.setattr(cmod, "_spawn", recorded)
@@ -266,3 +266,27 @@ def test_compiles_scheduled_together_go_to_one_process(cache, monkeypatch):
     _wait(cache)
     assert cmod.compiled(f) is not None and cmod.compiled(g) is not None
     assert cmod.stats.compiled == 0  # both built by the other process
+
+
+def test_after_a_compile_that_died_the_next_starts_at_once(tmp_path):
+    """A compile killed with its command (a container's end) left its job: the next command's
+    compile replaces it and starts at once, beside the command, instead of waiting for an end
+    that would kill it again; a dead job is not a pending one."""
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("kernel", [x], [ca.sin(x[0]) * x[1] * 13.0])  # the holder's function
+    stale = cmod._job_path(_target(cache, f))
+    stale.write_text("{}")  # nobody holds its lock
+    assert cmod.pending_jobs(cache) == []
+    proc = _holder(cache, 13.0, 90.0, HYBRID_OPT_COMPILE_WAIT="80")  # a wait it must skip
+    try:
+        end = time.monotonic() + 30.0  # a small compile takes a few seconds at most
+        while cmod.pending_jobs(cache):
+            assert time.monotonic() < end, "the compile waited for the command"
+            time.sleep(0.1)
+        assert proc.poll() is None  # built while the command still runs
+        assert len(list(cache.glob("kernel-*.so"))) == 1
+    finally:
+        proc.kill()
+        proc.wait()

@@ -282,3 +282,11 @@ def test_a_function_on_the_virtual_machine_is_mapped_on_threads(cache, monkeypat
     monkeypatch.setattr(cmod, "vm_threads", lambda: 1)
     assert cmod.mapped(f, 8).class_name() == "Map"
     assert cmod.mapped(f, 0) is f
+
+
+def test_threads_where_the_system_cannot_say_the_processors_affinity(monkeypatch):
+    monkeypatch.delattr(cmod.os, "sched_getaffinity", raising=False)
+    monkeypatch.setattr(cmod.os, "cpu_count", lambda: 8)
+    assert cmod.vm_threads() == 2
+    monkeypatch.setattr(cmod.os, "cpu_count", lambda: None)
+    assert cmod.vm_threads() == 1
