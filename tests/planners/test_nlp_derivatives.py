@@ -65,6 +65,14 @@ CASES = {
     "fast": (PROBLEMS / "paper.yaml", {"objective": "fast"}),
     "statics": (PAYLOAD, {"statics": "load"}),
     "joints and pairs": (JOINTS, {"joints": (0, 6, 12), "pairs": (2, 5)}),
+    "statics, fast, per freedom": (
+        PAYLOAD,
+        {"statics": "load", "objective": "fast", "per_freedom": True},
+    ),
+    "joints and pairs, margin, per freedom": (
+        JOINTS,
+        {"joints": (3, 9), "pairs": (0,), "objective": "margin", "per_freedom": True},
+    ),
 }
 
 
