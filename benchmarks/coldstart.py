@@ -6,7 +6,8 @@ command runs on CasADi's virtual machine while a detached process fills the cach
 once the background compiles are done (not timed: they must not share the processors with
 the warm solve), the warm solve from the filled cache. The ratio of each pair is taken and
 the median reported against the target. ``--quick``: the paper's problem, one pair; full
-sizes: every problem of the suite, three pairs each.
+sizes: every problem of the suite, three pairs each. A control pair (the paper's warm solve
+twice) shows how far one pair moves on the machine with nothing to compile.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def bench_coldstart(problems: Path, quick: bool = False) -> dict:
     print(f"coldstart: solve with an empty kernel cache against a filled one ({pairs} pair(s))")
     out: dict[str, dict] = {}
     worst = 0.0
+    noise = None
     for problem in files:
         cold, warm, waits = [], [], []
         for _ in range(pairs):
@@ -76,6 +78,8 @@ def bench_coldstart(problems: Path, quick: bool = False) -> dict:
                 cold.append(_solve(problem, Path(tmp) / "cold", cache))
                 waits.append(_wait(cache))
                 warm.append(_solve(problem, Path(tmp) / "warm", cache))
+                if noise is None:  # the control: the same warm solve again, as a pair
+                    noise = _solve(problem, Path(tmp) / "again", cache) / warm[-1]
         ratio = float(np.median(np.asarray(cold) / np.asarray(warm)))
         worst = max(worst, ratio)
         out[problem.name] = {
@@ -90,6 +94,11 @@ def bench_coldstart(problems: Path, quick: bool = False) -> dict:
             f"x{ratio:.2f} ({verdict}, target <= {TARGET:g}x); the background compiles "
             f"finished {np.median(waits):.1f} s after the cold solve"
         )
+    print(
+        f"  control: {files[0].name} warm twice, as one pair: x{noise:.2f} (what one pair moves "
+        "on this machine with nothing to compile)"
+    )
+    out["control"] = {"ratio": noise}
     verdict = "met" if worst <= TARGET else "NOT met"
     print(f"  coldstart: worst ratio x{worst:.2f}: {verdict} (target <= {TARGET:g}x)")
     return out
