@@ -290,3 +290,31 @@ def test_threads_where_the_system_cannot_say_the_processors_affinity(monkeypatch
     assert cmod.vm_threads() == 2
     monkeypatch.setattr(cmod.os, "cpu_count", lambda: None)
     assert cmod.vm_threads() == 1
+
+
+def test_compiled_kernel_derivatives_give_the_sx_numbers(cache):
+    """Each kernel's value, Jacobian and Hessian compiled (the leg rates' at -O1, the static
+    forces' with two differentiated inputs) against the same SX functions at random points."""
+    import hybrid_opt as ho
+    from conftest import PROBLEMS
+    from hybrid_opt.planners._nlp_derivatives import differentiated
+    from hybrid_opt.planners._optimal_nlp import OptimalNLP
+
+    payload = ho.load_problem(PROBLEMS / "payload.yaml")
+    kernels = [
+        differentiated(OptimalNLP._rate_function(payload.robot, 1), 1),
+        differentiated(
+            OptimalNLP._statics_function(payload.robot, 3, payload.load.statics_key()), 2
+        ),
+    ]
+    rng = np.random.default_rng(11)
+    for kernel in kernels:
+        for fn in kernel.functions():
+            g = cmod.compiled(fn)
+            assert g is not None and g.class_name() == "External"
+            for _ in range(3):
+                args = [rng.normal(scale=0.1, size=fn.size_in(i)) for i in range(fn.n_in())]
+                args[min(1, fn.n_in() - 1)] += 1.0  # away from the zero pose's special cases
+                want, got = np.asarray(ca.densify(fn(*args))), np.asarray(ca.densify(g(*args)))
+                assert np.isfinite(want).all() and np.abs(want).max() > 0
+                np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
