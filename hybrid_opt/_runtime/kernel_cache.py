@@ -68,6 +68,7 @@ from pathlib import Path
 import casadi as ca
 
 from hybrid_opt._runtime.atomic import replace_atomic, write_atomic
+from hybrid_opt._runtime.forked import processors
 from hybrid_opt._runtime.switches import switched_off
 
 __all__ = [
@@ -104,8 +105,7 @@ def vm_threads() -> int:
     """Threads for a function on CasADi's virtual machine: two where the process may run on
     two processors (the paper's ``fast`` solve 1.23 s -> 0.78 s of wall time with an empty
     cache, the same iterates: each point is evaluated alone)."""
-    affinity = getattr(os, "sched_getaffinity", None)  # Linux
-    return min(2, len(affinity(0)) if affinity is not None else os.cpu_count() or 1)
+    return min(2, processors())
 
 
 def mapped(fn: ca.Function, n: int) -> ca.Function:
@@ -380,24 +380,25 @@ def pending_jobs(folder: Path | None = None) -> list[Path]:
         jobs = sorted(folder.glob(".job-*.json"))
     except OSError:
         return []
-    return [job for job in jobs if _held(job)]
+    return [job for job in jobs if _lock_state(job) == "held"]
 
 
-def _held(job: Path) -> bool:
-    """Whether a live process holds the job file's lock (True when it cannot be told)."""
+def _lock_state(job: Path) -> str:
+    """``held`` (a live process holds the job file's lock; also when it cannot be told),
+    ``free`` (its compile died) or ``gone`` (no such file)."""
     try:
         fd = os.open(job, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
     except FileNotFoundError:
-        return False
+        return "gone"
     except OSError:
-        return True
+        return "held"
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
-        return True
+        return "held"
     finally:
         os.close(fd)
-    return False
+    return "free"
 
 
 def _open_job(job: Path) -> tuple[int, bool] | None:
@@ -410,19 +411,13 @@ def _open_job(job: Path) -> tuple[int, bool] | None:
         try:
             fd = os.open(job, flags, 0o600)
         except FileExistsError:
-            try:
-                old = os.open(job, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
-            except OSError:
-                continue  # gone meanwhile: try to create it again
-            try:
-                fcntl.flock(old, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
+            state = _lock_state(job)
+            if state == "held":
                 return None  # a live compile holds it
-            finally:
-                os.close(old)
-            job.unlink(missing_ok=True)  # its compile died: replaced
-            replaced = True
-            continue
+            if state == "free":
+                job.unlink(missing_ok=True)  # its compile died: replaced
+                replaced = True
+            continue  # gone meanwhile, or replaced: try to create it again
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:  # taken by another between create and lock: theirs
