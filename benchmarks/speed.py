@@ -150,14 +150,17 @@ def bench_speed(problems: Path, quick: bool = False) -> dict:
     q[:, :6] = rng.normal(size=(20000, 6)) * [5, 5, 5, 0.02, 0.02, 0.02]
     q[:, 6:] = 0.5
     sx = robot.casadi_leg_derivatives
-    fast = robot._leg_derivatives_numeric
+    fast = robot._leg_derivatives_batch
     t_sx, _ = _best(lambda: sx(q.T, q.T, q.T), repeat)
-    t_c, _ = _best(lambda: fast(q.T, q.T, q.T), repeat)
-    out["leg_derivatives"] = {"sx_s": t_sx, "compiled_s": t_c}
-    print(
-        f"  leg derivatives, 20,000 points: SX VM {t_sx * 1e3:.1f} ms -> "
-        f"{fast.class_name()} {t_c * 1e3:.1f} ms = x{t_sx / t_c:.2f}"
-    )
+    if fast is None:
+        print("  leg derivatives: no compiled batch kernel (compiling is off): not timed")
+    else:
+        t_c, _ = _best(lambda: fast(q, q, q), repeat)
+        out["leg_derivatives"] = {"sx_s": t_sx, "compiled_s": t_c}
+        print(
+            f"  leg derivatives, 20,000 points: SX VM {t_sx * 1e3:.1f} ms -> "
+            f"compiled batch loop {t_c * 1e3:.1f} ms = x{t_sx / t_c:.2f}"
+        )
     # 3b. the timing stage on the paper's optimal path: the local correction against the
     # uniform stretch it replaced (LOCAL_ROUNDS = 0 falls back to it at once; judged by the
     # new, finer dense check, which finds larger overshoots than the old one), and the leg

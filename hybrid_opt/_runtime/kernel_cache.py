@@ -9,7 +9,10 @@ CasADi version and compiler flags, and loaded from the cache by every later proc
 A library holds one function: nothing differentiates a compiled one (the optimal NLP's
 kernels come with their Jacobians and Hessians as functions of their own,
 :mod:`hybrid_opt.planners._nlp_derivatives`). A manifest beside each library records its
-file and digest.
+file and digest. A library has one of two forms: CasADi's generated C, loaded as a CasADi
+function (:func:`compiled`), or the *batch* form of :mod:`~hybrid_opt._runtime.batch_c`, a
+loop over points called with numpy arrays (:func:`batched`: the timing stage's leg
+derivatives, the sampled checks' legs and ratios, without CasADi's per-call conversions).
 
 By default a library the cache lacks is compiled **in the background**: a detached process
 of its own (:mod:`~hybrid_opt._runtime.kernel_worker`, at the lowest CPU priority, in a
@@ -68,13 +71,22 @@ from pathlib import Path
 import casadi as ca
 
 from hybrid_opt._runtime.atomic import replace_atomic, write_atomic
+from hybrid_opt._runtime.batch_c import (
+    BatchKernel,
+    batch_flags,
+    batch_source,
+    entry_name,
+    load_batch,
+)
 from hybrid_opt._runtime.forked import processors
 from hybrid_opt._runtime.switches import switched_off
 
 __all__ = [
     "CFLAGS",
     "FLAGS_FOR",
+    "FORMS",
     "CompileStats",
+    "batched",
     "build_job",
     "cache_dir",
     "compile_enabled",
@@ -119,8 +131,17 @@ def mapped(fn: ca.Function, n: int) -> ca.Function:
     return fn.map(n, "thread", threads) if threads > 1 else fn.map(n)
 
 
-def _flags(fn: ca.Function) -> tuple[str, ...]:
-    return FLAGS_FOR.get(fn.name(), CFLAGS)
+#: a library's forms: CasADi's generated C (:func:`compiled`), the batch loop (:func:`batched`)
+FORMS = ("casadi", "batch")
+
+
+def _flags(fn: ca.Function, form: str = "casadi") -> tuple[str, ...]:
+    return batch_flags() if form == "batch" else FLAGS_FOR.get(fn.name(), CFLAGS)
+
+
+def _stem(fn: ca.Function, form: str) -> str:
+    """The start of the names of ``fn``'s library and manifest in ``form``."""
+    return f"{fn.name()}_batch" if form == "batch" else fn.name()
 
 
 #: a compile taking longer than this is abandoned (the SX function is used)
@@ -140,7 +161,8 @@ class CompileStats:
 
 
 stats = CompileStats()
-_LOADED: dict[str, ca.Function] = {}
+#: libraries this process loaded, by path: CasADi functions and batch kernels
+_LOADED: dict[str, ca.Function | BatchKernel] = {}
 _NOTICE = {"given": False}
 #: function keys whose compile failed in this process (not tried again)
 _FAILED: set[str] = set()
@@ -207,21 +229,20 @@ def _compiler_id(cc: str) -> str:
         return ""
 
 
-def _function_key(fn: ca.Function, text: str | None = None) -> str:
+def _function_key(fn: ca.Function, text: str | None = None, form: str = "casadi") -> str:
     """A digest of what a library depends on: the function's serialised expression graph
     (the robot geometry is in it), CasADi's version, the flags, the compiler, the machine
-    (a cache on a home folder shared between machines of other kinds stays right)."""
+    (a cache on a home folder shared between machines of other kinds stays right), the
+    form."""
     h = hashlib.sha256()
     h.update((fn.serialize() if text is None else text).encode())
     cc = _compiler() or ""
-    for part in (ca.__version__, " ".join(_flags(fn)), _compiler_id(cc), platform.machine()):
+    for part in (ca.__version__, " ".join(_flags(fn, form)), _compiler_id(cc), platform.machine()):
         h.update(b"\0" + part.encode())
     h.update(sys.platform.encode())
+    if form != "casadi":  # the keys of CasADi's form are those of earlier caches
+        h.update(b"\0" + form.encode())
     return h.hexdigest()[:24]
-
-
-def _manifest_path(fn: ca.Function, key: str) -> Path:
-    return cache_dir() / f"{fn.name()}-{key}.json"
 
 
 def _read_manifest(path: Path) -> dict:
@@ -241,10 +262,11 @@ def _digest(path: Path) -> str | None:
         return None
 
 
-def _load(fn_name: str, library: Path) -> ca.Function:
+def _load(fn: ca.Function, library: Path, form: str) -> ca.Function | BatchKernel:
+    """The library's function (``RuntimeError`` or ``OSError`` when it cannot be loaded)."""
     key = str(library)
     if key not in _LOADED:
-        _LOADED[key] = ca.external(fn_name, key)
+        _LOADED[key] = load_batch(library, fn) if form == "batch" else ca.external(fn.name(), key)
         stats.loaded += 1
     return _LOADED[key]
 
@@ -263,21 +285,29 @@ def _clean_stale(folder: Path) -> None:
             pass
 
 
-def _build(fn: ca.Function, target: Path, timeout: float = COMPILE_TIMEOUT_S) -> None:
-    """Generate C for ``fn`` and compile it to ``target`` through a temporary file in the
-    same folder, renamed into place; the compiler is stopped after ``timeout`` s."""
+def _build(
+    fn: ca.Function, target: Path, timeout: float = COMPILE_TIMEOUT_S, form: str = "casadi"
+) -> None:
+    """Generate C for ``fn`` in ``form`` and compile it to ``target`` through a temporary
+    file in the same folder, renamed into place; the compiler is stopped after ``timeout``
+    s. ``UnsupportedOperation`` (a ``ValueError``) for a batch form the emitter cannot
+    write."""
     t0 = time.perf_counter()
     _clean_stale(target.parent)
     cc = _compiler()
     if cc is None:
         raise OSError("no C compiler")
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
-        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        gen.add(fn)
-        source = Path(gen.generate(tmp + os.sep))
+        if form == "batch":
+            source = Path(tmp) / f"{fn.name()}_batch.c"
+            write_atomic(source, batch_source(fn, entry_name(fn)))
+        else:
+            gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+            gen.add(fn)
+            source = Path(gen.generate(tmp + os.sep))
         lib = Path(tmp) / (target.name + ".part")
         subprocess.run(
-            [cc, *_flags(fn), str(source), "-o", str(lib), "-lm"],
+            [cc, *_flags(fn, form), str(source), "-o", str(lib), "-lm"],
             check=True,
             capture_output=True,
             timeout=timeout,
@@ -297,16 +327,33 @@ def compiled(fn: ca.Function) -> ca.Function | None:
     fn : casadi.Function
         An SX function (its name names the library).
     """
+    return _at_hand(fn, "casadi", now=False)
+
+
+def batched(fn: ca.Function, *, now: bool = False) -> BatchKernel | None:
+    """The batch form of an SX function of dense vectors (:mod:`~hybrid_opt._runtime.batch_c`:
+    called with arrays (n, size), one row a point, no CasADi conversions), from the cache or
+    compiled now (``now``, or :func:`compile_mode` ``now``) or scheduled in the background;
+    None when it is not at hand (as :func:`compiled`, and for a function the emitter cannot
+    write: the caller evaluates otherwise). Its results are the virtual machine's: the same
+    IEEE operations in the same order, without fused multiply-add.
+    """
+    return _at_hand(fn, "batch", now=now)
+
+
+def _at_hand(fn: ca.Function, form: str, now: bool):
+    """:func:`compiled` and :func:`batched`: ``fn``'s library in ``form``, loaded."""
     if not compile_enabled():
         return None
     text = fn.serialize()  # the key's, and a background compile's
-    key = _function_key(fn, text)
+    key = _function_key(fn, text, form)
     if key in _FAILED:
         return None
+    stem = _stem(fn, form)
     try:
         folder = cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
-        manifest_path = _manifest_path(fn, key)
+        manifest_path = folder / f"{stem}-{key}.json"
         manifest = _read_manifest(manifest_path)
         library = folder / str(manifest["library"]) if manifest["library"] else None
         if library is not None and library.is_file():
@@ -316,31 +363,29 @@ def compiled(fn: ca.Function) -> ca.Function | None:
                 return _LOADED[str(library)]
             if _digest(library) == manifest.get("sha256"):
                 try:
-                    return _load(fn.name(), library)
-                except RuntimeError as exc:  # compiled here, not loadable: rebuilt once
+                    return _load(fn, library, form)
+                except (RuntimeError, OSError) as exc:  # not loadable: rebuilt once
                     _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
             library.unlink(missing_ok=True)
-        target = folder / f"{fn.name()}-{key}.so"
-        if compile_mode() == "background":
+        target = folder / f"{stem}-{key}.so"
+        if compile_mode() == "background" and not now:
             failed = _failed_before(target)
             if failed is not None:
                 _FAILED.add(key)
                 _notice(
-                    f"compiling {fn.name()} failed in the background ({failed}): CasADi's "
+                    f"compiling {stem} failed in the background ({failed}): CasADi's "
                     "virtual machine is used"
                 )
                 return None
-            _schedule(text, fn.name(), target, manifest_path, key)
+            _schedule(text, fn.name(), target, manifest_path, key, form)
             return None  # the SX function until the library is in place
-        _build(fn, target)
+        _build(fn, target, form=form)
         _write_manifest(manifest_path, target)
-        return _load(fn.name(), target)
-    except (OSError, subprocess.SubprocessError, RuntimeError) as exc:
+        return _load(fn, target, form)
+    except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
         stats.fallbacks += 1
         _FAILED.add(key)
-        _notice(
-            f"compiling {fn.name()} failed ({_first_line(exc)}): CasADi's virtual machine is used"
-        )
+        _notice(f"compiling {stem} failed ({_first_line(exc)}): CasADi's virtual machine is used")
         return None
 
 
@@ -453,7 +498,9 @@ def together():
                 _notice(f"a background compile failed to start ({_first_line(exc)})")
 
 
-def _schedule(text: str, name: str, target: Path, manifest_path: Path, key: str) -> None:
+def _schedule(
+    text: str, name: str, target: Path, manifest_path: Path, key: str, form: str = "casadi"
+) -> None:
     """Leave the compile of ``target`` to a background process: a job file (the function's
     serialised graph ``text``, where the library and its manifest go)
     created exclusively and locked, the lock handed to the compile's process (which holds it
@@ -468,6 +515,7 @@ def _schedule(text: str, name: str, target: Path, manifest_path: Path, key: str)
         {
             "function": text,
             "name": name,
+            "form": form,
             "target": target.name,
             "manifest": manifest_path.name,
         }
@@ -562,10 +610,13 @@ def build_job(job: Path, lock_fd: int | None = None) -> Path:
             and _MANIFEST_NAME.match(spec["manifest"])
         ):
             raise ValueError(f"{job.name}: not a job of the kernel cache")
+        form = spec.get("form", "casadi")  # a job of an earlier version: CasADi's form
+        if form not in FORMS:
+            raise ValueError(f"{job.name}: no library form {form!r}")
         target = folder / spec["target"]
         fn = ca.Function.deserialize(spec["function"])
         if not target.is_file():
-            _build(fn, target, timeout=BACKGROUND_TIMEOUT_S)
+            _build(fn, target, timeout=BACKGROUND_TIMEOUT_S, form=form)
         _write_manifest(folder / spec["manifest"], target)
         return target
     except Exception as exc:

@@ -26,6 +26,7 @@ from hybrid_opt.kinematics import (
     as_poses,
     joint_angles_batch,
     leg_forces_batch,
+    legs_and_ratios,
     pair_distances_batch,
 )
 from hybrid_opt.problem import require_problem
@@ -372,7 +373,8 @@ def check_poses(problem: Problem, poses: np.ndarray, delta) -> PoseCheck:
     poses = as_poses(poses)
     one = isinstance(delta, int | float | np.number) or getattr(delta, "ndim", None) == 0
     deltas = as_deltas(delta, poses.shape[0], bounded=one)  # a float is a choice: refused
-    ev = robot.evaluate(poses, deltas, any_delta=True)
+    # the compiled kernel where the cache has it (numpy otherwise: equal to rounding)
+    ev = legs_and_ratios(robot, poses, deltas, any_delta=True)
     d_lo, d_hi = problem.delta_bounds[0] - DELTA_SLACK, problem.delta_bounds[1] + DELTA_SLACK
     lo = robot.leg_min + problem.margins.stroke
     hi = robot.leg_max - problem.margins.stroke

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import hybrid_opt as ho
+from hybrid_opt.certify import _condition
 from hybrid_opt.certify._condition import check_poses
 
 
@@ -12,16 +13,15 @@ def test_a_zero_ratio_breaks_the_condition_at_zero_margins(paper, monkeypatch):
     """Both ratios must keep home's positive sign. With zero margins, ``ratio >= margin``
     lets a ratio of exactly 0 (a singular pose) through; the sign rule must not."""
     problem = paper.replace(margins={"det_hex_ratio": 0.0, "det_tri_ratio": 0.0, "stroke": 0.0})
-    robot = problem.robot
-    real = type(robot).evaluate
+    real = _condition.legs_and_ratios  # the kinematics check_poses evaluates
 
-    def singular_second(self, poses, delta=0.5, **kwargs):
-        out = real(self, poses, delta, **kwargs)
+    def singular_second(robot, poses, delta=0.5, **kwargs):
+        out = real(robot, poses, delta, **kwargs)
         out["det_hex_ratio"][1] = 0.0  # the second pose sits on a singularity
         out["det_tri_ratio"][2] = 0.0  # the third on a tripod singularity
         return out
 
-    monkeypatch.setattr(type(robot), "evaluate", singular_second)
+    monkeypatch.setattr(_condition, "legs_and_ratios", singular_second)
     chk = check_poses(problem, np.zeros((3, 6)), 0.5)
     assert chk.ok.tolist() == [True, False, False]
     text = [v.describe() for v in chk.violations(np.array([0.0, 0.5, 1.0]))]

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 
 import casadi as ca
 import numpy as np
 import pytest
 
+from hybrid_opt._runtime import kernel_cache
+from hybrid_opt._runtime.batch_c import LANES, UnsupportedOperation, batch_source
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import _compiled, legs_and_ratios
-from hybrid_opt.kinematics._emit_c import LANES, UnsupportedOperation, batch_source
 
 needs_cc = pytest.mark.skipif(
     shutil.which("gcc") is None and shutil.which("cc") is None, reason="no C compiler"
@@ -23,9 +25,16 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(tmp_path))
     monkeypatch.delenv("HYBRID_OPT_COMPILE", raising=False)
     monkeypatch.delenv("CC", raising=False)
-    monkeypatch.setattr(_compiled, "_KERNELS", {})
-    monkeypatch.setattr(_compiled, "_NOTICE", {"given": False})
+    _forget(monkeypatch)
+    monkeypatch.setattr(kernel_cache, "_NOTICE", {"given": False})
     return tmp_path
+
+
+def _forget(monkeypatch) -> None:
+    """This process's kernels and failed compiles forgotten: a new process."""
+    monkeypatch.setattr(_compiled, "_KERNELS", {})
+    monkeypatch.setattr(kernel_cache, "_LOADED", {})
+    monkeypatch.setattr(kernel_cache, "_FAILED", set())
 
 
 def _poses(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -95,13 +104,13 @@ def test_cache_reused_and_a_damaged_library_rebuilt(robot, cache, monkeypatch):
     first = _compiled.kernel_for(robot)
     assert first is not None and first.compile_s > 0
     assert first.library.parent == cache
-    monkeypatch.setattr(_compiled, "_KERNELS", {})  # a new process, the same folder
+    _forget(monkeypatch)  # a new process, the same folder
     again = _compiled.kernel_for(robot)
     assert again is not None and again.compile_s == 0.0 and again.library == first.library
     damaged = cache / "damaged"  # a new file renamed over it: the loaded one stays mapped
     damaged.write_bytes(first.library.read_bytes()[:1000])
     damaged.replace(first.library)  # its digest is not the recorded one
-    monkeypatch.setattr(_compiled, "_KERNELS", {})
+    _forget(monkeypatch)
     rebuilt = _compiled.kernel_for(robot)
     assert rebuilt is not None and rebuilt.compile_s > 0
     poses, deltas = _poses(100)
@@ -123,7 +132,7 @@ def test_fallback_when_compiling_is_off(robot, cache, monkeypatch):
 
 
 def test_fallback_without_a_compiler(robot, cache, monkeypatch):
-    monkeypatch.setattr(_compiled, "_compiler", lambda: None)
+    monkeypatch.setattr(kernel_cache, "_compiler", lambda: None)
     assert _compiled.kernel_for(robot) is None
     _numpy_used(robot)
 
@@ -133,11 +142,11 @@ def test_fallback_when_the_compile_fails(robot, cache, monkeypatch, caplog):
     false = shutil.which("false")
     if false is None:
         pytest.skip("no false(1)")
-    monkeypatch.setattr(_compiled, "_compiler", lambda: false)
+    monkeypatch.setattr(kernel_cache, "_compiler", lambda: false)
     with caplog.at_level("WARNING"):
         assert _compiled.kernel_for(robot) is None
         assert _compiled.kernel_for(robot) is None  # not tried again in this process
-    notices = [r for r in caplog.records if "kinematics kernel not compiled" in r.getMessage()]
+    notices = [r for r in caplog.records if "compiling kinematics_batch" in r.getMessage()]
     assert len(notices) == 1
     assert not list(cache.glob("*.so"))  # nothing half-written left
     _numpy_used(robot)
@@ -163,14 +172,32 @@ def test_fallback_with_a_read_only_cache_folder(robot, cache, monkeypatch):
         folder.chmod(0o700)
 
 
-def test_small_batches_stay_on_numpy(robot, cache, monkeypatch):
-    def refuse(*_args, **_kw):
-        raise AssertionError("the kernel was asked for")
-
-    monkeypatch.setattr(_compiled, "kernel_for", refuse)
+@needs_cc
+def test_small_batches_use_the_kernel_only_when_the_cache_has_it(robot, cache, monkeypatch):
+    """Fewer than COMPILED_MIN poses never wait for a compile: with an empty cache numpy
+    evaluates and the kernel's compile is left to the background; once the cache holds it,
+    a small batch is the kernel's."""
+    jobs = []
+    monkeypatch.setattr(kernel_cache, "_spawn", lambda batch: jobs.extend(batch))
     poses, deltas = _poses(_compiled.COMPILED_MIN - 1)
     out = legs_and_ratios(robot, poses, deltas)
-    assert np.array_equal(out["legs"], robot.evaluate(poses, deltas)["legs"])
+    ref = robot.evaluate(poses, deltas)
+    for key in ref:
+        assert np.array_equal(out[key], ref[key])  # numpy itself
+    assert len(jobs) == 1 and jobs[0][0].name.startswith(".job-kinematics_batch-")
+    job, fd, *_ = jobs[0]
+    try:  # the compile that would have run in the background: done here instead
+        kernel_cache.build_job(job, fd)
+    finally:
+        os.close(fd)
+    _forget(monkeypatch)
+    small = legs_and_ratios(robot, poses[:10], deltas[:10])
+    kernel = _compiled.kernel_for(robot, build=False)
+    assert kernel is not None and kernel.compile_s == 0.0  # taken from the cache
+    direct = kernel(poses[:10], deltas[:10])
+    for key in ref:
+        assert np.array_equal(small[key], direct[key])  # the kernel's
+    _assert_agree(small, robot.evaluate(poses[:10], deltas[:10]))
 
 
 def test_emitter_refuses_operations_it_does_not_write():

@@ -290,3 +290,18 @@ def test_after_a_compile_that_died_the_next_starts_at_once(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+def test_a_batch_kernel_is_compiled_in_the_background_too(cache):
+    """A batch kernel the cache lacks is not waited for: its job says its form, and the
+    background process builds the loop, loaded by the next call."""
+    f = _function()
+    assert cmod.batched(f) is None
+    (job,) = cmod.pending_jobs(cache)
+    assert json.loads(job.read_text())["form"] == "batch"
+    _wait(cache)
+    kernel = cmod.batched(f)
+    assert kernel is not None and kernel.library.name.startswith("kernel_batch-")
+    x = np.random.default_rng(4).normal(size=(5, 3))
+    assert np.array_equal(kernel(x)[0], np.asarray(f.map(5)(x.T)).T)
+    assert cmod.stats.compiled == 0  # built by the other process

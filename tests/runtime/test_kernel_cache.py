@@ -318,3 +318,43 @@ def test_compiled_kernel_derivatives_give_the_sx_numbers(cache):
                 want, got = np.asarray(ca.densify(fn(*args))), np.asarray(ca.densify(g(*args)))
                 assert np.isfinite(want).all() and np.abs(want).max() > 0
                 np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+def test_a_batch_kernel_gives_the_virtual_machines_numbers_bit_for_bit(cache, paper):
+    """The batch form (a loop over points, no fused multiply-add) of the timing stage's leg
+    derivatives and of a small function: the SX virtual machine's numbers exactly, at every
+    point of a batch whose length is not a multiple of the lanes; a library of its own form,
+    loaded again from the cache by the next process."""
+    rng = np.random.default_rng(7)
+    fn = paper.robot.casadi_leg_derivatives
+    kernel = cmod.batched(fn)
+    assert kernel is not None and kernel.library.name.startswith("leg_derivatives_batch-")
+    n = 1001
+    q = np.zeros((n, 9))
+    q[:, :6] = rng.normal(size=(n, 6)) * [5, 5, 5, 0.02, 0.02, 0.02]
+    q[:, 6:] = rng.uniform(0, 1, (n, 3))
+    dq, ddq = rng.normal(size=(n, 9)), rng.normal(size=(n, 9))
+    got = kernel(q, dq, ddq)
+    want = fn.map(n)(q.T, dq.T, ddq.T)
+    for a, b in zip(got, want, strict=True):
+        assert a.shape == (n, 9)
+        assert np.array_equal(a, np.asarray(b).T)  # bit for bit
+    small = _function()
+    x = rng.normal(size=(7, 3))
+    (y,) = cmod.batched(small)(x)
+    assert np.array_equal(y, np.asarray(small.map(7)(x.T)).T)
+    assert cmod.compiled(small) is not None  # CasADi's form: a library of its own
+    assert len(list(cache.glob("kernel_batch-*.so"))) == len(list(cache.glob("kernel-*.so"))) == 1
+    cmod._LOADED.clear()  # a new process: loaded, not compiled
+    before = cmod.stats.compiled
+    assert cmod.batched(fn) is not None and cmod.stats.compiled == before
+    with pytest.raises(ValueError, match="shape"):
+        kernel(q[:, :8], dq, ddq)
+
+
+def test_a_function_the_emitter_cannot_write_has_no_batch_kernel(cache, caplog):
+    x = ca.SX.sym("x", 2)
+    with caplog.at_level(logging.WARNING):
+        assert cmod.batched(ca.Function("expo", [x], [ca.exp(x)])) is None
+    assert any("compiling expo_batch failed" in r.getMessage() for r in caplog.records)
+    assert not list(cache.glob("*.so"))

@@ -13,19 +13,59 @@ The generated entry point is::
     long NAME(const double **in, double **out, long n)
 
 ``in[k]`` holds ``n`` points of input ``k`` row by row (shape (n, nnz_k), C order), ``out[k]``
-receives output ``k`` in the same layout; it returns ``n``.
+receives output ``k`` in the same layout; it returns ``n``. :class:`BatchKernel` calls a
+compiled one with numpy arrays (:func:`hybrid_opt._runtime.kernel_cache.batched` builds,
+caches and loads them).
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
+import numpy as np
 
-__all__ = ["LANES", "UnsupportedOperation", "batch_source"]
+__all__ = [
+    "LANES",
+    "BatchKernel",
+    "UnsupportedOperation",
+    "batch_flags",
+    "batch_source",
+    "entry_name",
+    "load_batch",
+]
 
 #: points evaluated together in one step of the loop (four doubles: one AVX register)
 LANES = 4
+
+
+@functools.lru_cache(maxsize=1)
+def batch_flags() -> tuple[str, ...]:
+    """Compiler flags of a batch library: ``-O2`` without fused multiply-add (IEEE results,
+    the virtual machine's and numpy's); AVX2 where the processor has it (the flags are part of
+    a library's key, so a cache shared with a machine without AVX2 never hands it this
+    library)."""
+    flags = ["-O2", "-ffp-contract=off", "-shared", "-fPIC"]
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
+            info = f.read(200_000)
+    except OSError:
+        info = ""
+    if platform.machine() in ("x86_64", "AMD64") and " avx2" in info:
+        flags.append("-mavx2")
+    return tuple(flags)
+
+
+def entry_name(fn: ca.Function) -> str:
+    """The C name of ``fn``'s batch entry point."""
+    return f"{fn.name()}_batch"
+
 
 _BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
 _LIBM = {ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin", ca.OP_COS: "cos"}
@@ -98,6 +138,8 @@ def _statement(fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs) 
         return f"w{dst[0]} = w{src[0]} * w{src[0]};"
     if op == ca.OP_NEG:
         return f"w{dst[0]} = -w{src[0]};"
+    if op == ca.OP_TWICE:  # exact: 2 x and x + x round alike
+        return f"w{dst[0]} = w{src[0]} + w{src[0]};"
     if op in (ca.OP_SIN, ca.OP_COS) and k in pairs:
         if pairs[k] < k:  # the partner's sincos left this value in t<partner>
             return f"w{dst[0]} = t{pairs[k]};"
@@ -131,7 +173,7 @@ def batch_source(fn: ca.Function, name: str) -> str:
     ------
     UnsupportedOperation
         ``fn`` is not an SX function of dense vectors, or uses an operation not written
-        (only +, -, *, /, square, negation, sqrt, sin, cos, constants).
+        (only +, -, *, /, square, doubling, negation, sqrt, sin, cos, constants).
     """
     if fn.class_name() != "SXFunction":
         raise UnsupportedOperation(f"{fn.name()} is not an SX function")
@@ -184,3 +226,50 @@ long {name}(const double **in, double **out, long n) {{
   return n;
 }}
 """
+
+
+@dataclass(frozen=True)
+class BatchKernel:
+    """A compiled batch entry point, called with numpy arrays.
+
+    Attributes
+    ----------
+    library : Path
+        The shared library.
+    sizes_in, sizes_out : tuple of int
+        The length of each input and output vector (one point's).
+    """
+
+    library: Path
+    sizes_in: tuple[int, ...]
+    sizes_out: tuple[int, ...]
+    _fn: Any
+
+    def __call__(self, *inputs) -> tuple[np.ndarray, ...]:
+        """The outputs at ``n`` points, each (n, size_out), of inputs each (n, size_in)."""
+        if len(inputs) != len(self.sizes_in):
+            raise ValueError(f"{len(inputs)} inputs for a kernel of {len(self.sizes_in)}")
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in inputs]
+        n = arrays[0].shape[0] if arrays else 0
+        for a, size in zip(arrays, self.sizes_in, strict=True):
+            if a.shape != (n, size):
+                raise ValueError(f"an input of shape {a.shape}, not ({n}, {size})")
+        outs = tuple(np.empty((n, size)) for size in self.sizes_out)
+        if n:
+            ins = (ctypes.c_void_p * len(arrays))(*(a.ctypes.data for a in arrays))
+            res = (ctypes.c_void_p * len(outs))(*(a.ctypes.data for a in outs))
+            self._fn(ins, res, n)
+        return outs
+
+
+def load_batch(library: Path, fn: ca.Function) -> BatchKernel:
+    """Load the batch entry point of ``fn`` from ``library`` (``OSError`` when it cannot be
+    loaded or lacks it)."""
+    try:
+        entry = getattr(ctypes.CDLL(str(library)), entry_name(fn))
+    except AttributeError as exc:
+        raise OSError(f"{library.name} has no {entry_name(fn)}") from exc
+    entry.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
+    entry.restype = ctypes.c_long
+    ins, outs = _dense_vectors(fn)
+    return BatchKernel(library=Path(library), sizes_in=tuple(ins), sizes_out=tuple(outs), _fn=entry)
