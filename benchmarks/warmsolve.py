@@ -87,6 +87,20 @@ def _package(env: dict, cwd: Path) -> str:
     return proc.stdout.strip()
 
 
+def _compile_bytecode(package: Path, env: dict) -> None:
+    """Write the bytecode of ``package``'s modules, as ``pip install`` does: with
+    ``PYTHONDONTWRITEBYTECODE`` set and none written, every solve would compile its sources
+    again (the current tree has more of them than the base). A folder that cannot be written
+    is left as it is."""
+    subprocess.run(
+        [sys.executable, "-m", "compileall", "-q", str(package)],
+        env=env,
+        capture_output=True,
+        check=False,
+        timeout=SOLVE_TIMEOUT_S,
+    )
+
+
 def _timed(args: list[str], env: dict, cwd: Path) -> tuple[float, float, int]:
     """One process: (wall s, CPU s of it and every child it waited for, exit code)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -122,7 +136,8 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
                 print(f"  the base's package is not the one imported ({package}): not run")
                 continue
             runs[label] = (args, env, cwd, package)
-        for args, env, cwd, _ in runs.values():  # fill the cache, import once
+        for args, env, cwd, package in runs.values():  # bytecode, the cache, imports once
+            _compile_bytecode(Path(package).parent, env)
             _timed(args, env, cwd)
         rows: dict[str, list[tuple[float, float, int]]] = {label: [] for label in runs}
         for _ in range(pairs):
