@@ -18,6 +18,7 @@ home value 1 (CasADi writes ``x * (1 / l)`` as ``x / l``, one rounding fewer).
 from __future__ import annotations
 
 import hashlib
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,13 +26,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt._runtime import kernel_cache
-from hybrid_opt._runtime.batch_c import BatchKernel
 from hybrid_opt.kinematics._numeric import as_deltas, as_poses
 
 if TYPE_CHECKING:
     import casadi as ca
 
+    from hybrid_opt._runtime.batch_c import BatchKernel
     from hybrid_opt.kinematics._robot import Robot
 
 __all__ = ["COMPILED_MIN", "Kernel", "kernel_for", "kernel_function", "legs_and_ratios"]
@@ -103,6 +103,8 @@ def kernel_for(robot: Robot, build: bool = True) -> Kernel | None:
     ``build``) or in the background (without: None meanwhile); None when there is none to be
     had (no compiler, ``HYBRID_OPT_COMPILE=0``, a failed compile or a folder that cannot be
     written: one notice in the log, numpy is used)."""
+    from hybrid_opt._runtime import kernel_cache  # CasADi: not for a process that never needs it
+
     mark = _fingerprint(robot)
     place = (str(kernel_cache.cache_dir()), mark)
     if place in _KERNELS and (_KERNELS[place] is not None or not build):
@@ -138,9 +140,11 @@ def legs_and_ratios(
         Evaluate a split factor outside [0, 1] too.
     compiled : bool or None
         None: the kernel, compiled now for N >= :data:`COMPILED_MIN` when the cache lacks
-        it, for fewer poses only when the cache has it (else compiled in the background);
-        True: the kernel whatever N, compiled now if need be; False: numpy. Each falls back
-        to numpy where no kernel can be had.
+        it, for fewer poses only when the cache has it (else compiled in the background)
+        and CasADi is loaded already (a planning process: the lookup imports CasADi and
+        builds the kernel's function, 0.2 s, more than ``check``'s few small batches cost in
+        numpy); True: the kernel whatever N, compiled now if need be; False: numpy. Each
+        falls back to numpy where no kernel can be had.
 
     Returns
     -------
@@ -154,9 +158,10 @@ def legs_and_ratios(
     """
     p = as_poses(poses)
     n = p.shape[0]
+    build = compiled is True or n >= COMPILED_MIN
     kernel = None
-    if compiled is not False:
-        kernel = kernel_for(robot, build=compiled is True or n >= COMPILED_MIN)
+    if compiled is not False and (build or "casadi" in sys.modules):
+        kernel = kernel_for(robot, build=build)
     if kernel is None:
         return robot.evaluate(p, delta, any_delta=any_delta)
     return kernel(p, as_deltas(delta, n, bounded=not any_delta))
