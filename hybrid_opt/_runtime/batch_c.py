@@ -24,7 +24,7 @@ import ctypes
 import functools
 import math
 import platform
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -230,20 +230,25 @@ long {name}(const double **in, double **out, long n) {{
 
 @dataclass(frozen=True)
 class BatchKernel:
-    """A compiled batch entry point, called with numpy arrays.
+    """A compiled batch entry point, called with numpy arrays. It pickles as its library's
+    path and entry point, loaded again where it is unpickled (as CasADi pickles an external
+    function).
 
     Attributes
     ----------
     library : Path
         The shared library.
+    entry : str
+        The entry point's C name.
     sizes_in, sizes_out : tuple of int
         The length of each input and output vector (one point's).
     """
 
     library: Path
+    entry: str
     sizes_in: tuple[int, ...]
     sizes_out: tuple[int, ...]
-    _fn: Any
+    _fn: Any = field(repr=False, compare=False)
 
     def __call__(self, *inputs) -> tuple[np.ndarray, ...]:
         """The outputs at ``n`` points, each (n, size_out), of inputs each (n, size_in)."""
@@ -261,15 +266,23 @@ class BatchKernel:
             self._fn(ins, res, n)
         return outs
 
+    def __reduce__(self):
+        return _opened, (self.library, self.entry, self.sizes_in, self.sizes_out)
+
+
+def _opened(library, entry: str, sizes_in, sizes_out) -> BatchKernel:
+    """``library``'s entry point ``entry`` (``OSError`` when it cannot be loaded or lacks it)."""
+    try:
+        fn = getattr(ctypes.CDLL(str(library)), entry)
+    except AttributeError as exc:
+        raise OSError(f"{Path(library).name} has no {entry}") from exc
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
+    fn.restype = ctypes.c_long
+    return BatchKernel(Path(library), entry, tuple(sizes_in), tuple(sizes_out), fn)
+
 
 def load_batch(library: Path, fn: ca.Function) -> BatchKernel:
     """Load the batch entry point of ``fn`` from ``library`` (``OSError`` when it cannot be
     loaded or lacks it)."""
-    try:
-        entry = getattr(ctypes.CDLL(str(library)), entry_name(fn))
-    except AttributeError as exc:
-        raise OSError(f"{library.name} has no {entry_name(fn)}") from exc
-    entry.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
-    entry.restype = ctypes.c_long
     ins, outs = _dense_vectors(fn)
-    return BatchKernel(library=Path(library), sizes_in=tuple(ins), sizes_out=tuple(outs), _fn=entry)
+    return _opened(library, entry_name(fn), ins, outs)

@@ -358,3 +358,17 @@ def test_a_function_the_emitter_cannot_write_has_no_batch_kernel(cache, caplog):
         assert cmod.batched(ca.Function("expo", [x], [ca.exp(x)])) is None
     assert any("compiling expo_batch failed" in r.getMessage() for r in caplog.records)
     assert not list(cache.glob("*.so"))
+
+
+def test_a_batch_kernel_pickles_as_its_library(cache):
+    """A robot holding its batch kernel pickles (a path's recipe, a batch's problem): the
+    kernel goes as its library's path and is loaded again, with the same numbers."""
+    import pickle
+
+    f = _function()
+    kernel = cmod.batched(f)
+    blob = pickle.dumps(kernel)
+    assert len(blob) < 1000  # the path, not the library
+    back = pickle.loads(blob)
+    x = np.random.default_rng(2).normal(size=(6, 3))
+    assert back.library == kernel.library and np.array_equal(back(x)[0], kernel(x)[0])
