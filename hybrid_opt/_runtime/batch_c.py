@@ -13,32 +13,26 @@ The generated entry point is::
     long NAME(const double **in, double **out, long n)
 
 ``in[k]`` holds ``n`` points of input ``k`` row by row (shape (n, nnz_k), C order), ``out[k]``
-receives output ``k`` in the same layout; it returns ``n``. :class:`BatchKernel` calls a
-compiled one with numpy arrays (:func:`hybrid_opt._runtime.kernel_cache.batched` builds,
-caches and loads them).
+receives output ``k`` in the same layout; it returns ``n``.
+:class:`~hybrid_opt._runtime.batch_kernel.BatchKernel` calls a compiled one with numpy
+arrays (:func:`hybrid_opt._runtime.kernel_cache.batched` builds, caches and loads them).
 """
 
 from __future__ import annotations
 
-import ctypes
 import functools
 import math
 import platform
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import casadi as ca
-import numpy as np
 
 __all__ = [
     "LANES",
-    "BatchKernel",
     "UnsupportedOperation",
     "batch_flags",
     "batch_source",
+    "dense_sizes",
     "entry_name",
-    "load_batch",
 ]
 
 #: points evaluated together in one step of the loop (four doubles: one AVX register)
@@ -84,7 +78,7 @@ def _literal(value: float) -> str:
     return f"({value.hex()})"
 
 
-def _dense_vectors(fn: ca.Function) -> tuple[list[int], list[int]]:
+def dense_sizes(fn: ca.Function) -> tuple[list[int], list[int]]:
     """The sizes of ``fn``'s inputs and outputs, each a dense column vector."""
     sizes = []
     for sparsity in [fn.sparsity_in(k) for k in range(fn.n_in())] + [
@@ -114,15 +108,19 @@ def _sincos_pairs(fn: ca.Function) -> dict[int, int]:
                 open_[(op, src)] = k
         if op != ca.OP_OUTPUT:  # an entry written here ends the pairs reading it
             dst = fn.instruction_output(k)[0]
-            open_ = {key: v for key, v in open_.items() if key[1] != dst or v == k}
+            open_ = {key: v for key, v in open_.items() if key[1] != dst}
     return pairs
 
 
-def _statement(fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs) -> str:
+def _statement(
+    fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs, vector: bool = True
+) -> str:
     op = fn.instruction_id(k)
     dst = fn.instruction_output(k)
     src = fn.instruction_input(k)
     lanes = "for (j = 0; j < LANES; ++j) "
+    if not vector:  # one point at a time in plain doubles: the same operations
+        return _scalar_statement(fn, k, ins, outs, pairs)
     if op == ca.OP_INPUT:
         arg, nz = src
         return f"{lanes}w{dst[0]}[j] = in{arg}[j * {ins[arg]} + {nz}];"
@@ -154,7 +152,39 @@ def _statement(fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs) 
     raise UnsupportedOperation(f"operation {op} of {fn.name()} is not emitted")
 
 
-def batch_source(fn: ca.Function, name: str) -> str:
+def _scalar_statement(fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs) -> str:
+    """:func:`_statement` on one point: plain doubles, for a compiler without vector
+    extensions or loop optimisation (the Tiny C Compiler); the same operations."""
+    op = fn.instruction_id(k)
+    dst = fn.instruction_output(k)
+    src = fn.instruction_input(k)
+    if op == ca.OP_INPUT:
+        return f"w{dst[0]} = in{src[0]}[{src[1]}];"
+    if op == ca.OP_OUTPUT:
+        return f"out{dst[0]}[{dst[1]}] = w{src[0]};"
+    d = f"w{dst[0]}"
+    if op == ca.OP_CONST:
+        return f"{d} = {_literal(float(fn.instruction_constant(k)))};"
+    if op in _BINARY:
+        return f"{d} = w{src[0]} {_BINARY[op]} w{src[1]};"
+    if op == ca.OP_SQ:
+        return f"{d} = w{src[0]} * w{src[0]};"
+    if op == ca.OP_NEG:
+        return f"{d} = -w{src[0]};"
+    if op == ca.OP_TWICE:
+        return f"{d} = w{src[0]} + w{src[0]};"
+    if op in (ca.OP_SIN, ca.OP_COS) and k in pairs:
+        if pairs[k] < k:
+            return f"{d} = t{pairs[k]};"
+        names = (d, f"t{k}")
+        sin_, cos_ = names if op == ca.OP_SIN else names[::-1]
+        return f"double t{k}; {{ double s, c; sincos(w{src[0]}, &s, &c); {sin_} = s; {cos_} = c; }}"
+    if op in _LIBM:
+        return f"{d} = {_LIBM[op]}(w{src[0]});"
+    raise UnsupportedOperation(f"operation {op} of {fn.name()} is not emitted")
+
+
+def batch_source(fn: ca.Function, name: str, vector: bool = True) -> str:
     """C source of ``fn`` (an SX function of dense column vectors) over a batch of points.
 
     Parameters
@@ -163,6 +193,10 @@ def batch_source(fn: ca.Function, name: str) -> str:
         An ``SXFunction``; its constants are written exactly.
     name : str
         The C name of the entry point (see the module's docstring).
+    vector : bool
+        :data:`LANES` points per step in GCC's vector extensions (SIMD); without, one point
+        per step in plain doubles, for a compiler without them (the Tiny C Compiler): the
+        same operations, the same numbers.
 
     Returns
     -------
@@ -177,9 +211,9 @@ def batch_source(fn: ca.Function, name: str) -> str:
     """
     if fn.class_name() != "SXFunction":
         raise UnsupportedOperation(f"{fn.name()} is not an SX function")
-    ins, outs = _dense_vectors(fn)
+    ins, outs = dense_sizes(fn)
     pairs = _sincos_pairs(fn)
-    body = [_statement(fn, k, ins, outs, pairs) for k in range(fn.n_instructions())]
+    body = [_statement(fn, k, ins, outs, pairs, vector) for k in range(fn.n_instructions())]
     work = ", ".join(f"w{k}" for k in range(fn.sz_w()))
     in_params = ", ".join(f"const double *restrict in{k}" for k in range(len(ins)))
     out_params = ", ".join(f"double *restrict out{k}" for k in range(len(outs)))
@@ -199,16 +233,21 @@ def batch_source(fn: ca.Function, name: str) -> str:
     b_in = ", ".join(f"b_in{k}" for k in range(len(ins)))
     b_out = ", ".join(f"b_out{k}" for k in range(len(outs)))
     lines = "\n  ".join(body)
+    typedef = (
+        "typedef double vd __attribute__((vector_size(LANES * sizeof(double))));\n"
+        if vector
+        else ""
+    )
+    kind = "vd" if vector else "double"
     return f"""/* {fn.name()} over a batch, generated from its CasADi instruction list */
 #define _GNU_SOURCE
 #include <math.h>
 #include <string.h>
 
-#define LANES {LANES}
-typedef double vd __attribute__((vector_size(LANES * sizeof(double))));
-
+#define LANES {LANES if vector else 1}
+{typedef}
 static void block({in_params}, {out_params}) {{
-  vd {work};
+  {kind} {work};
   int j;
   {lines}
 }}
@@ -226,63 +265,3 @@ long {name}(const double **in, double **out, long n) {{
   return n;
 }}
 """
-
-
-@dataclass(frozen=True)
-class BatchKernel:
-    """A compiled batch entry point, called with numpy arrays. It pickles as its library's
-    path and entry point, loaded again where it is unpickled (as CasADi pickles an external
-    function).
-
-    Attributes
-    ----------
-    library : Path
-        The shared library.
-    entry : str
-        The entry point's C name.
-    sizes_in, sizes_out : tuple of int
-        The length of each input and output vector (one point's).
-    """
-
-    library: Path
-    entry: str
-    sizes_in: tuple[int, ...]
-    sizes_out: tuple[int, ...]
-    _fn: Any = field(repr=False, compare=False)
-
-    def __call__(self, *inputs) -> tuple[np.ndarray, ...]:
-        """The outputs at ``n`` points, each (n, size_out), of inputs each (n, size_in)."""
-        if len(inputs) != len(self.sizes_in):
-            raise ValueError(f"{len(inputs)} inputs for a kernel of {len(self.sizes_in)}")
-        arrays = [np.ascontiguousarray(a, dtype=float) for a in inputs]
-        n = arrays[0].shape[0] if arrays else 0
-        for a, size in zip(arrays, self.sizes_in, strict=True):
-            if a.shape != (n, size):
-                raise ValueError(f"an input of shape {a.shape}, not ({n}, {size})")
-        outs = tuple(np.empty((n, size)) for size in self.sizes_out)
-        if n:
-            ins = (ctypes.c_void_p * len(arrays))(*(a.ctypes.data for a in arrays))
-            res = (ctypes.c_void_p * len(outs))(*(a.ctypes.data for a in outs))
-            self._fn(ins, res, n)
-        return outs
-
-    def __reduce__(self):
-        return _opened, (self.library, self.entry, self.sizes_in, self.sizes_out)
-
-
-def _opened(library, entry: str, sizes_in, sizes_out) -> BatchKernel:
-    """``library``'s entry point ``entry`` (``OSError`` when it cannot be loaded or lacks it)."""
-    try:
-        fn = getattr(ctypes.CDLL(str(library)), entry)
-    except AttributeError as exc:
-        raise OSError(f"{Path(library).name} has no {entry}") from exc
-    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
-    fn.restype = ctypes.c_long
-    return BatchKernel(Path(library), entry, tuple(sizes_in), tuple(sizes_out), fn)
-
-
-def load_batch(library: Path, fn: ca.Function) -> BatchKernel:
-    """Load the batch entry point of ``fn`` from ``library`` (``OSError`` when it cannot be
-    loaded or lacks it)."""
-    ins, outs = _dense_vectors(fn)
-    return _opened(library, entry_name(fn), ins, outs)

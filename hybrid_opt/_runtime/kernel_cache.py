@@ -35,6 +35,9 @@ function is used, after a one-line notice.
 
 Environment
 -----------
+``HYBRID_OPT_QUICK_CC``
+    The quick compiler (default ``tcc`` where it is on the PATH; ``0``, ``no``, ``off``,
+    ``false``: none; see :func:`compiled`).
 ``HYBRID_OPT_COMPILE_WAIT``
     How long (s) a background compile waits for the command that asked for it to end
     before it starts beside it (default 30; :mod:`~hybrid_opt._runtime.kernel_worker`).
@@ -70,14 +73,10 @@ from pathlib import Path
 
 import casadi as ca
 
+from hybrid_opt._runtime import batch_c
 from hybrid_opt._runtime.atomic import replace_atomic, write_atomic
-from hybrid_opt._runtime.batch_c import (
-    BatchKernel,
-    batch_flags,
-    batch_source,
-    entry_name,
-    load_batch,
-)
+from hybrid_opt._runtime.batch_c import batch_flags, batch_source, entry_name
+from hybrid_opt._runtime.batch_kernel import BatchKernel, load_batch
 from hybrid_opt._runtime.forked import processors
 from hybrid_opt._runtime.switches import switched_off
 
@@ -146,6 +145,10 @@ def _stem(fn: ca.Function, form: str) -> str:
 
 #: a compile taking longer than this is abandoned (the SX function is used)
 COMPILE_TIMEOUT_S = 300
+#: the quick compiler's flags (it optimises nothing: none are needed)
+QUICK_FLAGS = ("-shared", "-fPIC")
+#: a quick compile taking longer than this is abandoned (s): it runs in the command
+QUICK_TIMEOUT_S = 30
 
 
 @dataclass
@@ -154,6 +157,7 @@ class CompileStats:
     tests read it)."""
 
     compiled: int = 0
+    quick: int = 0
     loaded: int = 0
     compile_time_s: float = 0.0
     fallbacks: int = 0
@@ -189,6 +193,17 @@ def cache_dir() -> Path:
 def _compiler() -> str | None:
     cc = os.environ.get("CC") or "gcc"
     return shutil.which(cc) or shutil.which("cc")
+
+
+def _quick_compiler() -> str | None:
+    """The compiler that builds a missing library in the command itself: fast enough to
+    (the Tiny C Compiler built the paper's ``fast`` NLP kernels in 0.08 s against gcc -O0's
+    1.6 s, code within 10 % of gcc's), ``HYBRID_OPT_QUICK_CC`` (off with ``0``, ``no``,
+    ``off``, ``false``), else ``tcc`` on the PATH, else None."""
+    if switched_off("HYBRID_OPT_QUICK_CC"):
+        return None
+    name = os.environ.get("HYBRID_OPT_QUICK_CC", "").strip() or "tcc"
+    return shutil.which(name)
 
 
 #: ``HYBRID_OPT_COMPILE`` values that compile in the command (it waits for the compile)
@@ -229,20 +244,30 @@ def _compiler_id(cc: str) -> str:
         return ""
 
 
-def _function_key(fn: ca.Function, text: str | None = None, form: str = "casadi") -> str:
+def _function_key(
+    fn: ca.Function, text: str | None = None, form: str = "casadi", quick: str | None = None
+) -> str:
     """A digest of what a library depends on: the function's serialised expression graph
-    (the robot geometry is in it), CasADi's version, the flags, the compiler, the machine
-    (a cache on a home folder shared between machines of other kinds stays right), the
-    form."""
+    (the robot geometry is in it), CasADi's version, the flags, the compiler (``quick``'s
+    where given), the machine (a cache on a home folder shared between machines of other
+    kinds stays right), the form."""
     h = hashlib.sha256()
     h.update((fn.serialize() if text is None else text).encode())
-    cc = _compiler() or ""
-    for part in (ca.__version__, " ".join(_flags(fn, form)), _compiler_id(cc), platform.machine()):
+    cc = quick or _compiler() or ""
+    flags = QUICK_FLAGS if quick else _flags(fn, form)
+    for part in (ca.__version__, " ".join(flags), _compiler_id(cc), platform.machine()):
         h.update(b"\0" + part.encode())
     h.update(sys.platform.encode())
-    if form != "casadi":  # the keys of CasADi's form are those of earlier caches
-        h.update(b"\0" + form.encode())
+    if form != "casadi":  # CasADi's form: the digest of graph, versions and tools alone
+        h.update(b"\0" + form.encode() + b"\0" + _emitter_digest().encode())
     return h.hexdigest()[:24]
+
+
+@functools.lru_cache(maxsize=1)
+def _emitter_digest() -> str:
+    """A digest of the batch emitter's own source: a library it wrote before a change of it
+    is not taken for one it writes now (CasADi's form has CasADi's version for that)."""
+    return hashlib.sha256(Path(batch_c.__file__).read_bytes()).hexdigest()[:16]
 
 
 def _read_manifest(path: Path) -> dict:
@@ -286,34 +311,42 @@ def _clean_stale(folder: Path) -> None:
 
 
 def _build(
-    fn: ca.Function, target: Path, timeout: float = COMPILE_TIMEOUT_S, form: str = "casadi"
+    fn: ca.Function,
+    target: Path,
+    timeout: float = COMPILE_TIMEOUT_S,
+    form: str = "casadi",
+    quick: str | None = None,
 ) -> None:
-    """Generate C for ``fn`` in ``form`` and compile it to ``target`` through a temporary
-    file in the same folder, renamed into place; the compiler is stopped after ``timeout``
-    s. ``UnsupportedOperation`` (a ``ValueError``) for a batch form the emitter cannot
-    write."""
+    """Generate C for ``fn`` in ``form`` and compile it to ``target`` (with the compiler
+    ``quick`` and :data:`QUICK_FLAGS` where given) through a temporary file in the same
+    folder, renamed into place; the compiler is stopped after ``timeout`` s.
+    ``UnsupportedOperation`` (a ``ValueError``) for a batch form the emitter cannot write."""
     t0 = time.perf_counter()
     _clean_stale(target.parent)
-    cc = _compiler()
+    cc = quick or _compiler()
     if cc is None:
         raise OSError("no C compiler")
     with tempfile.TemporaryDirectory(dir=target.parent, prefix=".build-") as tmp:
-        if form == "batch":
+        if form == "batch":  # arrays for the quick compiler: it has no vector extensions
             source = Path(tmp) / f"{fn.name()}_batch.c"
-            write_atomic(source, batch_source(fn, entry_name(fn)))
+            write_atomic(source, batch_source(fn, entry_name(fn), vector=quick is None))
         else:
             gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
             gen.add(fn)
             source = Path(gen.generate(tmp + os.sep))
         lib = Path(tmp) / (target.name + ".part")
+        flags = QUICK_FLAGS if quick else _flags(fn, form)
         subprocess.run(
-            [cc, *_flags(fn, form), str(source), "-o", str(lib), "-lm"],
+            [cc, *flags, str(source), "-o", str(lib), "-lm"],
             check=True,
             capture_output=True,
             timeout=timeout,
         )
         replace_atomic(lib, target)
-    stats.compiled += 1
+    if quick:
+        stats.quick += 1
+    else:
+        stats.compiled += 1
     stats.compile_time_s += time.perf_counter() - t0
 
 
@@ -321,6 +354,12 @@ def compiled(fn: ca.Function) -> ca.Function | None:
     """The compiled form of an SX function, from the cache or compiled now (or scheduled:
     :func:`compile_mode`); None when it is not at hand (no compiler, compiling turned off, a
     compile under way or failed: the caller keeps the SX function).
+
+    A library the cache lacks in background mode is built at once by the quick compiler
+    (:func:`_quick_compiler`, where there is one) into a library of its own key, used by
+    this command and by later ones until the optimised one is in: the first run is then
+    about as fast as the next. Both give the virtual machine's numbers (no fused
+    multiply-add, the same operations in the same order).
 
     Parameters
     ----------
@@ -341,7 +380,7 @@ def batched(fn: ca.Function, *, now: bool = False) -> BatchKernel | None:
     return _at_hand(fn, "batch", now=now)
 
 
-def _at_hand(fn: ca.Function, form: str, now: bool):
+def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel | None:
     """:func:`compiled` and :func:`batched`: ``fn``'s library in ``form``, loaded."""
     if not compile_enabled():
         return None
@@ -368,24 +407,63 @@ def _at_hand(fn: ca.Function, form: str, now: bool):
                     _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
             library.unlink(missing_ok=True)
         target = folder / f"{stem}-{key}.so"
+        if form == "batch":  # one the emitter cannot write is never scheduled (a ValueError)
+            batch_source(fn, entry_name(fn))
         if compile_mode() == "background" and not now:
             failed = _failed_before(target)
             if failed is not None:
                 _FAILED.add(key)
                 _notice(
-                    f"compiling {stem} failed in the background ({failed}): CasADi's "
-                    "virtual machine is used"
+                    f"compiling {stem} failed in the background ({failed}): "
+                    + ("CasADi's virtual machine" if form == "casadi" else "its uncompiled form")
+                    + " is used"
                 )
-                return None
+                return _quick(fn, text, folder, form)
             _schedule(text, fn.name(), target, manifest_path, key, form)
-            return None  # the SX function until the library is in place
+            # the quick compiler's library (the SX function without one) until it is in place
+            return _quick(fn, text, folder, form)
         _build(fn, target, form=form)
         _write_manifest(manifest_path, target)
         return _load(fn, target, form)
     except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
         stats.fallbacks += 1
         _FAILED.add(key)
-        _notice(f"compiling {stem} failed ({_first_line(exc)}): CasADi's virtual machine is used")
+        fallback = "CasADi's virtual machine" if form == "casadi" else "its uncompiled form"
+        _notice(f"compiling {stem} failed ({_first_line(exc)}): {fallback} is used")
+        return None
+
+
+#: quick-compiler keys that failed in this process (not tried again)
+_QUICK_FAILED: set[str] = set()
+
+
+def _quick(fn: ca.Function, text: str, folder: Path, form: str):
+    """``fn``'s library in ``form`` by the quick compiler: from the cache, else built now;
+    None without a quick compiler or when its build fails (noticed once; the caller keeps
+    its other path)."""
+    cc = _quick_compiler()
+    if cc is None:
+        return None
+    key = _function_key(fn, text, form, quick=cc)
+    if key in _QUICK_FAILED:
+        return None
+    stem = _stem(fn, form)
+    manifest_path = folder / f"{stem}-{key}.json"
+    manifest = _read_manifest(manifest_path)
+    library = folder / str(manifest["library"]) if manifest["library"] else None
+    try:
+        if library is not None and library.is_file():
+            if str(library) in _LOADED:
+                return _LOADED[str(library)]
+            if _digest(library) == manifest.get("sha256"):
+                return _load(fn, library, form)
+        target = folder / f"{stem}-{key}.so"
+        _build(fn, target, timeout=QUICK_TIMEOUT_S, form=form, quick=cc)
+        _write_manifest(manifest_path, target)
+        return _load(fn, target, form)
+    except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
+        _QUICK_FAILED.add(key)
+        _notice(f"the quick compiler failed on {stem} ({_first_line(exc)}): not used")
         return None
 
 
@@ -610,7 +688,7 @@ def build_job(job: Path, lock_fd: int | None = None) -> Path:
             and _MANIFEST_NAME.match(spec["manifest"])
         ):
             raise ValueError(f"{job.name}: not a job of the kernel cache")
-        form = spec.get("form", "casadi")  # a job of an earlier version: CasADi's form
+        form = spec.get("form", "casadi")  # a job that names no form: CasADi's
         if form not in FORMS:
             raise ValueError(f"{job.name}: no library form {form!r}")
         target = folder / spec["target"]

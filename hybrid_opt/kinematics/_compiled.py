@@ -31,7 +31,7 @@ from hybrid_opt.kinematics._numeric import as_deltas, as_poses
 if TYPE_CHECKING:
     import casadi as ca
 
-    from hybrid_opt._runtime.batch_c import BatchKernel
+    from hybrid_opt._runtime.batch_kernel import BatchKernel
     from hybrid_opt.kinematics._robot import Robot
 
 __all__ = ["COMPILED_MIN", "Kernel", "kernel_for", "kernel_function", "legs_and_ratios"]

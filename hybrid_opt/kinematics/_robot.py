@@ -440,6 +440,13 @@ class Robot:
 
         return leg_derivatives_function(self.geometry)
 
+    def __getstate__(self) -> dict:
+        """The robot without its batch kernel: a process that unpickles it looks the kernel
+        up in its own cache (whose digests it checks), not at a library path of this one."""
+        state = dict(self.__dict__)
+        state.pop("_leg_derivatives_batch", None)
+        return state
+
     @cached_property
     def _leg_derivatives_batch(self):
         """:attr:`casadi_leg_derivatives` as a compiled batch loop

@@ -25,6 +25,7 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("HYBRID_OPT_CACHE", str(tmp_path))
     monkeypatch.delenv("HYBRID_OPT_COMPILE", raising=False)
     monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", "0")  # the background's own behaviour
     _forget(monkeypatch)
     monkeypatch.setattr(kernel_cache, "_NOTICE", {"given": False})
     return tmp_path
@@ -67,7 +68,11 @@ def test_compiled_agrees_with_numpy_on_random_and_near_singular_poses(robot, cac
     poses = np.vstack([poses, _near_singular(2_000)])
     deltas = np.vstack([deltas, np.full((2_000, 3), 0.5)])
     fast = legs_and_ratios(robot, poses, deltas)
-    assert _compiled.kernel_for(robot) is not None  # the kernel was used
+    kernel = _compiled.kernel_for(robot)
+    assert kernel is not None
+    direct = kernel(poses, deltas)
+    for key in direct:  # the kernel's numbers: it was used (compiled for this batch)
+        assert np.array_equal(fast[key], direct[key])
     ref = robot.evaluate(poses, deltas)
     _assert_agree(fast, ref)
     # the legs are the same operations on the same numbers: bitwise equal
@@ -198,6 +203,20 @@ def test_small_batches_use_the_kernel_only_when_the_cache_has_it(robot, cache, m
     for key in ref:
         assert np.array_equal(small[key], direct[key])  # the kernel's
     _assert_agree(small, robot.evaluate(poses[:10], deltas[:10]))
+
+
+@needs_cc
+def test_a_large_batch_waits_for_the_compile_a_small_one_left(robot, cache, monkeypatch):
+    """A small batch leaves the compile to the background (none at hand); a large one later
+    in the same process does not take that for an answer: it compiles the kernel and uses it."""
+    monkeypatch.setattr(kernel_cache, "_spawn", lambda batch: None)  # no background here
+    poses, deltas = _poses(_compiled.COMPILED_MIN)
+    legs_and_ratios(robot, poses[:10], deltas[:10])
+    assert _compiled.kernel_for(robot, build=False) is None
+    big = legs_and_ratios(robot, poses, deltas)
+    kernel = _compiled.kernel_for(robot, build=False)
+    assert kernel is not None and kernel.compile_s > 0  # compiled here, for the large batch
+    assert np.array_equal(big["legs"], kernel(poses, deltas)["legs"])
 
 
 def test_emitter_refuses_operations_it_does_not_write():

@@ -15,10 +15,13 @@ def fresh_cache(tmp_path, monkeypatch, mode: str):
     monkeypatch.setenv("HYBRID_OPT_COMPILE", mode)
     # a background compile starts at once: the tests' process group (pytest's) lives on
     monkeypatch.setenv("HYBRID_OPT_COMPILE_WAIT", "0")
+    # no quick compiler (tcc) unless a test asks for one: these tests follow the background
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", "0")
     monkeypatch.setattr(cmod, "stats", cmod.CompileStats())
     monkeypatch.setattr(cmod, "_LOADED", {})
     monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
     monkeypatch.setattr(cmod, "_FAILED", set())
+    monkeypatch.setattr(cmod, "_QUICK_FAILED", set())
     return folder
 
 

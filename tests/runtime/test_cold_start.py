@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -169,19 +170,26 @@ def _numbers(summary: dict) -> dict:
     return out
 
 
-def test_a_cold_cache_gives_the_warm_caches_results(tmp_path):
-    """The paper's optimal solve with an empty cache (the SX functions, compiles in the
-    background) and again once they are in (the compiled kernels): summary.json's numbers
-    equal to 1e-9."""
+needs_tcc = pytest.mark.skipif(shutil.which("tcc") is None, reason="no tcc")
+
+
+@pytest.mark.parametrize("quick", ["0", pytest.param("tcc", marks=needs_tcc)])
+def test_a_cold_cache_gives_the_warm_caches_results(tmp_path, quick):
+    """The paper's optimal solve with an empty cache (the SX functions, or the quick
+    compiler's libraries; the optimised ones compile in the background) and again once they
+    are in (the compiled kernels): summary.json's numbers equal to 1e-9."""
     cache = tmp_path / "cache"
     env = {**os.environ, "HYBRID_OPT_CACHE": str(cache), "HYBRID_OPT_COMPILE": "background"}
+    env["HYBRID_OPT_QUICK_CC"] = quick
     args = [sys.executable, "-m", "hybrid_opt.cli", "solve", str(PROBLEMS / "paper.yaml")]
     args += ["--method", "optimal", "--no-plots"]
     subprocess.run([*args, "--out", str(tmp_path / "cold")], env=env, check=True,
                    capture_output=True, start_new_session=True)  # fmt: skip
     assert cmod.pending_jobs(cache)  # the compiles were left to the background
+    quick_libraries = set(cache.glob("point-*.so"))
+    assert len(quick_libraries) == (quick != "0")  # the quick compiler's, built in the command
     _wait(cache)
-    assert list(cache.glob("point-*.so"))
+    assert set(cache.glob("point-*.so")) - quick_libraries  # the optimised one, another file
     subprocess.run([*args, "--out", str(tmp_path / "warm")], env=env, check=True,
                    capture_output=True)  # fmt: skip
     assert not cmod.pending_jobs(cache)
@@ -214,6 +222,7 @@ def _holder(cache: Path, scale: float, live_s: float, **env) -> subprocess.Popen
     """A command (a session of its own, as a terminal's) that schedules a compile and then
     lives ``live_s`` seconds."""
     base = {k: v for k, v in os.environ.items() if k != "HYBRID_OPT_COMPILE_WAIT"}
+    base["HYBRID_OPT_QUICK_CC"] = "0"  # the background's own behaviour
     proc = subprocess.Popen(
         [sys.executable, "-c", _HOLDER, str(scale), str(live_s)],
         env={**base, "HYBRID_OPT_CACHE": str(cache), "HYBRID_OPT_COMPILE": "background", **env},
@@ -305,3 +314,39 @@ def test_a_batch_kernel_is_compiled_in_the_background_too(cache):
     x = np.random.default_rng(4).normal(size=(5, 3))
     assert np.array_equal(kernel(x)[0], np.asarray(f.map(5)(x.T)).T)
     assert cmod.stats.compiled == 0  # built by the other process
+
+
+@needs_tcc
+def test_the_quick_compiler_builds_a_missing_library_in_the_command(cache, monkeypatch, caplog):
+    """With a quick compiler, a library the cache lacks is built at once (the virtual
+    machine's numbers), while the optimised one still goes to the background; a later
+    process takes the optimised one. A quick compiler that fails is told once and the SX
+    function is used."""
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", "tcc")
+    f = _function(31.0)
+    g = cmod.compiled(f)
+    assert g is not None and g.class_name() == "External"
+    assert (cmod.stats.quick, cmod.stats.compiled, cmod.stats.scheduled) == (1, 0, 1)
+    for v in np.random.default_rng(8).normal(size=(5, 3)):
+        assert np.array_equal(np.asarray(g(v)), np.asarray(f(v)))  # bit for bit
+    quick_library = set(cache.glob("kernel-*.so"))
+    assert len(quick_library) == 1
+    kernel = cmod.batched(f)  # the batch form too: one point per step, plain doubles
+    assert kernel is not None and cmod.stats.quick == 2 and cmod.stats.scheduled == 2
+    x = np.random.default_rng(9).normal(size=(7, 3))
+    assert np.array_equal(kernel(x)[0], np.asarray(f.map(7)(x.T)).T)
+    _wait(cache)
+    monkeypatch.setattr(cmod, "_LOADED", {})  # a new process
+    assert cmod.compiled(f) is not None
+    assert cmod.stats.quick == 2 and cmod.stats.scheduled == 2  # loaded, nothing built
+    assert len(set(cache.glob("kernel-*.so")) - quick_library) == 1
+    false = shutil.which("false")
+    if false is None:
+        return
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", false)
+    monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
+    with caplog.at_level(logging.WARNING):
+        assert cmod.compiled(_function(32.0)) is None and cmod.compiled(_function(33.0)) is None
+    told = [r for r in caplog.records if "quick compiler failed" in r.getMessage()]
+    assert len(told) == 1
+    _wait(cache)

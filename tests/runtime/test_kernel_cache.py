@@ -352,23 +352,48 @@ def test_a_batch_kernel_gives_the_virtual_machines_numbers_bit_for_bit(cache, pa
         kernel(q[:, :8], dq, ddq)
 
 
-def test_a_function_the_emitter_cannot_write_has_no_batch_kernel(cache, caplog):
+@pytest.mark.parametrize("mode", ["now", "background"])
+def test_a_function_the_emitter_cannot_write_has_no_batch_kernel(
+    tmp_path, monkeypatch, caplog, mode
+):
+    """Not compiled, and in the background not even scheduled: one notice, no job."""
+    folder = fresh_cache(tmp_path, monkeypatch, mode)
     x = ca.SX.sym("x", 2)
     with caplog.at_level(logging.WARNING):
         assert cmod.batched(ca.Function("expo", [x], [ca.exp(x)])) is None
     assert any("compiling expo_batch failed" in r.getMessage() for r in caplog.records)
-    assert not list(cache.glob("*.so"))
+    assert not list(folder.glob("*.so")) and not list(folder.glob(".job-*"))
+    assert cmod.stats.scheduled == 0
 
 
-def test_a_batch_kernel_pickles_as_its_library(cache):
-    """A robot holding its batch kernel pickles (a path's recipe, a batch's problem): the
-    kernel goes as its library's path and is loaded again, with the same numbers."""
+def test_a_robot_pickles_without_its_batch_kernel(cache, paper):
+    """A robot that loaded its leg-derivative kernel pickles (a path's recipe, a batch's
+    problem) without it: the process that unpickles it looks the kernel up in its own cache,
+    whose digests it checks, and gets the same numbers."""
     import pickle
 
-    f = _function()
-    kernel = cmod.batched(f)
-    blob = pickle.dumps(kernel)
-    assert len(blob) < 1000  # the path, not the library
-    back = pickle.loads(blob)
-    x = np.random.default_rng(2).normal(size=(6, 3))
-    assert back.library == kernel.library and np.array_equal(back(x)[0], kernel(x)[0])
+    from hybrid_opt.kinematics import Robot
+
+    robot = paper.robot
+    assert robot._leg_derivatives_batch is not None
+    back = pickle.loads(pickle.dumps(robot))
+    assert isinstance(back, Robot) and "_leg_derivatives_batch" not in back.__dict__
+    q = np.zeros((5, 9))
+    q[:, 6:] = 0.5
+    dq = np.random.default_rng(2).normal(size=(5, 9))
+    for a, b in zip(back.leg_derivatives(q, dq, dq), robot.leg_derivatives(q, dq, dq), strict=True):
+        assert np.array_equal(a, b)
+    assert back._leg_derivatives_batch is not None  # loaded here, from the cache
+
+
+def test_a_sine_and_cosine_of_an_overwritten_entry_are_not_paired(cache):
+    """CasADi may write sin(x) over x's own work entry: a cosine read after it is of sin(x),
+    not of x, and must not take the sine's sincos partner."""
+    x = ca.SX.sym("x")
+    v = np.linspace(-3, 3, 9)[:, None]
+    for f in (
+        ca.Function("cs", [x], [ca.cos(ca.sin(x))]),
+        ca.Function("sc", [x], [ca.sin(ca.cos(x))]),
+    ):
+        (y,) = cmod.batched(f)(v)
+        assert np.array_equal(y, np.asarray(f.map(9)(v.T)).T), f.name()
