@@ -67,7 +67,16 @@ def bench_coldstart(problems: Path, quick: bool = False) -> dict:
         files += sorted(p for p in problems.glob("*.yaml") if p.name != "paper.yaml")
     pairs = 1 if quick else 3
     print(f"coldstart: solve with an empty kernel cache against a filled one ({pairs} pair(s))")
-    out: dict[str, dict] = {}
+    from hybrid_opt._runtime.kernel_cache import quick_compiler
+
+    quick_cc = quick_compiler()
+    print(
+        f"  the quick compiler: {quick_cc} (builds a missing library in the command)"
+        if quick_cc
+        else "  no quick compiler (tcc, HYBRID_OPT_QUICK_CC): the first solve runs on "
+        "CasADi's virtual machine"
+    )
+    out: dict[str, dict] = {"quick_compiler": {"path": quick_cc}}
     worst = 0.0
     noise = None
     for problem in files:

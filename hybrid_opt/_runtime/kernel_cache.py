@@ -93,6 +93,7 @@ __all__ = [
     "compiled",
     "mapped",
     "pending_jobs",
+    "quick_compiler",
     "stats",
     "together",
     "vm_threads",
@@ -195,7 +196,7 @@ def _compiler() -> str | None:
     return shutil.which(cc) or shutil.which("cc")
 
 
-def _quick_compiler() -> str | None:
+def quick_compiler() -> str | None:
     """The compiler that builds a missing library in the command itself: fast enough to
     (the Tiny C Compiler built the paper's ``fast`` NLP kernels in 0.08 s against gcc -O0's
     1.6 s, code within 10 % of gcc's), ``HYBRID_OPT_QUICK_CC`` (off with ``0``, ``no``,
@@ -297,9 +298,13 @@ def _load(fn: ca.Function, library: Path, form: str) -> ca.Function | BatchKerne
 
 
 def _clean_stale(folder: Path) -> None:
-    """Remove the temporary files and folders a killed compile left (older than an hour)."""
+    """Remove the temporary files and folders a killed compile left (older than an hour);
+    job files (a compile may wait an hour for its command) and failure notes (kept a day)
+    are not temporary."""
     now = time.time()
     for p in folder.glob(".*"):
+        if p.name.startswith((".job-", ".failed-")):
+            continue
         try:
             if now - p.stat().st_mtime > _STALE_S:
                 if p.is_dir():
@@ -356,7 +361,7 @@ def compiled(fn: ca.Function) -> ca.Function | None:
     compile under way or failed: the caller keeps the SX function).
 
     A library the cache lacks in background mode is built at once by the quick compiler
-    (:func:`_quick_compiler`, where there is one) into a library of its own key, used by
+    (:func:`quick_compiler`, where there is one) into a library of its own key, used by
     this command and by later ones until the optimised one is in: the first run is then
     about as fast as the next. Both give the virtual machine's numbers (no fused
     multiply-add, the same operations in the same order).
@@ -441,7 +446,7 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
     """``fn``'s library in ``form`` by the quick compiler: from the cache, else built now;
     None without a quick compiler or when its build fails (noticed once; the caller keeps
     its other path)."""
-    cc = _quick_compiler()
+    cc = quick_compiler()
     if cc is None:
         return None
     key = _function_key(fn, text, form, quick=cc)

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 from pathlib import Path
 
 import casadi as ca
@@ -397,3 +398,24 @@ def test_a_sine_and_cosine_of_an_overwritten_entry_are_not_paired(cache):
     ):
         (y,) = cmod.batched(f)(v)
         assert np.array_equal(y, np.asarray(f.map(9)(v.T)).T), f.name()
+
+
+def test_a_build_clears_old_temporaries_but_not_jobs_or_failure_notes(cache):
+    """What a killed compile left (a build folder, a temporary file) older than an hour goes
+    at the next build; a job file (its compile may wait an hour for its command) and a
+    failure note (kept a day) stay."""
+    cache.mkdir(parents=True, exist_ok=True)
+    old = time.time() - 2 * cmod._STALE_S
+    left = [
+        cache / ".build-dead",
+        cache / ".x.so.tmp",
+        cache / ".job-k.json",
+        cache / ".failed-k.txt",
+    ]
+    left[0].mkdir()
+    for p in left[1:]:
+        p.write_text("")
+    for p in left:
+        os.utime(p, (old, old))
+    assert cmod.compiled(_function(41.0)) is not None  # a build
+    assert [p.exists() for p in left] == [False, False, True, True]
