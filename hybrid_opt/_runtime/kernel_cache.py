@@ -698,6 +698,8 @@ def build_job(job: Path, lock_fd: int | None = None) -> Path:
             raise ValueError(f"{job.name}: no library form {form!r}")
         target = folder / spec["target"]
         fn = ca.Function.deserialize(spec["function"])
+        if not target.name.startswith(f"{_stem(fn, form)}-"):  # named for another form or function
+            raise ValueError(f"{job.name}: {target.name} is not a {form} library of {fn.name()}")
         if not target.is_file():
             _build(fn, target, timeout=BACKGROUND_TIMEOUT_S, form=form)
         _write_manifest(folder / spec["manifest"], target)

@@ -152,6 +152,22 @@ def test_a_job_naming_a_file_outside_the_cache_is_refused(cache):
     assert not (cache.parent / "x.so").exists() and not job.exists()
 
 
+def test_a_job_naming_a_library_of_another_form_is_refused(cache):
+    """A job whose target is named for the other form (or another function) is not built:
+    a batch loop would otherwise stand where a CasADi library is looked for."""
+    cache.mkdir(parents=True, exist_ok=True)
+    f = _function(51.0)
+    key = "0" * 24
+    for form, target in (("batch", f"kernel-{key}.so"), ("casadi", f"kernel_batch-{key}.so")):
+        job = cache / f".job-{form}.json"
+        spec = {"function": f.serialize(), "name": "kernel", "form": form, "target": target,
+                "manifest": f"kernel-{key}.json"}  # fmt: skip
+        job.write_text(json.dumps(spec))
+        with pytest.raises(ValueError, match=f"not a {form} library"):
+            cmod.build_job(job)
+        assert not (cache / target).exists() and not job.exists()
+
+
 def _numbers(summary: dict) -> dict:
     """summary.json's results without the times (they differ from run to run)."""
     out = {}
