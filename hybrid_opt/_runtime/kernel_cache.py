@@ -72,6 +72,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from hybrid_opt._runtime import batch_c
 from hybrid_opt._runtime.atomic import replace_atomic, write_atomic
@@ -443,9 +444,9 @@ _QUICK_FAILED: set[str] = set()
 
 
 def _quick(fn: ca.Function, text: str, folder: Path, form: str):
-    """``fn``'s library in ``form`` by the quick compiler: from the cache, else built now;
-    None without a quick compiler or when its build fails (noticed once; the caller keeps
-    its other path)."""
+    """``fn``'s library in ``form`` by the quick compiler: from the cache, else built now and
+    checked against the virtual machine (:func:`_agrees`); None without a quick compiler or
+    when its build fails or disagrees (noticed once; the caller keeps its other path)."""
     cc = quick_compiler()
     if cc is None:
         return None
@@ -464,12 +465,48 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
                 return _load(fn, library, form)
         target = folder / f"{stem}-{key}.so"
         _build(fn, target, timeout=QUICK_TIMEOUT_S, form=form, quick=cc)
+        built = _load(fn, target, form)
+        if not _agrees(fn, built, form):
+            _LOADED.pop(str(target), None)
+            target.unlink(missing_ok=True)
+            raise RuntimeError("its library disagrees with the virtual machine")
         _write_manifest(manifest_path, target)
-        return _load(fn, target, form)
+        return built
     except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
         _QUICK_FAILED.add(key)
         _notice(f"the quick compiler failed on {stem} ({_first_line(exc)}): not used")
         return None
+
+
+#: points at which a quick library is checked against the virtual machine
+_CHECK_POINTS = 3
+
+
+def _agrees(fn: ca.Function, built, form: str) -> bool:
+    """Whether a newly built library gives the virtual machine's numbers exactly (nan where
+    it gives nan) at :data:`_CHECK_POINTS` pseudo-random points: a safeguard against a
+    compiler that miscompiles, at microseconds a point."""
+    rng = np.random.default_rng(20261222)
+    for _ in range(_CHECK_POINTS):
+        args = [
+            ca.DM(fn.sparsity_in(k), rng.uniform(-1.0, 1.0, fn.nnz_in(k))) for k in range(fn.n_in())
+        ]
+        if form == "batch":
+            got = built(*[np.asarray(a).reshape(1, -1) for a in args])
+        else:
+            got = _listed(built(*args))
+        want = _listed(fn(*args))
+        if not all(
+            np.array_equal(np.asarray(g).ravel(), np.asarray(w).ravel(), equal_nan=True)
+            for g, w in zip(got, want, strict=True)
+        ):
+            return False
+    return True
+
+
+def _listed(out) -> list:
+    """A CasADi call's outputs as a list (one output comes back alone)."""
+    return list(out) if isinstance(out, list | tuple) else [out]
 
 
 def _write_manifest(manifest_path: Path, target: Path) -> None:

@@ -366,3 +366,22 @@ def test_the_quick_compiler_builds_a_missing_library_in_the_command(cache, monke
     told = [r for r in caplog.records if "quick compiler failed" in r.getMessage()]
     assert len(told) == 1
     _wait(cache)
+
+
+@needs_tcc
+def test_a_quick_library_that_disagrees_with_the_virtual_machine_is_not_used(
+    cache, monkeypatch, caplog, tmp_path
+):
+    """A quick compiler that miscompiles (here tcc told that sin is cos) is caught by the
+    check against the virtual machine: its library is removed, one notice, the SX function
+    is used, and the optimised compile still goes to the background."""
+    wrong = tmp_path / "wrongcc"
+    wrong.write_text(f'#!/bin/sh\nexec {shutil.which("tcc")} -Dsin=cos "$@"\n')
+    wrong.chmod(0o755)
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", str(wrong))
+    with caplog.at_level(logging.WARNING):
+        assert cmod.compiled(_function(61.0)) is None
+    assert any("disagrees with the virtual machine" in r.getMessage() for r in caplog.records)
+    assert not list(cache.glob("kernel-*.so")) and not list(cache.glob("kernel-*.json"))
+    assert cmod.stats.scheduled == 1
+    _wait(cache)
