@@ -149,8 +149,9 @@ def _stem(fn: ca.Function, form: str) -> str:
 COMPILE_TIMEOUT_S = 300
 #: the quick compiler's flags (it optimises nothing: none are needed)
 QUICK_FLAGS = ("-shared", "-fPIC")
-#: a quick compile taking longer than this is abandoned (s): it runs in the command
-QUICK_TIMEOUT_S = 30
+#: a quick compile taking longer than this is abandoned (s): it runs in the command, and
+#: the largest kernel (13,820 instructions) takes tcc 0.02 s
+QUICK_TIMEOUT_S = 5
 
 
 @dataclass
