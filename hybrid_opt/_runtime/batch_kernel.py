@@ -30,6 +30,8 @@ class BatchKernel:
         The entry point's C name.
     sizes_in, sizes_out : tuple of int
         The length of each input and output vector (one point's).
+    quick : bool
+        Built by the quick compiler (slower code, until the optimised library is in).
     """
 
     library: Path
@@ -37,6 +39,7 @@ class BatchKernel:
     sizes_in: tuple[int, ...]
     sizes_out: tuple[int, ...]
     _fn: Any = field(repr=False, compare=False)
+    quick: bool = False
 
     def __call__(self, *inputs) -> tuple[np.ndarray, ...]:
         """The outputs at ``n`` points.
@@ -70,7 +73,7 @@ class BatchKernel:
         return outs
 
 
-def _opened(library: Path, entry: str, sizes_in, sizes_out) -> BatchKernel:
+def _opened(library: Path, entry: str, sizes_in, sizes_out, quick: bool = False) -> BatchKernel:
     """``library``'s entry point ``entry`` (``OSError`` when it cannot be loaded or lacks it)."""
     try:
         fn = getattr(ctypes.CDLL(str(library)), entry)
@@ -78,11 +81,11 @@ def _opened(library: Path, entry: str, sizes_in, sizes_out) -> BatchKernel:
         raise OSError(f"{Path(library).name} has no {entry}") from exc
     fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long]
     fn.restype = ctypes.c_long
-    return BatchKernel(Path(library), entry, tuple(sizes_in), tuple(sizes_out), fn)
+    return BatchKernel(Path(library), entry, tuple(sizes_in), tuple(sizes_out), fn, quick)
 
 
-def load_batch(library: Path, fn: ca.Function) -> BatchKernel:
+def load_batch(library: Path, fn: ca.Function, quick: bool = False) -> BatchKernel:
     """Load the batch entry point of ``fn`` from ``library`` (``OSError`` when it cannot be
-    loaded or lacks it)."""
+    loaded or lacks it); ``quick``: built by the quick compiler."""
     ins, outs = dense_sizes(fn)
-    return _opened(library, entry_name(fn), ins, outs)
+    return _opened(library, entry_name(fn), ins, outs, quick)

@@ -198,12 +198,17 @@ def _compiler() -> str | None:
     return shutil.which(cc) or shutil.which("cc")
 
 
+#: set once the quick compiler hung or said nothing: not asked again in this process
+_QUICK_OFF = {"off": False}
+
+
 def quick_compiler() -> str | None:
-    """The compiler that builds a missing library in the command itself: fast enough to
+    """The compiler that builds a missing library in the command itself, fast enough for it
     (the Tiny C Compiler built the paper's ``fast`` NLP kernels in 0.08 s against gcc -O0's
-    1.6 s, code within 10 % of gcc's), ``HYBRID_OPT_QUICK_CC`` (off with ``0``, ``no``,
-    ``off``, ``false``), else ``tcc`` on the PATH, else None."""
-    if switched_off("HYBRID_OPT_QUICK_CC"):
+    1.6 s, its code within 10 % of gcc's): ``HYBRID_OPT_QUICK_CC`` (off with ``0``, ``no``,
+    ``off``, ``false``), else ``tcc`` on the PATH, else None. Used only in background mode,
+    and only where gcc (or ``$CC``) is there for the optimised libraries."""
+    if switched_off("HYBRID_OPT_QUICK_CC") or _QUICK_OFF["off"]:
         return None
     name = os.environ.get("HYBRID_OPT_QUICK_CC", "").strip() or "tcc"
     return shutil.which(name)
@@ -238,10 +243,11 @@ def _notice(message: str) -> None:
 
 
 @functools.lru_cache(maxsize=4)
-def _compiler_id(cc: str) -> str:
-    """The compiler's first ``--version`` line (part of a library's key)."""
+def _compiler_id(cc: str, timeout: float = 30.0) -> str:
+    """The compiler's first ``--version`` line (part of a library's key); empty when it
+    says nothing within ``timeout`` s."""
     try:
-        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+        out = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=timeout)
         return (out.stdout.splitlines() or [""])[0]
     except (OSError, subprocess.SubprocessError):
         return ""
@@ -258,7 +264,8 @@ def _function_key(
     h.update((fn.serialize() if text is None else text).encode())
     cc = quick or _compiler() or ""
     flags = QUICK_FLAGS if quick else _flags(fn, form)
-    for part in (ca.__version__, " ".join(flags), _compiler_id(cc), platform.machine()):
+    ident = _compiler_id(cc, QUICK_TIMEOUT_S) if quick else _compiler_id(cc)
+    for part in (ca.__version__, " ".join(flags), ident, platform.machine()):
         h.update(b"\0" + part.encode())
     h.update(sys.platform.encode())
     if form != "casadi":  # CasADi's form: the digest of graph, versions and tools alone
@@ -290,11 +297,16 @@ def _digest(path: Path) -> str | None:
         return None
 
 
-def _load(fn: ca.Function, library: Path, form: str) -> ca.Function | BatchKernel:
-    """The library's function (``RuntimeError`` or ``OSError`` when it cannot be loaded)."""
+def _load(
+    fn: ca.Function, library: Path, form: str, quick: bool = False
+) -> ca.Function | BatchKernel:
+    """The library's function (``RuntimeError`` or ``OSError`` when it cannot be loaded); a
+    batch kernel says whether the quick compiler built it."""
     key = str(library)
     if key not in _LOADED:
-        _LOADED[key] = load_batch(library, fn) if form == "batch" else ca.external(fn.name(), key)
+        _LOADED[key] = (
+            load_batch(library, fn, quick=quick) if form == "batch" else ca.external(fn.name(), key)
+        )
         stats.loaded += 1
     return _LOADED[key]
 
@@ -418,14 +430,17 @@ def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel
             batch_source(fn, entry_name(fn))
         if compile_mode() == "background" and not now:
             failed = _failed_before(target)
-            if failed is not None:
-                _FAILED.add(key)
-                _notice(
-                    f"compiling {stem} failed in the background ({failed}): "
-                    + ("CasADi's virtual machine" if form == "casadi" else "its uncompiled form")
-                    + " is used"
+            if failed is not None:  # not retried; the quick library if there is one
+                quick = _quick(fn, text, folder, form)
+                instead = (
+                    "the quick compiler's library"
+                    if quick is not None
+                    else "CasADi's virtual machine"
+                    if form == "casadi"
+                    else "its uncompiled form"
                 )
-                return _quick(fn, text, folder, form)
+                _notice(f"compiling {stem} failed in the background ({failed}): {instead} is used")
+                return quick
             _schedule(text, fn.name(), target, manifest_path, key, form)
             # the quick compiler's library (the SX function without one) until it is in place
             return _quick(fn, text, folder, form)
@@ -451,6 +466,10 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
     cc = quick_compiler()
     if cc is None:
         return None
+    if not _compiler_id(cc, QUICK_TIMEOUT_S):  # hung or says nothing: not a compiler to use
+        _QUICK_OFF["off"] = True
+        _notice(f"the quick compiler {cc} gives no version within {QUICK_TIMEOUT_S:g} s: not used")
+        return None
     key = _function_key(fn, text, form, quick=cc)
     if key in _QUICK_FAILED:
         return None
@@ -463,10 +482,10 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
             if str(library) in _LOADED:
                 return _LOADED[str(library)]
             if _digest(library) == manifest.get("sha256"):
-                return _load(fn, library, form)
+                return _load(fn, library, form, quick=True)
         target = folder / f"{stem}-{key}.so"
         _build(fn, target, timeout=QUICK_TIMEOUT_S, form=form, quick=cc)
-        built = _load(fn, target, form)
+        built = _load(fn, target, form, quick=True)
         if not _agrees(fn, built, form):
             _LOADED.pop(str(target), None)
             target.unlink(missing_ok=True)
@@ -475,8 +494,22 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
         return built
     except (OSError, subprocess.SubprocessError, RuntimeError, ValueError) as exc:
         _QUICK_FAILED.add(key)
+        if isinstance(exc, subprocess.TimeoutExpired):  # a compiler that hangs: no more of it
+            _QUICK_OFF["off"] = True
         _notice(f"the quick compiler failed on {stem} ({_first_line(exc)}): not used")
         return None
+
+
+def _drop_quick(fn: ca.Function, text: str, form: str, folder: Path) -> None:
+    """Remove the quick compiler's library of ``fn`` and its manifest once the optimised one
+    is in: no process looks it up again (a process that loaded it keeps its mapping)."""
+    cc = quick_compiler()
+    if cc is None or not _compiler_id(cc, QUICK_TIMEOUT_S):
+        return
+    stem = f"{_stem(fn, form)}-{_function_key(fn, text, form, quick=cc)}"
+    for suffix in (".json", ".so"):
+        with contextlib.suppress(OSError):
+            (folder / f"{stem}{suffix}").unlink(missing_ok=True)
 
 
 #: points at which a quick library is checked against the virtual machine
@@ -741,6 +774,7 @@ def build_job(job: Path, lock_fd: int | None = None) -> Path:
         if not target.is_file():
             _build(fn, target, timeout=BACKGROUND_TIMEOUT_S, form=form)
         _write_manifest(folder / spec["manifest"], target)
+        _drop_quick(fn, spec["function"], form, folder)
         return target
     except Exception as exc:
         if target is not None:

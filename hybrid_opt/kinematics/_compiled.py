@@ -107,13 +107,15 @@ def kernel_for(robot: Robot, build: bool = True) -> Kernel | None:
 
     mark = _fingerprint(robot)
     place = (str(kernel_cache.cache_dir()), mark)
-    if place in _KERNELS and (_KERNELS[place] is not None or not build):
-        return _KERNELS[place]
+    if place in _KERNELS:  # a large batch does not settle for none, nor for the quick one
+        cached = _KERNELS[place]
+        if not build or (cached is not None and not cached._batch.quick):
+            return cached
     fn = kernel_function(robot)
-    spent = kernel_cache.stats.compile_time_s
+    before = kernel_cache.stats.compiled
     t0 = time.perf_counter()
     batch = kernel_cache.batched(fn, now=build)
-    compiled_here = kernel_cache.stats.compile_time_s > spent
+    compiled_here = kernel_cache.stats.compiled > before
     kernel = (
         None
         if batch is None

@@ -22,6 +22,7 @@ def fresh_cache(tmp_path, monkeypatch, mode: str):
     monkeypatch.setattr(cmod, "_NOTICE", {"given": False})
     monkeypatch.setattr(cmod, "_FAILED", set())
     monkeypatch.setattr(cmod, "_QUICK_FAILED", set())
+    monkeypatch.setattr(cmod, "_QUICK_OFF", {"off": False})
     return folder
 
 

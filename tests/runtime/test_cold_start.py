@@ -355,7 +355,8 @@ def test_the_quick_compiler_builds_a_missing_library_in_the_command(cache, monke
     monkeypatch.setattr(cmod, "_LOADED", {})  # a new process
     assert cmod.compiled(f) is not None
     assert cmod.stats.quick == 2 and cmod.stats.scheduled == 2  # loaded, nothing built
-    assert len(set(cache.glob("kernel-*.so")) - quick_library) == 1
+    optimised = set(cache.glob("kernel-*.so"))
+    assert len(optimised) == 1 and not optimised & quick_library  # the quick one removed
     false = shutil.which("false")
     if false is None:
         return
@@ -385,3 +386,67 @@ def test_a_quick_library_that_disagrees_with_the_virtual_machine_is_not_used(
     assert not list(cache.glob("kernel-*.so")) and not list(cache.glob("kernel-*.json"))
     assert cmod.stats.scheduled == 1
     _wait(cache)
+
+
+@needs_tcc
+def test_quick_batch_kernels_of_the_robot_give_the_virtual_machines_numbers(
+    cache, monkeypatch, paper, caplog
+):
+    """The scalar form tcc compiles, on the timing stage's leg derivatives and the sampled
+    checks' kinematics (sines, cosines, their pairs, doubling, negation, quotients): built in
+    the command, accepted by the check, the virtual machine's numbers bit for bit; a large
+    kinematics batch does not settle for the quick kernel but compiles the optimised one."""
+    from hybrid_opt.kinematics import _compiled
+
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", "tcc")
+    monkeypatch.setattr(_compiled, "_KERNELS", {})
+    monkeypatch.setattr(cmod, "_spawn", lambda batch: None)  # no background here
+    rng = np.random.default_rng(11)
+    fn = paper.robot.casadi_leg_derivatives
+    with caplog.at_level(logging.WARNING):
+        kernel = cmod.batched(fn)
+    assert kernel is not None and kernel.quick and cmod.stats.quick == 1
+    assert not [r for r in caplog.records if "disagrees" in r.getMessage()]
+    q = np.zeros((257, 9))
+    q[:, :6] = rng.normal(size=(257, 6)) * [5, 5, 5, 0.02, 0.02, 0.02]
+    q[:, 6:] = rng.uniform(0, 1, (257, 3))
+    dq, ddq = rng.normal(size=(257, 9)), rng.normal(size=(257, 9))
+    for a, b in zip(kernel(q, dq, ddq), fn.map(257)(q.T, dq.T, ddq.T), strict=True):
+        assert np.array_equal(a, np.asarray(b).T)
+    small = _compiled.kernel_for(paper.robot, build=False)
+    assert small is not None and small._batch.quick
+    big = _compiled.kernel_for(paper.robot, build=True)
+    assert big is not None and not big._batch.quick and big.compile_s > 0
+    poses = rng.uniform(-1, 1, (64, 6)) * [30, 30, 30, 0.2, 0.2, 0.2]
+    deltas = rng.uniform(0, 1, (64, 3))
+    for key, value in small(poses, deltas).items():
+        assert np.array_equal(value, big(poses, deltas)[key])
+
+
+@needs_tcc
+def test_a_quick_compiler_that_hangs_is_given_up_once(cache, monkeypatch, tmp_path):
+    """A quick compiler that never answers costs the command one short wait, not one per
+    library: it is then off for the process."""
+    stuck = tmp_path / "stuckcc"
+    stuck.write_text("#!/bin/sh\nsleep 30\n")
+    stuck.chmod(0o755)
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", str(stuck))
+    monkeypatch.setattr(cmod, "QUICK_TIMEOUT_S", 0.5)
+    t0 = time.monotonic()
+    assert cmod.compiled(_function(71.0)) is None
+    assert cmod.compiled(_function(72.0)) is None
+    assert time.monotonic() - t0 < 5.0 and cmod.quick_compiler() is None
+    _wait(cache)
+
+
+@needs_tcc
+def test_after_a_failed_background_compile_the_quick_library_stays_in_use(cache, monkeypatch):
+    """gcc's compile failed before (its note stops retries for a day): every lookup in the
+    process gets the quick library, not only the first."""
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", "tcc")
+    f = _function(81.0)
+    key = cmod._function_key(f)
+    cache.mkdir(parents=True, exist_ok=True)
+    cmod._failed_path(cache / f"kernel-{key}.so").write_text("gcc: error\n")
+    first, second = cmod.compiled(f), cmod.compiled(f)
+    assert first is not None and second is first and cmod.stats.scheduled == 0
