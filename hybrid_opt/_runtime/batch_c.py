@@ -115,21 +115,25 @@ def _sincos_pairs(fn: ca.Function) -> dict[int, int]:
 def _statement(
     fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs, vector: bool = True
 ) -> str:
+    """Instruction ``k`` of ``fn`` as C: on vectors of :data:`LANES` points (``vector``), or
+    on one point in plain doubles (a compiler without vector extensions or loop optimisation,
+    the Tiny C Compiler); the same operations either way (arithmetic reads alike on both)."""
     op = fn.instruction_id(k)
     dst = fn.instruction_output(k)
     src = fn.instruction_input(k)
-    lanes = "for (j = 0; j < LANES; ++j) "
-    if not vector:  # one point at a time in plain doubles: the same operations
-        return _scalar_statement(fn, k, ins, outs, pairs)
+    lanes = "for (j = 0; j < LANES; ++j) " if vector else ""
+    at = "[j]" if vector else ""  # one lane of a vector; a double is itself
     if op == ca.OP_INPUT:
         arg, nz = src
-        return f"{lanes}w{dst[0]}[j] = in{arg}[j * {ins[arg]} + {nz}];"
+        row = f"j * {ins[arg]} + " if vector else ""
+        return f"{lanes}w{dst[0]}{at} = in{arg}[{row}{nz}];"
     if op == ca.OP_OUTPUT:
         res, nz = dst
-        return f"{lanes}out{res}[j * {outs[res]} + {nz}] = w{src[0]}[j];"
+        row = f"j * {outs[res]} + " if vector else ""
+        return f"{lanes}out{res}[{row}{nz}] = w{src[0]}{at};"
     if op == ca.OP_CONST:
         c = _literal(float(fn.instruction_constant(k)))
-        return f"w{dst[0]} = (vd){{{', '.join([c] * LANES)}}};"
+        return f"w{dst[0]} = (vd){{{', '.join([c] * LANES)}}};" if vector else f"w{dst[0]} = {c};"
     if op in _BINARY:
         return f"w{dst[0]} = w{src[0]} {_BINARY[op]} w{src[1]};"
     if op == ca.OP_SQ:
@@ -141,46 +145,14 @@ def _statement(
     if op in (ca.OP_SIN, ca.OP_COS) and k in pairs:
         if pairs[k] < k:  # the partner's sincos left this value in t<partner>
             return f"w{dst[0]} = t{pairs[k]};"
-        names = (f"w{dst[0]}[j]", f"t{k}[j]")
+        names = (f"w{dst[0]}{at}", f"t{k}{at}")
         sin_, cos_ = names if op == ca.OP_SIN else names[::-1]
         return (
-            f"vd t{k}; {lanes}{{ double s, c; sincos(w{src[0]}[j], &s, &c); "
-            f"{sin_} = s; {cos_} = c; }}"
+            f"{'vd' if vector else 'double'} t{k}; {lanes}{{ double s, c; "
+            f"sincos(w{src[0]}{at}, &s, &c); {sin_} = s; {cos_} = c; }}"
         )
     if op in _LIBM:
-        return f"{lanes}w{dst[0]}[j] = {_LIBM[op]}(w{src[0]}[j]);"
-    raise UnsupportedOperation(f"operation {op} of {fn.name()} is not emitted")
-
-
-def _scalar_statement(fn: ca.Function, k: int, ins: list[int], outs: list[int], pairs) -> str:
-    """:func:`_statement` on one point: plain doubles, for a compiler without vector
-    extensions or loop optimisation (the Tiny C Compiler); the same operations."""
-    op = fn.instruction_id(k)
-    dst = fn.instruction_output(k)
-    src = fn.instruction_input(k)
-    if op == ca.OP_INPUT:
-        return f"w{dst[0]} = in{src[0]}[{src[1]}];"
-    if op == ca.OP_OUTPUT:
-        return f"out{dst[0]}[{dst[1]}] = w{src[0]};"
-    d = f"w{dst[0]}"
-    if op == ca.OP_CONST:
-        return f"{d} = {_literal(float(fn.instruction_constant(k)))};"
-    if op in _BINARY:
-        return f"{d} = w{src[0]} {_BINARY[op]} w{src[1]};"
-    if op == ca.OP_SQ:
-        return f"{d} = w{src[0]} * w{src[0]};"
-    if op == ca.OP_NEG:
-        return f"{d} = -w{src[0]};"
-    if op == ca.OP_TWICE:
-        return f"{d} = w{src[0]} + w{src[0]};"
-    if op in (ca.OP_SIN, ca.OP_COS) and k in pairs:
-        if pairs[k] < k:
-            return f"{d} = t{pairs[k]};"
-        names = (d, f"t{k}")
-        sin_, cos_ = names if op == ca.OP_SIN else names[::-1]
-        return f"double t{k}; {{ double s, c; sincos(w{src[0]}, &s, &c); {sin_} = s; {cos_} = c; }}"
-    if op in _LIBM:
-        return f"{d} = {_LIBM[op]}(w{src[0]});"
+        return f"{lanes}w{dst[0]}{at} = {_LIBM[op]}(w{src[0]}{at});"
     raise UnsupportedOperation(f"operation {op} of {fn.name()} is not emitted")
 
 
