@@ -202,10 +202,10 @@ def test_a_cold_cache_gives_the_warm_caches_results(tmp_path, quick):
     subprocess.run([*args, "--out", str(tmp_path / "cold")], env=env, check=True,
                    capture_output=True, start_new_session=True)  # fmt: skip
     assert cmod.pending_jobs(cache)  # the compiles were left to the background
-    quick_libraries = set(cache.glob("point-*.so"))
-    assert len(quick_libraries) == (quick != "0")  # the quick compiler's, built in the command
+    if quick != "0":  # the quick compiler's, built in the command (gcc's may follow at once)
+        assert list(cache.glob("point-*.so"))
     _wait(cache)
-    assert set(cache.glob("point-*.so")) - quick_libraries  # the optimised one, another file
+    assert len(list(cache.glob("point-*.so"))) == 1  # gcc's; a quick one removed once it is in
     subprocess.run([*args, "--out", str(tmp_path / "warm")], env=env, check=True,
                    capture_output=True)  # fmt: skip
     assert not cmod.pending_jobs(cache)
