@@ -412,23 +412,13 @@ def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel
         folder = cache_dir()
         folder.mkdir(parents=True, exist_ok=True)
         manifest_path = folder / f"{stem}-{key}.json"
-        manifest = _read_manifest(manifest_path)
-        library = folder / str(manifest["library"]) if manifest["library"] else None
-        if library is not None and library.is_file():
-            # a library that is not the one compiled (truncated, say: loading it could crash
-            # the process) is rebuilt; one this process has loaded was checked then
-            if str(library) in _LOADED:
-                return _LOADED[str(library)]
-            if _digest(library) == manifest.get("sha256"):
-                try:
-                    return _load(fn, library, form)
-                except (RuntimeError, OSError) as exc:  # not loadable: rebuilt once
-                    _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
-            library.unlink(missing_ok=True)
+        found = _from_cache(fn, manifest_path, form)
+        if found is not None:
+            return found
         target = folder / f"{stem}-{key}.so"
-        if form == "batch":  # one the emitter cannot write is never scheduled (a ValueError)
-            batch_source(fn, entry_name(fn))
         if compile_mode() == "background" and not now:
+            if form == "batch":  # one the emitter cannot write is not scheduled (a ValueError)
+                batch_source(fn, entry_name(fn))
             failed = _failed_before(target)
             if failed is not None:  # not retried; the quick library if there is one
                 quick = _quick(fn, text, folder, form)
@@ -455,6 +445,28 @@ def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel
         return None
 
 
+def _from_cache(fn: ca.Function, manifest_path: Path, form: str, quick: bool = False):
+    """The library ``manifest_path`` records, loaded (or as this process loaded it), or None
+    when there is none to load. A library that is not the one compiled (truncated, say:
+    loading it could crash the process) or that does not load is removed, to be rebuilt; one
+    this process has loaded was checked then."""
+    manifest = _read_manifest(manifest_path)
+    if not manifest["library"]:
+        return None
+    library = manifest_path.parent / str(manifest["library"])
+    if not library.is_file():
+        return None
+    if str(library) in _LOADED:
+        return _LOADED[str(library)]
+    if _digest(library) == manifest.get("sha256"):
+        try:
+            return _load(fn, library, form, quick=quick)
+        except (RuntimeError, OSError) as exc:  # not loadable: rebuilt once
+            _notice(f"loading {library.name} failed ({_first_line(exc)}): rebuilt")
+    library.unlink(missing_ok=True)
+    return None
+
+
 #: quick-compiler keys that failed in this process (not tried again)
 _QUICK_FAILED: set[str] = set()
 
@@ -475,14 +487,10 @@ def _quick(fn: ca.Function, text: str, folder: Path, form: str):
         return None
     stem = _stem(fn, form)
     manifest_path = folder / f"{stem}-{key}.json"
-    manifest = _read_manifest(manifest_path)
-    library = folder / str(manifest["library"]) if manifest["library"] else None
     try:
-        if library is not None and library.is_file():
-            if str(library) in _LOADED:
-                return _LOADED[str(library)]
-            if _digest(library) == manifest.get("sha256"):
-                return _load(fn, library, form, quick=True)
+        found = _from_cache(fn, manifest_path, form, quick=True)
+        if found is not None:
+            return found
         target = folder / f"{stem}-{key}.so"
         _build(fn, target, timeout=QUICK_TIMEOUT_S, form=form, quick=cc)
         built = _load(fn, target, form, quick=True)
