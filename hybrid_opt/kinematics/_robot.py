@@ -450,8 +450,9 @@ class Robot:
     @cached_property
     def _leg_derivatives_batch(self):
         """:attr:`casadi_leg_derivatives` as a compiled batch loop
-        (:func:`~hybrid_opt._runtime.kernel_cache.batched`: the virtual machine's results, 13x
-        the speed of CasADi's compiled form through its calls), or None when it is not at hand
+        (:func:`~hybrid_opt._runtime.kernel_cache.batched`: the virtual machine's results, 11x
+        the speed of CasADi's compiled form through its calls: the paper's timing stage,
+        0.272 -> 0.025 s), or None when it is not at hand
         (the virtual machine evaluates)."""
         from hybrid_opt._runtime.kernel_cache import batched
 
