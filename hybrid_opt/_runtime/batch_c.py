@@ -62,7 +62,25 @@ def entry_name(fn: ca.Function) -> str:
 
 
 _BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
-_LIBM = {ca.OP_SQRT: "sqrt", ca.OP_SIN: "sin", ca.OP_COS: "cos"}
+_LIBM = {
+    ca.OP_SQRT: "sqrt",
+    ca.OP_SIN: "sin",
+    ca.OP_COS: "cos",
+    ca.OP_FLOOR: "floor",
+    ca.OP_CEIL: "ceil",
+}
+#: comparisons and logic: CasADi's truth values are the doubles 1 and 0 (a mask of the bits of
+#: 1.0 in the vector form), of the operands ``x`` and ``y``
+_TRUTH = {
+    ca.OP_LT: "{x} < {y}",
+    ca.OP_LE: "{x} <= {y}",
+    ca.OP_AND: "({x} != 0.0) & ({y} != 0.0)",
+    ca.OP_OR: "({x} != 0.0) | ({y} != 0.0)",
+    ca.OP_NOT: "{x} == 0.0",
+}
+#: C's fmin and fmax (a nan operand gives the other), as the choice of ``x`` where this holds,
+#: else ``y`` (the same in both forms, without a library call)
+_CHOOSE_X = {ca.OP_FMIN: "({x} < {y}) | ({y} != {y})", ca.OP_FMAX: "({x} > {y}) | ({y} != {y})"}
 
 
 class UnsupportedOperation(ValueError):
@@ -153,6 +171,25 @@ def _statement(
         )
     if op in _LIBM:
         return f"{lanes}w{dst[0]}{at} = {_LIBM[op]}(w{src[0]}{at});"
+    if op == ca.OP_FABS:  # the sign bit cleared
+        if vector:
+            return f"w{dst[0]} = (vd)((vl)w{src[0]} & ABS_BITS);"
+        return f"w{dst[0]} = fabs(w{src[0]});"
+    if op in _TRUTH or op in _CHOOSE_X or op == ca.OP_IF_ELSE_ZERO:
+        x = f"w{src[0]}"
+        y = f"w{src[1]}" if op != ca.OP_NOT else "0"
+        if op == ca.OP_IF_ELSE_ZERO:  # x ? y : 0
+            if vector:
+                return f"w{dst[0]} = (vd)((vl){y} & ({x} != 0.0));"
+            return f"w{dst[0]} = ({x} != 0.0) ? {y} : 0.0;"
+        test = (_TRUTH.get(op) or _CHOOSE_X[op]).format(x=x, y=y)
+        if op in _CHOOSE_X:
+            if vector:
+                return f"{{ vl m = {test}; w{dst[0]} = (vd)(((vl){x} & m) | ((vl){y} & ~m)); }}"
+            return f"w{dst[0]} = ({test.replace('|', '||')}) ? {x} : {y};"
+        if vector:
+            return f"w{dst[0]} = (vd)(({test}) & ONE_BITS);"
+        return f"w{dst[0]} = ({test.replace('&', '&&').replace('|', '||')}) ? 1.0 : 0.0;"
     raise UnsupportedOperation(f"operation {op} of {fn.name()} is not emitted")
 
 
@@ -179,7 +216,8 @@ def batch_source(fn: ca.Function, name: str, vector: bool = True) -> str:
     ------
     UnsupportedOperation
         ``fn`` is not an SX function of dense vectors, or uses an operation not written
-        (only +, -, *, /, square, doubling, negation, sqrt, sin, cos, constants).
+        (only +, -, *, /, square, doubling, negation, sqrt, sin, cos, floor, ceil, fabs,
+        fmin, fmax, <, <=, and, or, not, if-else-zero, constants).
     """
     if fn.class_name() != "SXFunction":
         raise UnsupportedOperation(f"{fn.name()} is not an SX function")
@@ -207,6 +245,9 @@ def batch_source(fn: ca.Function, name: str, vector: bool = True) -> str:
     lines = "\n  ".join(body)
     typedef = (
         "typedef double vd __attribute__((vector_size(LANES * sizeof(double))));\n"
+        "typedef long vl __attribute__((vector_size(LANES * sizeof(double))));\n"
+        f"#define ABS_BITS ((vl){{{', '.join(['0x7fffffffffffffffL'] * LANES)}}})\n"
+        f"#define ONE_BITS ((vl){{{', '.join(['0x3ff0000000000000L'] * LANES)}}})\n"
         if vector
         else ""
     )

@@ -12,7 +12,9 @@ proven inadmissible without the determinants, forces, joints or pair distances, 
 scalar box with a leg that straddles its limit is cut again (on the legs alone while wide,
 then where the plain enclosures of every margin leave it open) before it is evaluated in
 full. The plain enclosure of ``det H`` is taken in a form with less dependency than the
-model's (:func:`_plain_kinematics`).
+model's (:func:`~hybrid_opt.certify._plain_enclosures.plain_kinematics`). Both
+enclosures run compiled where the kernel cache has their programs
+(:mod:`hybrid_opt.certify._box_kernels`: the same bounds, bit for bit).
 
 A box proven admissible has every Delta inside singularity-free; a box proven inadmissible
 has one margin < 0 for every Delta inside; a box left at the resolution or at its pose's box
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hybrid_opt.certify._box_kernels import leg_bounds, plain_bounds
 from hybrid_opt.certify._delta_boxes import (
     _delta_bounds,
     _evaluate_deltas,
@@ -43,20 +46,15 @@ from hybrid_opt.certify._joint_rows import (
     norm_up,
 )
 from hybrid_opt.certify._margins import _HEX, _TRI, _force_margins, _Limits, force_enclosure
+from hybrid_opt.certify._plain_enclosures import leg_enclosure, plain_kinematics
 from hybrid_opt.errors import InputError
 from hybrid_opt.kinematics import (
     INTERVAL_OPS,
     VECTOR_OPS,
     Interval,
     check_float_environment,
-    concatenate,
-    det3_columns,
-    det6_laplace,
     down,
-    hexapod_leg_vectors,
     inverse_kinematics,
-    split_pose,
-    tripod_leg_vectors,
     up,
 )
 
@@ -387,68 +385,33 @@ def _level(robot, poses, lo, hi, owner, limits, resolution, pretest, narrow, pla
     return ok, dead, dim, cut_plain
 
 
+def _box_intervals(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[tuple, tuple]:
+    """The point intervals of poses (M, 6) and the Delta boxes ``lo``, ``hi`` (M, d) as the
+    model's arguments (a scalar Delta is one quantity for all three freedoms)."""
+    pts = tuple(Interval.point(q[:, k].copy()) for k in range(6))
+    if lo.shape[1] == 1:
+        x = Interval(lo[:, 0].copy(), hi[:, 0].copy())
+        return pts, (x, x, x)
+    return pts, tuple(Interval(lo[:, j].copy(), hi[:, j].copy()) for j in range(3))
+
+
 def _legs_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.ndarray]:
     """On the plain interval enclosure of the legs (no derivatives, no determinants), per
     box (M,): ``dead``, a leg beyond a stroke limit for every Delta of the box; ``fine``,
     every leg within its limits for every Delta of the box."""
-    m, d = lo.shape
+    m = lo.shape[0]
     dead, fine = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
     for s in range(0, m, _BATCH):
         sl = slice(s, min(m, s + _BATCH))
         q = poses[owner[sl]]
-        pts = tuple(Interval.point(q[:, k].copy()) for k in range(6))
-        if d == 1:
-            x = Interval(lo[sl, 0].copy(), hi[sl, 0].copy())
-            delta = (x, x, x)  # one quantity: the scalar Delta of all three freedoms
-        else:
-            delta = tuple(Interval(lo[sl, j].copy(), hi[sl, j].copy()) for j in range(3))
-        legs = _leg_enclosure(robot.geometry, pts, delta)
+        legs = leg_bounds(robot, q, lo[sl], hi[sl])  # compiled, where the kernel is at hand
+        if legs is None:
+            legs = leg_enclosure(robot.geometry, *_box_intervals(q, lo[sl], hi[sl]))
         below = legs - limits.lo[:, None]
         above = limits.hi[:, None] - legs
         dead[sl] = np.any(below.hi < 0.0, axis=0) | np.any(above.hi < 0.0, axis=0)
         fine[sl] = np.all(below.lo >= 0.0, axis=0) & np.all(above.lo >= 0.0, axis=0)
     return dead, fine
-
-
-def _leg_enclosure(geo, pts: tuple, delta: tuple) -> Interval:
-    """The nine legs (9, M), mm, of :func:`~hybrid_opt.kinematics.inverse_kinematics` on
-    intervals, without the rows of H and the columns of J_T: the same operations on the
-    same operands, so the same enclosures (the tripod's rotation is the split's own
-    ``R_AE``)."""
-    ops = INTERVAL_OPS
-    sp = split_pose(ops, geo, pts, delta)
-    vec, _ = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)
-    v = _sub(_matvec(sp.r_ae, ops.joints(geo.upper_joints)), ops.joints(geo.lower_joints))
-    v = (v[0], v[1], _plus(v[2], sp.q_tri[0] + geo.h_tri))
-    return concatenate([ops.sqrt(_dot(vec, vec)), ops.sqrt(_dot(v, v))])
-
-
-def _plain_kinematics(geo, pts: tuple, delta: tuple) -> tuple[Interval, Interval, Interval]:
-    """Plain interval enclosures of the nine legs (9, M), mm, and of ``det H`` (M,), mm^3,
-    and ``det J_T`` (M,), mm^2, over the boxes.
-
-    The legs and ``det J_T`` are :func:`~hybrid_opt.kinematics.inverse_kinematics`' own
-    operations. ``det H`` is evaluated in a form equal to it in real arithmetic with less
-    dependency: column i of H is ``[L_i ; (R_A a_i) x L_i] / l_i`` and
-    ``(R_A a_i) x L_i = (R_A a_i) x (p_A - b_i)`` (the lever arm is part of ``L_i``), so
-    ``det H = det [L_i ; (R_A a_i) x (p_A - b_i)] * prod_i 1 / l_i``."""
-    ops = INTERVAL_OPS
-    sp = split_pose(ops, geo, pts, delta)
-    vec, arm = hexapod_leg_vectors(ops, geo, sp.p_a, sp.r_a)
-    hex_legs = ops.sqrt(_dot(vec, vec))
-    moment = _cross(arm, _sub(sp.p_a, ops.joints(geo.base_joints)))
-    inv = 1.0 / hex_legs
-    scale = inv[0]
-    for i in range(1, 6):
-        scale = scale * inv[i]
-    det_hex = det6_laplace([*vec, *moment]) * scale
-    v, dv = tripod_leg_vectors(ops, geo, sp.q_tri)
-    tri_legs = ops.sqrt(_dot(v, v))
-    inv_t = 1.0 / tri_legs
-    det_tri = det3_columns(
-        [[c[j] for j in range(3)] for c in (_dot(v, dv[k]) * inv_t for k in range(3))]
-    )
-    return concatenate([hex_legs, tri_legs]), det_hex, det_tri
 
 
 def _plain_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.ndarray]:
@@ -463,13 +426,9 @@ def _plain_test(robot, poses, lo, hi, owner, limits) -> tuple[np.ndarray, np.nda
     for s in range(0, m, _BATCH):
         sl = slice(s, min(m, s + _BATCH))
         q = poses[owner[sl]]
-        pts = tuple(Interval.point(q[:, k].copy()) for k in range(6))
-        if d == 1:
-            x = Interval(lo[sl, 0].copy(), hi[sl, 0].copy())
-            delta = (x, x, x)
-        else:
-            delta = tuple(Interval(lo[sl, j].copy(), hi[sl, j].copy()) for j in range(3))
-        legs, det_hex, det_tri = _plain_kinematics(robot.geometry, pts, delta)
+        pts, delta = _box_intervals(q, lo[sl], hi[sl])
+        plain = plain_bounds(robot, q, lo[sl], hi[sl])  # compiled, where the kernel is at hand
+        legs, det_hex, det_tri = plain or plain_kinematics(robot.geometry, pts, delta)
         below, above = legs - limits.lo[:, None], limits.hi[:, None] - legs
         rh = det_hex / float(robot.det_hex_home)
         rt = det_tri / float(robot.det_tri_home)

@@ -34,7 +34,14 @@ if TYPE_CHECKING:
     from hybrid_opt._runtime.batch_kernel import BatchKernel
     from hybrid_opt.kinematics._robot import Robot
 
-__all__ = ["COMPILED_MIN", "Kernel", "kernel_for", "kernel_function", "legs_and_ratios"]
+__all__ = [
+    "COMPILED_MIN",
+    "Kernel",
+    "kernel_digest",
+    "kernel_for",
+    "kernel_function",
+    "legs_and_ratios",
+]
 
 #: batches of at least this many poses wait for the kernel's compile when the cache lacks it
 #: (smaller ones use it only when it is at hand: numpy's cost there is mostly per call)
@@ -75,7 +82,7 @@ def kernel_function(robot: Robot) -> ca.Function:
     """``robot``'s kernel as a CasADi function ``kinematics(pose[6], delta[3]) -> (legs[9],
     det_hex_ratio, det_tri_ratio)``, common subexpressions merged (the geometry and home
     determinants are constants in it)."""
-    mark = _fingerprint(robot)
+    mark = kernel_digest(robot)
     if mark not in _FUNCTIONS:
         import casadi as ca
 
@@ -88,7 +95,7 @@ def kernel_function(robot: Robot) -> ca.Function:
     return _FUNCTIONS[mark]
 
 
-def _fingerprint(robot: Robot) -> str:
+def kernel_digest(robot: Robot) -> str:
     """A digest of what a kernel depends on in ``robot``: its geometry and home determinants."""
     geo = robot.geometry
     h = hashlib.sha256()
@@ -105,7 +112,7 @@ def kernel_for(robot: Robot, build: bool = True) -> Kernel | None:
     written: one notice in the log, numpy is used)."""
     from hybrid_opt._runtime import kernel_cache  # CasADi: not for a process that never needs it
 
-    mark = _fingerprint(robot)
+    mark = kernel_digest(robot)
     place = (str(kernel_cache.cache_dir()), mark)
     if place in _KERNELS:  # a large batch does not settle for none, nor for the quick one
         cached = _KERNELS[place]

@@ -1,0 +1,134 @@
+"""The plain enclosures of the batched Delta proofs compiled: the same interval arithmetic in C.
+
+:func:`~hybrid_opt.certify._plain_enclosures.leg_enclosure` and
+:func:`~hybrid_opt.certify._plain_enclosures.plain_kinematics` run on the symbolic intervals
+of :mod:`hybrid_opt.kinematics._interval_symbolic`, which write every interval operation's
+formulas (outward rounding included) as a CasADi ``SX`` program of one box: inputs the pose
+(6, mm and rad, a point) and the Delta box's ends (1 scalar or 3 per freedom), outputs the
+enclosures' ends. The kernel cache compiles its batch form (the geometry is a constant in
+it) like every kernel: loaded from the cache, else in the background while numpy evaluates
+(or the quick compiler's library meanwhile). The compiled program evaluates the numpy
+enclosures' own operations in the same order in IEEE double arithmetic, so its bounds are
+theirs bit for bit on finite boxes (tested; the one difference, a product's ``0 * inf``
+corner, is sound and explained in that module).
+
+A kernel is ~5 times numpy's speed for the legs (4,400 instructions a box) and ~9 times for
+the plain test (12,600), measured on 20,000 boxes: 0.62 against 3.05 us and 1.44 against
+13.2 us a box.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hybrid_opt.certify._plain_enclosures import leg_enclosure, plain_kinematics
+from hybrid_opt.kinematics import Interval, kernel_digest
+
+if TYPE_CHECKING:
+    import casadi as ca
+
+    from hybrid_opt._runtime.batch_kernel import BatchKernel
+
+__all__ = ["BOX_KERNEL_MIN", "box_function", "leg_bounds", "plain_bounds"]
+
+#: a test of fewer boxes runs in numpy unless this process has the kernel already (its first
+#: lookup builds the program, about 0.3 s)
+BOX_KERNEL_MIN = 512
+
+#: the programs of this process, by (robot digest, kind, Delta size)
+_FUNCTIONS: dict[tuple[str, str, int], ca.Function] = {}
+#: the kernels of this process, by (cache folder, robot digest, kind, Delta size); None: none
+#: at hand (numpy evaluates)
+_KERNELS: dict[tuple[str, str, str, int], BatchKernel | None] = {}
+
+
+def box_function(robot, kind: str, d: int) -> ca.Function:
+    """The program of one box: ``(pose[6], delta_lo[d], delta_hi[d]) -> ...``.
+
+    Parameters
+    ----------
+    robot : Robot
+    kind : {"legs", "plain"}
+        ``legs``: ``(legs_lo[9], legs_hi[9])`` mm; ``plain``: those and ``det_hex[2]`` (mm^3)
+        and ``det_tri[2]`` (mm^2), each ``[lo, hi]``.
+    d : {1, 3}
+        A scalar Delta (one interval for all three freedoms) or (z, alpha, beta).
+    """
+    key = (kernel_digest(robot), kind, d)
+    if key not in _FUNCTIONS:
+        import casadi as ca
+
+        from hybrid_opt.kinematics import SYM_INTERVAL_OPS, SymInterval, literal, sym_concatenate
+
+        with literal():
+            pose = ca.SX.sym("pose", 6)
+            dlo, dhi = ca.SX.sym("delta_lo", d), ca.SX.sym("delta_hi", d)
+            pts = tuple(SymInterval.point(pose[k]) for k in range(6))
+            if d == 1:
+                x = SymInterval(dlo[0], dhi[0])
+                delta = (x, x, x)  # one quantity, as the numpy tests take it
+            else:
+                delta = tuple(SymInterval(dlo[j], dhi[j]) for j in range(3))
+            geo = robot.geometry
+            if kind == "legs":
+                legs = leg_enclosure(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
+                outs = [legs.lo, legs.hi]
+            else:
+                legs, dh, dt = plain_kinematics(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
+                outs = [legs.lo, legs.hi, ca.vertcat(dh.lo, dh.hi), ca.vertcat(dt.lo, dt.hi)]
+            _FUNCTIONS[key] = ca.Function(f"{kind}_box{d}", [pose, dlo, dhi], ca.cse(outs))
+    return _FUNCTIONS[key]
+
+
+def _kernel(robot, kind: str, d: int, boxes: int) -> BatchKernel | None:
+    """The compiled kernel of :func:`box_function`, when at hand (see the module)."""
+    from hybrid_opt._runtime import kernel_cache
+
+    place = (str(kernel_cache.cache_dir()), kernel_digest(robot), kind, d)
+    if place not in _KERNELS:
+        if boxes < BOX_KERNEL_MIN or not kernel_cache.compile_enabled():
+            return None
+        _KERNELS[place] = kernel_cache.batched(box_function(robot, kind, d))
+    return _KERNELS[place]
+
+
+def leg_bounds(robot, poses: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Interval | None:
+    """:func:`~hybrid_opt.certify._plain_enclosures.leg_enclosure` of M boxes by the kernel.
+
+    Parameters
+    ----------
+    robot : Robot
+    poses : np.ndarray, shape (M, 6)
+        mm, rad.
+    lo, hi : np.ndarray, shape (M, d)
+        The Delta boxes (d = 1: one scalar Delta).
+
+    Returns
+    -------
+    Interval or None
+        The nine legs (9, M), mm; None where no kernel is at hand (evaluate in numpy).
+    """
+    kernel = _kernel(robot, "legs", lo.shape[1], lo.shape[0])
+    if kernel is None:
+        return None
+    legs_lo, legs_hi = kernel(poses, lo, hi)
+    return Interval(legs_lo.T, legs_hi.T)
+
+
+def plain_bounds(
+    robot, poses: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[Interval, Interval, Interval] | None:
+    """:func:`~hybrid_opt.certify._plain_enclosures.plain_kinematics` of M boxes by the kernel
+    (arguments as :func:`leg_bounds`): the legs (9, M) mm, ``det H`` (M,) mm^3 and ``det J_T``
+    (M,) mm^2; None where no kernel is at hand."""
+    kernel = _kernel(robot, "plain", lo.shape[1], lo.shape[0])
+    if kernel is None:
+        return None
+    legs_lo, legs_hi, dh, dt = kernel(poses, lo, hi)
+    return (
+        Interval(legs_lo.T, legs_hi.T),
+        Interval(dh[:, 0], dh[:, 1]),
+        Interval(dt[:, 0], dt[:, 1]),
+    )
