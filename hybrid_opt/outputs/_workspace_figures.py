@@ -11,6 +11,12 @@ from hybrid_opt._runtime.atomic import replace_atomic
 __all__ = ["plot_workspace"]
 
 _MAX_SLICES = 6
+#: the slices' layout, inches: a slice's width and height, the margins around them (the
+#: left one for the y labels, the right one for the colour bar and its label), the gaps
+#: between slices, the room for the figure's title and for the legend below
+_SIDE_IN, _HIGH_IN = 3.5, 2.75
+_LEFT_IN, _RIGHT_IN, _GAP_X_IN, _GAP_Y_IN = 0.8, 1.25, 0.4, 0.45
+_TITLE_IN, _BOTTOM_IN, _LEGEND_IN = 0.65, 0.55, 0.35
 #: colours of the poses feasible only between grid Deltas and of the undecided ones
 _BETWEEN, _UNDECIDED = "#ff7f0e", "#d62728"
 
@@ -67,12 +73,20 @@ def plot_workspace(
     picks = np.unique(np.linspace(0, len(zs) - 1, min(_MAX_SLICES, len(zs))).round().astype(int))
     cols = min(3, len(picks))
     rows = int(np.ceil(len(picks) / cols))
-    fig = Figure(figsize=(4.2 * cols, 3.6 * rows), layout="constrained")
+    legend = v is not None
+    # a fixed layout in inches (matplotlib's constrained layout measured every tick label
+    # again: half of the figure's 1 s); the slices share their axes, labelled at the edges
+    fig = Figure(figsize=(_SIDE_IN * cols + _LEFT_IN + _RIGHT_IN, _slices_height(rows, legend)))
     FigureCanvasAgg(fig)
+    _place(fig, rows, cols, legend)
+    axes = fig.subplots(rows, cols, sharex=True, sharey=True, squeeze=False).ravel()
     lim = max(float(np.nanmax(np.abs(m))), 1e-9)
     im = None
-    for i, kz in enumerate(picks):
-        ax = fig.add_subplot(rows, cols, i + 1)
+    for i, ax in enumerate(axes):
+        if i >= len(picks):
+            ax.set_visible(False)
+            continue
+        kz = picks[i]
         img = np.where(f[:, :, kz], m[:, :, kz], np.nan).T
         ext = [
             xs[0],
@@ -96,12 +110,30 @@ def plot_workspace(
                 vmax=1,
             )
         ax.set_title(f"z = {zs[kz]:.4g} mm")
-        ax.set_xlabel("x (mm)")
-        ax.set_ylabel("y (mm)")
+        # the x label under the lowest slice of each column, the y label left of each row
+        if i + cols >= len(picks):
+            ax.set_xlabel("x (mm)")
+            ax.xaxis.set_tick_params(labelbottom=True)
+        if i % cols == 0:
+            ax.set_ylabel("y (mm)")
+        else:
+            ax.yaxis.set_tick_params(labelleft=False)
+        if i + cols < len(picks):
+            ax.xaxis.set_tick_params(labelbottom=False)
     if im is not None:
         blank = "blank: proven infeasible" if v is not None else "blank: no Delta works"
-        fig.colorbar(im, ax=fig.axes, label=f"best normalised margin ({blank})")
-    if v is not None:
+        top = axes[0].get_position()
+        low = axes[min(len(axes), (rows - 1) * cols + 1) - 1].get_position()
+        bar = fig.add_axes(
+            (
+                1 - (_RIGHT_IN - 0.2) / fig.get_figwidth(),
+                low.y0,
+                0.22 / fig.get_figwidth(),
+                top.y1 - low.y0,
+            )
+        )
+        fig.colorbar(im, cax=bar, label=f"best normalised margin ({blank})")
+    if legend:
         fig.legend(
             handles=[
                 Patch(color=viridis(0.6), label="feasible at a grid Delta (margin)"),
@@ -109,12 +141,13 @@ def plot_workspace(
                 Patch(color=_UNDECIDED, label="undecided (proof budget)"),
                 Patch(facecolor="white", edgecolor="0.5", label="infeasible (proven)"),
             ],
-            loc="outside lower center",
+            loc="lower center",
             ncols=4,
             fontsize=8,
+            frameon=True,
         )
     if title:
-        fig.suptitle(f"{title}: best margin over x-y at each z")
+        fig.suptitle(f"{title}: best margin over x-y at each z", y=1 - 0.12 / fig.get_figheight())
     _save(fig, folder / "workspace_slices.png")
     # the volume fraction reachable at each scalar Delta, and with any Delta of the grid
     fig = Figure(figsize=(6, 3.8), layout="constrained")
@@ -135,6 +168,31 @@ def plot_workspace(
     if title:
         ax.set_title(title, fontsize=9)
     _save(fig, folder / "workspace_volume.png")
+
+
+def _slices_height(rows: int, legend: bool) -> float:
+    """The slices figure's height, inches."""
+    return (
+        _TITLE_IN
+        + rows * _HIGH_IN
+        + (rows - 1) * _GAP_Y_IN
+        + _BOTTOM_IN
+        + (_LEGEND_IN if legend else 0.0)
+    )
+
+
+def _place(fig, rows: int, cols: int, legend: bool) -> None:
+    """The slices' margins and gaps as fractions of the figure (:data:`_SIDE_IN` ...)."""
+    w, h = fig.get_figwidth(), fig.get_figheight()
+    bottom = _BOTTOM_IN + (_LEGEND_IN if legend else 0.0)
+    fig.subplots_adjust(
+        left=_LEFT_IN / w,
+        right=1 - _RIGHT_IN / w,
+        bottom=bottom / h,
+        top=1 - _TITLE_IN / h,
+        wspace=_GAP_X_IN / _SIDE_IN,
+        hspace=_GAP_Y_IN / _HIGH_IN,
+    )
 
 
 def _save(fig, target: Path) -> None:

@@ -210,26 +210,27 @@ def _chunk(lo: int, hi: int) -> dict[str, Any]:
     intervals = proof["intervals"]
     verdicts = [VERDICTS[v] for v in proof["verdict"].tolist()]
     wit = proof["witness"]
-    cols = [poses[:, j].tolist() for j in range(6)]
+    pose_text = grid.pose_text(lo, hi)
     feas = feasible.astype(int).tolist()
     mb = margin_best.tolist()
+    # the best Delta is a grid value: each of the K formatted once
+    d_text = [[f"{v:.6g}" for v in deltas[:, j].tolist()] for j in range(3)]
     if per_freedom:
-        dz, da, db = (d_best[:, j].tolist() for j in range(3))
+        dz, da, db = ([d_text[j][i] for i in best.tolist()] for j in range(3))
         wz, wa, wb = (_fmt_column(wit[:, j]) for j in range(3))
         frac = ok.mean(axis=1).tolist()
         lines = [
-            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{v},{p:.6g},{q:.6g},{r:.6g},"
-            f"{m:.6g},{fr:.6g},{w1},{w2},{w3},{iv}\n"
-            for x, y, z, a, b, g, f, v, p, q, r, m, fr, w1, w2, w3, iv in zip(
-                *cols, feas, verdicts, dz, da, db, mb, frac, wz, wa, wb, intervals, strict=True
+            f"{x},{f},{v},{p},{q},{r},{m:.6g},{fr:.6g},{w1},{w2},{w3},{iv}\n"
+            for x, f, v, p, q, r, m, fr, w1, w2, w3, iv in zip(
+                pose_text, feas, verdicts, dz, da, db, mb, frac, wz, wa, wb, intervals, strict=True
             )
         ]
     else:
-        dbest = d_best[:, 0].tolist()
+        dbest = [d_text[0][i] for i in best.tolist()]
         lines = [
-            f"{x:.6g},{y:.6g},{z:.6g},{a:.6g},{b:.6g},{g:.6g},{f},{v},{d:.6g},{m:.6g},{w},{iv}\n"
-            for x, y, z, a, b, g, f, v, d, m, w, iv in zip(
-                *cols, feas, verdicts, dbest, mb, _fmt_column(wit[:, 0]), intervals, strict=True
+            f"{x},{f},{v},{d},{m:.6g},{w},{iv}\n"
+            for x, f, v, d, m, w, iv in zip(
+                pose_text, feas, verdicts, dbest, mb, _fmt_column(wit[:, 0]), intervals, strict=True
             )
         ]
     return {

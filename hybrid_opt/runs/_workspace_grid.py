@@ -71,6 +71,22 @@ class Grid:
         idx = np.unravel_index(np.arange(lo, hi), self.shape)
         return np.stack([np.asarray(a)[i] for a, i in zip(self.axes, idx, strict=True)], axis=1)
 
+    def pose_text(self, lo: int, hi: int) -> list[str]:
+        """The six pose columns of poses ``lo..hi-1`` as CSV text, each value ``.6g``
+        (``x,y,z,alpha,beta,gamma``, no trailing comma), each distinct (x, y) part and (z,
+        alpha, beta, gamma) part of the range formatted once."""
+        text = [[f"{v:.6g}" for v in a] for a in self.axes]
+        outer, inner = np.divmod(np.arange(lo, hi), math.prod(self.shape[2:]))
+        parts = []
+        for index, axes in ((outer, (0, 1)), (inner, (2, 3, 4, 5))):
+            firsts = np.unique(index)
+            cols = np.unravel_index(firsts, tuple(self.shape[a] for a in axes))
+            columns = [[text[a][i] for i in c.tolist()] for a, c in zip(axes, cols, strict=True)]
+            words = zip(*columns, strict=True)
+            parts.append(dict(zip(firsts.tolist(), map(",".join, words), strict=True)))
+        head, tail = parts
+        return [f"{head[o]},{tail[i]}" for o, i in zip(outer.tolist(), inner.tolist(), strict=True)]
+
 
 def _axis_values(name: str, spec: str) -> tuple[float, ...]:
     parts = spec.split(":")

@@ -196,3 +196,20 @@ def test_a_map_under_a_load_keeps_the_forces_within_their_caps(tmp_path):
         "force_caps_n" not in json.loads((tmp_path / "b" / "workspace.json").read_text())["margins"]
     )
     assert 0 < loaded.feasible < unlimited.feasible <= loaded.poses
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        ["x=-150:150:101", "y=-150:150:7", "z=0:150:9"],
+        ["alpha=-0.3:0.3:7", "z=1:2:3", "gamma=0.1:0.2:4"],  # angles inside the (z..) part
+        ["x=1.23456789"],
+    ],
+)
+def test_pose_text_is_each_poses_own_formatting(spec):
+    """The CSV's pose columns, formatted once per distinct part, read as each pose's six
+    values in ``.6g``, over the whole grid and over a range cutting both parts."""
+    g = parse_grid(spec, "0.01,0.02,0.03")
+    for lo, hi in ((0, g.size), (g.size // 3, g.size // 2 + 1)):
+        want = [",".join(f"{v:.6g}" for v in row) for row in g.poses(lo, hi).tolist()]
+        assert g.pose_text(lo, hi) == want
