@@ -15,7 +15,14 @@ __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
         "_argument_types": ["require"],
-        "_compiled": ["COMPILED_MIN", "Kernel", "kernel_digest", "kernel_for", "legs_and_ratios"],
+        "_compiled": [
+            "COMPILED_MIN",
+            "Kernel",
+            "kernel_digest",
+            "kernel_for",
+            "kernel_function",
+            "legs_and_ratios",
+        ],
         "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],
         "_interval_symbolic": ["SYM_INTERVAL_OPS", "SymInterval", "literal", "sym_concatenate"],

@@ -19,12 +19,14 @@ from typing import Any
 import numpy as np
 
 from hybrid_opt.kinematics import (
+    COMPILED_MIN,
     joint_angles_batch,
     leg_forces_batch,
     legs_and_ratios,
     pair_distances_batch,
 )
 from hybrid_opt.runs._workspace_grid import Grid, Margins
+from hybrid_opt.runs._workspace_kernel import condition_kernel
 from hybrid_opt.runs._workspace_proof import VERDICTS, proof_limits, prove_chunk
 
 __all__ = ["evaluate_chunk"]
@@ -70,22 +72,27 @@ def evaluate_chunk(
 
 def _evaluate_flat(robot, margins: Margins, flat_poses, flat_deltas, k: int):
     """:func:`evaluate_chunk` on flat (pose, Delta) pairs, pose major with ``k`` per pose."""
-    ev = legs_and_ratios(robot, flat_poses, flat_deltas)  # the compiled kernel for big chunks
-    legs, rh, rt = ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]
-    lo = robot.leg_min + margins.stroke
-    hi = robot.leg_max - margins.stroke
-    to_limit = np.minimum(legs - lo, hi - legs)  # (P K, 9) mm
-    stroke_n = np.min(to_limit / (0.5 * (hi - lo)), axis=1)
-    margin = np.minimum(
-        stroke_n, np.minimum(rh - margins.det_hex_ratio, rt - margins.det_tri_ratio)
-    )
-    ok = (
-        np.all(to_limit >= 0, axis=1)
-        & (rh >= margins.det_hex_ratio)
-        & (rt >= margins.det_tri_ratio)
-        & (rh > 0)
-        & (rt > 0)
-    )
+    whole = condition_kernel(robot, margins) if len(flat_poses) >= COMPILED_MIN else None
+    if whole is not None:  # the arithmetic below, compiled with the kinematics
+        ok_f, margin_f = whole(flat_poses, flat_deltas)
+        ok, margin = ok_f[:, 0] != 0.0, margin_f[:, 0]
+    else:
+        ev = legs_and_ratios(robot, flat_poses, flat_deltas)  # compiled for big chunks
+        legs, rh, rt = ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]
+        lo = robot.leg_min + margins.stroke
+        hi = robot.leg_max - margins.stroke
+        to_limit = np.minimum(legs - lo, hi - legs)  # (P K, 9) mm
+        stroke_n = np.min(to_limit / (0.5 * (hi - lo)), axis=1)
+        margin = np.minimum(
+            stroke_n, np.minimum(rh - margins.det_hex_ratio, rt - margins.det_tri_ratio)
+        )
+        ok = (
+            np.all(to_limit >= 0, axis=1)
+            & (rh >= margins.det_hex_ratio)
+            & (rt >= margins.det_tri_ratio)
+            & (rh > 0)
+            & (rt > 0)
+        )
     if margins.force_caps is not None:  # static leg forces within their caps (N)
         caps = np.asarray(margins.force_caps)
         with np.errstate(divide="ignore", invalid="ignore"):
