@@ -30,6 +30,7 @@ BENCHMARKS = (
     "speed",
     "coldstart",
     "warmsolve",
+    "workspacemap",
     "batch",
 )
 

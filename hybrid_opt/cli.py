@@ -477,6 +477,7 @@ BENCH_CHOICES = (
     "speed",
     "coldstart",
     "warmsolve",
+    "workspacemap",
     "batch",
     "all",
 )

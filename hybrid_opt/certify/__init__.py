@@ -11,6 +11,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_box_kernels": ["prepare_box_kernels"],
         "_certificate": ["Certificate", "DENSE_FACTOR", "certify_path", "dense_u"],
         "_condition": ["PoseCheck", "Violation", "check_poses", "joint_label", "pair_label"],
         "_delta_set": ["DeltaSet", "delta_admissible_set"],

@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
     from hybrid_opt._runtime.batch_kernel import BatchKernel
 
-__all__ = ["BOX_KERNEL_MIN", "box_function", "leg_bounds", "plain_bounds"]
+__all__ = ["BOX_KERNEL_MIN", "box_function", "leg_bounds", "plain_bounds", "prepare_box_kernels"]
 
 #: a test of fewer boxes runs in numpy unless this process has the kernel already (its first
 #: lookup builds the program, about 0.3 s)
@@ -92,6 +92,14 @@ def _kernel(robot, kind: str, d: int, boxes: int) -> BatchKernel | None:
             return None
         _KERNELS[place] = kernel_cache.batched(box_function(robot, kind, d))
     return _KERNELS[place]
+
+
+def prepare_box_kernels(robot, per_freedom: bool) -> None:
+    """Look both kernels of a Delta mode up now (compiled here when the cache lacks them in
+    ``now`` mode): for a parent process whose workers would each compile them at once."""
+    d = 3 if per_freedom else 1
+    for kind in ("legs", "plain"):
+        _kernel(robot, kind, d, BOX_KERNEL_MIN)
 
 
 def leg_bounds(robot, poses: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> Interval | None:

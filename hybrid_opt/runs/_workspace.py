@@ -58,10 +58,10 @@ import numpy as np
 from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import write_atomic
 from hybrid_opt.errors import InputError
-from hybrid_opt.kinematics import COMPILED_MIN, kernel_for
+from hybrid_opt.kinematics import COMPILED_MIN
 from hybrid_opt.runs._workspace_eval import _chunk, _init_worker
 from hybrid_opt.runs._workspace_grid import AXES, Grid, Margins, _delta_grid, parse_grid
-from hybrid_opt.runs._workspace_kernel import condition_kernel
+from hybrid_opt.runs._workspace_kernel import prepare_kernels
 from hybrid_opt.runs._workspace_proof import INTERVAL_BOXES, VERDICT_SEARCH, VERDICTS
 
 __all__ = ["MAX_EVALUATIONS", "MAX_POSES", "WorkspaceResult", "run_workspace"]
@@ -286,8 +286,7 @@ def run_workspace(
     else:
         used = min(n_workers, len(ranges))
         if chunk * len(deltas) >= COMPILED_MIN:
-            kernel_for(robot)  # compiled once here (when the cache lacks it), loaded by each worker
-            condition_kernel(robot, margins)  # the same (in the background by default)
+            prepare_kernels(robot, margins, per_freedom=delta_mode != "scalar")
         forked.resource_tracker_without_sighup()
         with ProcessPoolExecutor(
             max_workers=used,

@@ -18,7 +18,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybrid_opt.kinematics import kernel_digest, kernel_function
+from hybrid_opt.certify import prepare_box_kernels
+from hybrid_opt.kinematics import kernel_digest, kernel_for, kernel_function
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -26,7 +27,7 @@ if TYPE_CHECKING:
     from hybrid_opt._runtime.batch_kernel import BatchKernel
     from hybrid_opt.runs._workspace_grid import Margins
 
-__all__ = ["condition_function", "condition_kernel"]
+__all__ = ["condition_function", "condition_kernel", "prepare_kernels"]
 
 #: kernels of this process by (cache folder, robot digest, constants); None: none at hand
 _KERNELS: dict[tuple, BatchKernel | None] = {}
@@ -89,3 +90,17 @@ def condition_kernel(robot, margins: Margins) -> BatchKernel | None:
             else None
         )
     return _KERNELS[place]
+
+
+def prepare_kernels(robot, margins: Margins, per_freedom: bool) -> None:
+    """A large map's kernels looked up in the parent before its workers start, so that they
+    are compiled once: the kinematics kernel (compiled here when the cache lacks it) and
+    :func:`condition_kernel` (in the background by default); the proofs' kernels only in
+    ``now`` mode, where each worker would compile them at once (in the background their
+    compile is scheduled once anyway, and the program costs the parent 0.3 s to build)."""
+    from hybrid_opt._runtime import kernel_cache
+
+    kernel_for(robot)
+    condition_kernel(robot, margins)
+    if kernel_cache.compile_mode() == "now":
+        prepare_box_kernels(robot, per_freedom)
