@@ -78,9 +78,10 @@ _TRUTH = {
     ca.OP_OR: "({x} != 0.0) | ({y} != 0.0)",
     ca.OP_NOT: "{x} == 0.0",
 }
-#: C's fmin and fmax (a nan operand gives the other), as the choice of ``x`` where this holds,
-#: else ``y`` (the same in both forms, without a library call)
-_CHOOSE_X = {ca.OP_FMIN: "({x} < {y}) | ({y} != {y})", ca.OP_FMAX: "({x} > {y}) | ({y} != {y})"}
+#: C's fmin and fmax (a nan operand gives the other) as the virtual machine evaluates them
+#: (``x`` on a tie, so fmin(-0.0, 0.0) is -0.0): the choice of ``x`` where this holds, else
+#: ``y``, the same in both forms, without a library call
+_CHOOSE_X = {ca.OP_FMIN: "({x} <= {y}) | ({y} != {y})", ca.OP_FMAX: "({x} >= {y}) | ({y} != {y})"}
 
 
 class UnsupportedOperation(ValueError):

@@ -173,6 +173,10 @@ _LOADED: dict[str, ca.Function | BatchKernel] = {}
 _NOTICE = {"given": False}
 #: function keys whose compile failed in this process (not tried again)
 _FAILED: set[str] = set()
+#: :func:`batched_later`'s kernels by the caller's place, with when each was last asked for
+_LATER: dict[tuple, tuple[BatchKernel | None, float]] = {}
+#: a kernel :func:`batched_later` did not have at hand is asked for again after this long (s)
+RECHECK_S = 2.0
 #: a temporary file or folder of a compile older than this (s) was left by a killed process
 _STALE_S = 3600.0
 
@@ -388,19 +392,48 @@ def compiled(fn: ca.Function) -> ca.Function | None:
     return _at_hand(fn, "casadi", now=False)
 
 
-def batched(fn: ca.Function, *, now: bool = False) -> BatchKernel | None:
+def batched(fn: ca.Function, *, now: bool = False, quick: bool = True) -> BatchKernel | None:
     """The batch form of an SX function of dense vectors (:mod:`~hybrid_opt._runtime.batch_c`:
     called with arrays (n, size), one row a point, no CasADi conversions), from the cache or
     compiled now (``now``, or :func:`compile_mode` ``now``) or scheduled in the background;
     None when it is not at hand (as :func:`compiled`, and for a function the emitter cannot
     write: the caller evaluates otherwise). Its results are the virtual machine's: the same
-    IEEE operations in the same order, without fused multiply-add.
+    IEEE operations in the same order, without fused multiply-add. ``quick=False``: not the
+    quick compiler's library meanwhile (None instead), for a function whose quick form is
+    slower than the caller's own evaluation (a large interval program: tcc's plain doubles
+    took 93 us a box where numpy takes 10).
     """
-    return _at_hand(fn, "batch", now=now)
+    return _at_hand(fn, "batch", now=now, quick=quick)
 
 
-def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel | None:
-    """:func:`compiled` and :func:`batched`: ``fn``'s library in ``form``, loaded."""
+def batched_later(place: tuple, make, ask: bool = True) -> BatchKernel | None:
+    """For a caller with an evaluation of its own meanwhile (numpy): the batch kernel of the
+    SX function ``make()`` builds, without the quick compiler's library, looked up once per
+    process and ``place`` (the caller's key: give it the cache folder) and, while none is at
+    hand (a background compile under way), again every :data:`RECHECK_S` s, so that a long
+    command takes up the library its compile put in place.
+
+    Parameters
+    ----------
+    place : tuple
+        What identifies the function for the caller.
+    make : callable
+        ``() -> casadi.Function``, called only when the kernel is looked up.
+    ask : bool
+        False: only a kernel this process has (no first lookup).
+    """
+    kernel, checked = _LATER.get(place, (None, -np.inf))
+    if kernel is None and (ask or place in _LATER) and time.monotonic() - checked >= RECHECK_S:
+        kernel = batched(make(), quick=False)
+        _LATER[place] = (kernel, time.monotonic())
+    return kernel
+
+
+def _at_hand(
+    fn: ca.Function, form: str, now: bool, quick: bool = True
+) -> ca.Function | BatchKernel | None:
+    """:func:`compiled` and :func:`batched`: ``fn``'s library in ``form``, loaded (the quick
+    compiler's meanwhile only with ``quick``)."""
     if not compile_enabled():
         return None
     text = fn.serialize()  # the key's, and a background compile's
@@ -421,19 +454,19 @@ def _at_hand(fn: ca.Function, form: str, now: bool) -> ca.Function | BatchKernel
                 batch_source(fn, entry_name(fn))
             failed = _failed_before(target)
             if failed is not None:  # not retried; the quick library if there is one
-                quick = _quick(fn, text, folder, form)
+                fast = _quick(fn, text, folder, form) if quick else None
                 instead = (
                     "the quick compiler's library"
-                    if quick is not None
+                    if fast is not None
                     else "CasADi's virtual machine"
                     if form == "casadi"
                     else "its uncompiled form"
                 )
                 _notice(f"compiling {stem} failed in the background ({failed}): {instead} is used")
-                return quick
+                return fast
             _schedule(text, fn.name(), target, manifest_path, key, form)
             # the quick compiler's library (the SX function without one) until it is in place
-            return _quick(fn, text, folder, form)
+            return _quick(fn, text, folder, form) if quick else None
         _build(fn, target, form=form)
         _write_manifest(manifest_path, target)
         return _load(fn, target, form)

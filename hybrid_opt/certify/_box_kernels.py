@@ -6,11 +6,14 @@ of :mod:`hybrid_opt.kinematics._interval_symbolic`, which write every interval o
 formulas (outward rounding included) as a CasADi ``SX`` program of one box: inputs the pose
 (6, mm and rad, a point) and the Delta box's ends (1 scalar or 3 per freedom), outputs the
 enclosures' ends. The kernel cache compiles its batch form (the geometry is a constant in
-it) like every kernel: loaded from the cache, else in the background while numpy evaluates
-(or the quick compiler's library meanwhile). The compiled program evaluates the numpy
-enclosures' own operations in the same order in IEEE double arithmetic, so its bounds are
-theirs bit for bit on finite boxes (tested; the one difference, a product's ``0 * inf``
-corner, is sound and explained in that module).
+it) like every kernel: loaded from the cache, else compiled in the background while numpy
+evaluates, looked up again every few seconds until it is in
+(:func:`~hybrid_opt._runtime.kernel_cache.batched_later`; not the quick compiler's library,
+slower than numpy here). The compiled program evaluates the numpy enclosures' own
+operations in the same order in IEEE double arithmetic, so on finite boxes its bounds are
+theirs (equal values; a zero bound's sign may differ, as fmin and fmax break ties unlike
+numpy's minimum, and nothing compares signs; tested). Where a product meets ``0 * inf`` it
+is tighter than numpy, and sound (that module's docstring).
 
 A kernel is ~5 times numpy's speed for the legs (4,400 instructions a box) and ~9 times for
 the plain test (12,600), measured on 20,000 boxes: 0.62 against 3.05 us and 1.44 against
@@ -39,9 +42,6 @@ BOX_KERNEL_MIN = 512
 
 #: the programs of this process, by (robot digest, kind, Delta size)
 _FUNCTIONS: dict[tuple[str, str, int], ca.Function] = {}
-#: the kernels of this process, by (cache folder, robot digest, kind, Delta size); None: none
-#: at hand (numpy evaluates)
-_KERNELS: dict[tuple[str, str, str, int], BatchKernel | None] = {}
 
 
 def box_function(robot, kind: str, d: int) -> ca.Function:
@@ -83,15 +83,15 @@ def box_function(robot, kind: str, d: int) -> ca.Function:
 
 
 def _kernel(robot, kind: str, d: int, boxes: int) -> BatchKernel | None:
-    """The compiled kernel of :func:`box_function`, when at hand (see the module)."""
+    """The compiled kernel of :func:`box_function`, when at hand (see the module): not the
+    quick compiler's (tcc's plain doubles took 93 us a box of the plain test, numpy 10), and
+    looked up for a first time only for :data:`BOX_KERNEL_MIN` boxes or more."""
     from hybrid_opt._runtime import kernel_cache
 
     place = (str(kernel_cache.cache_dir()), kernel_digest(robot), kind, d)
-    if place not in _KERNELS:
-        if boxes < BOX_KERNEL_MIN or not kernel_cache.compile_enabled():
-            return None
-        _KERNELS[place] = kernel_cache.batched(box_function(robot, kind, d))
-    return _KERNELS[place]
+    return kernel_cache.batched_later(
+        place, lambda: box_function(robot, kind, d), ask=boxes >= BOX_KERNEL_MIN
+    )
 
 
 def prepare_box_kernels(robot, per_freedom: bool) -> None:

@@ -6,7 +6,9 @@ one), and each operation writes the very formulas of :class:`~hybrid_opt.kinemat
 and of :mod:`hybrid_opt.kinematics._elementary` (``sin``, ``cos``, ``sqrt``), in the same order
 and with the same outward rounding (:mod:`hybrid_opt.kinematics._rounding`): the model runs
 on it unchanged through :data:`SYM_INTERVAL_OPS`, and the function it gives, evaluated on
-finite bounds, returns the numpy enclosure's bounds bit for bit (tested).
+finite bounds, returns the numpy enclosure's bounds (tested: the same values; a zero bound's
+sign may differ, as CasADi's fmin and fmax give their first operand on a tie where numpy's
+minimum gives its second, and no test of a bound looks at the sign of a zero).
 
 CasADi simplifies expressions as it builds them, and some of its rules are not exact in
 floating point (``(x + 1) - 1`` becomes ``x``; ``fmax(x, -inf)``, the replacement of a ``nan``

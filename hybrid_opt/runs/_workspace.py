@@ -43,6 +43,7 @@ refusal states the estimate.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import time
@@ -75,6 +76,12 @@ _RATE_ESTIMATE = 1.0e6
 _CHUNK_POSES = 8192
 #: the least chunk a map is cut into to give every worker work (poses)
 _MIN_SPLIT = 1024
+#: what the figures import, imported while the workers compute
+PLOT_IMPORTS = (
+    "matplotlib.figure",
+    "matplotlib.backends.backend_agg",
+    "hybrid_opt.outputs._workspace_figures",
+)
 
 
 @dataclass(frozen=True)
@@ -294,7 +301,10 @@ def run_workspace(
             initializer=forked.pool_initializer,  # the workers die with this process
             initargs=(os.getpid(), _init_worker, *init),
         ) as pool:
-            parts = list(pool.map(_chunk, *zip(*ranges, strict=True)))
+            pending = pool.map(_chunk, *zip(*ranges, strict=True))  # every chunk submitted
+            if plots:  # the figures' imports (0.35 s) while the workers compute
+                _import_all(PLOT_IMPORTS)
+            parts = list(pending)
     compute_s = time.perf_counter() - t0
     feasible = np.concatenate([p["feasible"] for p in parts])
     margin_best = np.concatenate([p["margin_best"] for p in parts])
@@ -402,6 +412,14 @@ def run_workspace(
 
     write_staged(out, fill)
     return _replace_wall(result, time.perf_counter() - t_start)
+
+
+def _import_all(modules: Sequence[str]) -> None:
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:  # the figures import it again and say why
+            pass
 
 
 def _joint_meta(margins: Margins) -> dict[str, Any]:

@@ -9,7 +9,7 @@ margins as constants), the same operations as
 :func:`hybrid_opt.runs._workspace_eval._evaluate_flat`'s numpy in the same order, so its
 results are those of the kinematics kernel followed by numpy, bit for bit (tested). It is
 compiled in the background like every kernel; until it is in the cache the map takes the
-kinematics kernel and numpy.
+kinematics kernel and numpy (not the quick compiler's library: slower than those).
 """
 
 from __future__ import annotations
@@ -28,9 +28,6 @@ if TYPE_CHECKING:
     from hybrid_opt.runs._workspace_grid import Margins
 
 __all__ = ["condition_function", "condition_kernel", "prepare_kernels"]
-
-#: kernels of this process by (cache folder, robot digest, constants); None: none at hand
-_KERNELS: dict[tuple, BatchKernel | None] = {}
 
 
 def _constants(robot, margins: Margins) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -51,8 +48,9 @@ def condition_function(robot, margins: Margins) -> ca.Function:
     lo, hi, eps_hex, eps_tri = _constants(robot, margins)
     half = 0.5 * (hi - lo)  # numpy's divisor, one rounding per leg as there
     pose, delta = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
-    legs, rh, rt = kernel_function(robot)(pose, delta)
-    with literal():
+    kinematics = kernel_function(robot)  # built as the kinematics kernel's (simplified)
+    with literal():  # its instructions taken over as they are, then the arithmetic's
+        legs, rh, rt = kinematics(pose, delta)
         stroke_n = None
         inside = None
         for k in range(9):
@@ -70,8 +68,10 @@ def condition_function(robot, margins: Margins) -> ca.Function:
 
 
 def condition_kernel(robot, margins: Margins) -> BatchKernel | None:
-    """:func:`condition_function` compiled, when at hand (else compiled in the background
-    and None meanwhile: the kinematics kernel and numpy evaluate)."""
+    """:func:`condition_function` compiled, when at hand (else compiled in the background and
+    None meanwhile, looked up again every few seconds: the kinematics kernel and numpy
+    evaluate; not the quick compiler's library, slower than those: 0.17 against 0.105 s for
+    200,000 points)."""
     from hybrid_opt._runtime import kernel_cache
 
     lo, hi, eps_hex, eps_tri = _constants(robot, margins)
@@ -83,13 +83,7 @@ def condition_kernel(robot, margins: Margins) -> BatchKernel | None:
         eps_hex,
         eps_tri,
     )
-    if place not in _KERNELS:
-        _KERNELS[place] = (
-            kernel_cache.batched(condition_function(robot, margins))
-            if kernel_cache.compile_enabled()
-            else None
-        )
-    return _KERNELS[place]
+    return kernel_cache.batched_later(place, lambda: condition_function(robot, margins))
 
 
 def prepare_kernels(robot, margins: Margins, per_freedom: bool) -> None:

@@ -1,8 +1,9 @@
 """The batched Delta proofs' plain enclosures compiled: the symbolic intervals write numpy's
 interval arithmetic as an SX program, whose compiled forms (SIMD and scalar) give numpy's
 bounds bit for bit; the emitter's comparison, choice and rounding operations are the virtual
-machine's on nan, infinities and signed zeros; the proofs decide alike with and without the
-kernels."""
+machine's bit for bit on nan, infinities and signed zeros; the proofs decide alike with and
+without the kernels; a product's ``0 * inf`` corner, where the kernel is tighter than numpy,
+is sound."""
 
 from __future__ import annotations
 
@@ -52,9 +53,10 @@ _SPECIAL = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0, 2.5, -2.5, 1e-300, 5e
 @needs_cc
 @pytest.mark.parametrize("form", ["vector", "scalar"])
 def test_comparisons_choices_and_rounding_are_the_virtual_machines(tmp_path, form):
-    """fmin, fmax (C's: a nan operand gives the other), fabs, floor, ceil, <, <=, and, or,
-    not and if-else on every pair of special values, including 9 pairs (not a multiple of the
-    four lanes: the padded tail)."""
+    """fmin, fmax (C's: a nan operand gives the other; on a tie of -0.0 and 0.0 the first, as
+    the virtual machine), fabs, floor, ceil, <, <=, and, or, not and if-else on every pair
+    of special values, bit for bit, including 9 pairs (not a multiple of the four lanes: the
+    padded tail)."""
     with literal():
         x, y = ca.SX.sym("x"), ca.SX.sym("y")
         outs = [
@@ -78,7 +80,7 @@ def test_comparisons_choices_and_rounding_are_the_virtual_machines(tmp_path, for
     for n in (len(xs), 9):
         (got,) = kernel(xs[:n], ys[:n])
         want = np.asarray(fn.map(n)(xs[:n].T, ys[:n].T)).T
-        assert np.array_equal(got, want, equal_nan=True)
+        assert np.array_equal(got.view(np.int64), want.view(np.int64))  # zeros' signs too
 
 
 def test_a_bound_that_overflows_becomes_infinite_in_the_program():
@@ -193,11 +195,11 @@ def test_the_proofs_decide_alike_with_and_without_the_kernels(robot, monkeypatch
         return k
 
     monkeypatch.setattr(_box_kernels, "_kernel", counted)
-    monkeypatch.setattr(_box_kernels, "_KERNELS", {})
+    monkeypatch.setattr(kernel_cache, "_LATER", {})
     compiled = delta_sets_batch(robot, poses, **kw)
     assert any(calls)  # the first tests of a few boxes may run in numpy
     monkeypatch.setenv("HYBRID_OPT_COMPILE", "0")
-    monkeypatch.setattr(_box_kernels, "_KERNELS", {})
+    monkeypatch.setattr(kernel_cache, "_LATER", {})
     calls.clear()
     plain = delta_sets_batch(robot, poses, **kw)
     assert calls and not any(calls)
@@ -207,10 +209,29 @@ def test_the_proofs_decide_alike_with_and_without_the_kernels(robot, monkeypatch
 
 
 def test_small_tests_stay_in_numpy_until_the_kernel_is_at_hand(robot, monkeypatch):
-    """A first test of fewer than BOX_KERNEL_MIN boxes does not build the program."""
-    monkeypatch.setattr(_box_kernels, "_KERNELS", {})
+    """A first test of fewer than BOX_KERNEL_MIN boxes does not build the program (nor
+    look the kernel up)."""
+    monkeypatch.setattr(kernel_cache, "_LATER", {})
     built = []
     monkeypatch.setattr(_box_kernels, "box_function", lambda *a: built.append(a))
     poses, lo, hi = _boxes(_box_kernels.BOX_KERNEL_MIN - 1, 1, seed=1)
     assert _box_kernels.leg_bounds(robot, poses, lo, hi) is None
     assert not built
+
+
+@needs_cc
+def test_a_zero_times_an_unbounded_factor_is_tighter_than_numpy_and_sound(robot):
+    """z = 0 with Delta in [0, inf]: the tripod's share (1 - Delta) z is 0 for every real
+    Delta, which the kernel's product finds (fmin/fmax leave the nan corner 0 * inf out)
+    where numpy's gives the whole line; the legs it bounds hold the model's legs at Deltas
+    sampled up to 1e12."""
+    kernel = kernel_cache.batched(box_function(robot, "legs", 1), now=True)
+    poses = np.array([[10.0, -20.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.05, -0.03, 0.1]])
+    lo, hi = np.zeros((2, 1)), np.full((2, 1), np.inf)
+    legs_lo, legs_hi = kernel(poses, lo, hi)
+    (ref,) = _numpy(robot, "legs", poses, lo, hi)
+    assert np.all(np.isfinite(legs_hi[0])) and not np.all(np.isfinite(ref.hi[:, 0]))
+    for delta in (0.0, 0.5, 1.0, 3.0, 1e3, 1e6, 1e12):
+        legs = robot.evaluate(poses, np.full((2, 3), delta), any_delta=True)["legs"]
+        finite = np.isfinite(legs)
+        assert np.all((legs_lo <= legs)[finite]) and np.all((legs <= legs_hi)[finite])

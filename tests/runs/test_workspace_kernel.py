@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hybrid_opt._runtime import kernel_cache
 from hybrid_opt.kinematics import COMPILED_MIN
 from hybrid_opt.runs import _workspace_eval, _workspace_kernel
 from hybrid_opt.runs._workspace_grid import Margins
@@ -17,7 +18,7 @@ from hybrid_opt.runs._workspace_grid import Margins
 def test_the_compiled_condition_is_the_kernel_and_numpys(robot, monkeypatch, margins):
     """On poses inside, near and beyond the strokes (so both verdicts and every limiting
     measure occur): equal arrays of ok and margin, with and without the whole kernel."""
-    monkeypatch.setattr(_workspace_kernel, "_KERNELS", {})
+    monkeypatch.setattr(kernel_cache, "_LATER", {})
     rng = np.random.default_rng(4)
     n = COMPILED_MIN + 3  # a tail that is not a multiple of the lanes
     poses = rng.uniform(-1, 1, (n, 6)) * [120, 120, 60, 0.2, 0.2, 0.3]

@@ -23,6 +23,8 @@ from _cache import fresh_cache, small_function
 from conftest import PROBLEMS
 from hybrid_opt._runtime import kernel_cache as cmod
 
+needs_tcc = pytest.mark.skipif(shutil.which("tcc") is None, reason="no tcc")
+
 #: how long a background compile of the small test function may take (s)
 WAIT_S = 120
 
@@ -186,9 +188,6 @@ def _numbers(summary: dict) -> dict:
     return out
 
 
-needs_tcc = pytest.mark.skipif(shutil.which("tcc") is None, reason="no tcc")
-
-
 @pytest.mark.parametrize("quick", ["0", pytest.param("tcc", marks=needs_tcc)])
 def test_a_cold_cache_gives_the_warm_caches_results(tmp_path, quick):
     """The paper's optimal solve with an empty cache (the SX functions, or the quick
@@ -330,6 +329,33 @@ def test_a_batch_kernel_is_compiled_in_the_background_too(cache):
     x = np.random.default_rng(4).normal(size=(5, 3))
     assert np.array_equal(kernel(x)[0], np.asarray(f.map(5)(x.T)).T)
     assert cmod.stats.compiled == 0  # built by the other process
+
+
+@pytest.mark.parametrize("quick", ["0", pytest.param("tcc", marks=needs_tcc)])
+def test_a_kernel_asked_for_later_is_taken_up_once_compiled_never_the_quick_one(
+    cache, monkeypatch, quick
+):
+    """``batched_later`` (the workspace's kernels, numpy meanwhile): no quick library even
+    with a quick compiler, one lookup per place while the compile runs, and the optimised
+    library once the background has put it in place (a long command takes it up)."""
+    monkeypatch.setenv("HYBRID_OPT_QUICK_CC", quick)
+    monkeypatch.setattr(cmod, "_LATER", {})
+    made = []
+
+    def make():
+        made.append(1)
+        return _function(3.0)
+
+    place = (str(cache), "test")
+    assert cmod.batched_later(place, make, ask=False) is None and not made
+    assert cmod.batched_later(place, make) is None and len(made) == 1
+    assert cmod.stats.quick == 0 and len(cmod.pending_jobs(cache)) == 1
+    assert cmod.batched_later(place, make) is None and len(made) == 1  # not yet asked again
+    _wait(cache)
+    monkeypatch.setattr(cmod, "RECHECK_S", 0.0)
+    kernel = cmod.batched_later(place, make, ask=False)
+    assert kernel is not None and not kernel.quick and len(made) == 2
+    assert cmod.batched_later(place, make) is kernel and len(made) == 2
 
 
 @needs_tcc
