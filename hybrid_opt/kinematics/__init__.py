@@ -22,6 +22,7 @@ __getattr__, __dir__, __all__ = _lazy.attach(
             "kernel_for",
             "kernel_function",
             "legs_and_ratios",
+            "trig_function",
         ],
         "_elementary": ["DUAL_OPS", "INTERVAL_OPS"],
         "_forward": ["ForwardResult", "forward_kinematics"],

@@ -41,6 +41,7 @@ __all__ = [
     "kernel_for",
     "kernel_function",
     "legs_and_ratios",
+    "trig_function",
 ]
 
 #: batches of at least this many poses wait for the kernel's compile when the cache lacks it
@@ -71,28 +72,46 @@ class Kernel:
         return {"legs": legs, "det_hex_ratio": rh[:, 0], "det_tri_ratio": rt[:, 0]}
 
 
-#: the kernel function of each robot geometry, by fingerprint (built once per process)
-_FUNCTIONS: dict[str, ca.Function] = {}
+#: the kernel function of each robot geometry, by fingerprint and form (built once per
+#: process)
+_FUNCTIONS: dict[tuple[str, bool], ca.Function] = {}
 #: kernels of this process by cache folder and fingerprint (None: none at hand there without
 #: a compile; asked again with one, for a large batch)
 _KERNELS: dict[tuple[str, str], Kernel | None] = {}
 
 
-def kernel_function(robot: Robot) -> ca.Function:
+def kernel_function(robot: Robot, given_trig: bool = False) -> ca.Function:
     """``robot``'s kernel as a CasADi function ``kinematics(pose[6], delta[3]) -> (legs[9],
     det_hex_ratio, det_tri_ratio)``, common subexpressions merged (the geometry and home
-    determinants are constants in it)."""
-    mark = kernel_digest(robot)
+    determinants are constants in it). ``given_trig``: ``kinematics_trig(pose[6], delta[3],
+    trig[6])``, the cosines and sines of the pose's angles an input (:func:`trig_function`'s
+    output; the same operations otherwise, so the same numbers)."""
+    mark = (kernel_digest(robot), given_trig)
     if mark not in _FUNCTIONS:
         import casadi as ca
 
         from hybrid_opt.kinematics._symbolic import kinematics_expressions
 
-        pose, delta = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
-        legs, det_hex, det_tri = kinematics_expressions(robot.geometry, pose, delta)
+        pose, delta, trig = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3), ca.SX.sym("trig", 6)
+        legs, det_hex, det_tri = kinematics_expressions(
+            robot.geometry, pose, delta, trig if given_trig else None
+        )
         outs = ca.cse([legs, det_hex / robot.det_hex_home, det_tri / robot.det_tri_home])
-        _FUNCTIONS[mark] = ca.Function("kinematics", [pose, delta], outs)
+        args = [pose, delta, trig] if given_trig else [pose, delta]
+        name = "kinematics_trig" if given_trig else "kinematics"
+        _FUNCTIONS[mark] = ca.Function(name, args, outs)
     return _FUNCTIONS[mark]
+
+
+def trig_function() -> ca.Function:
+    """``pose_trig(pose[6]) -> (cos alpha, sin alpha, cos beta, sin beta, cos gamma, sin
+    gamma)``: the input :func:`kernel_function`'s ``given_trig`` form takes."""
+    import casadi as ca
+
+    from hybrid_opt.kinematics._symbolic import pose_trig_expressions
+
+    pose = ca.SX.sym("pose", 6)
+    return ca.Function("pose_trig", [pose], [pose_trig_expressions(pose)])
 
 
 def kernel_digest(robot: Robot) -> str:

@@ -26,12 +26,39 @@ CASADI_SELECT = Select(
 )
 
 
-def kinematics_expressions(geo: Geometry, pose: ca.SX, delta: ca.SX):
-    """Symbolic legs (9x1), ``det H`` and ``det J_T`` of a pose (6x1 SX) and delta (3x1 SX)."""
+def kinematics_expressions(geo: Geometry, pose: ca.SX, delta: ca.SX, trig: ca.SX | None = None):
+    """Symbolic legs (9x1), ``det H`` and ``det J_T`` of a pose (6x1 SX) and delta (3x1 SX).
+
+    ``trig`` (6x1 SX, optional): the cosines and sines of the pose's own angles,
+    :func:`pose_trig_expressions`' order, taken in place of computing them (a caller with
+    many Deltas per pose computes them once per pose; the other operations are the same)."""
+    ops = CASADI_OPS if trig is None else _given_trig_ops(pose, trig)
     kin = inverse_kinematics(
-        CASADI_OPS, geo, tuple(pose[k] for k in range(6)), tuple(delta[k] for k in range(3))
+        ops, geo, tuple(pose[k] for k in range(6)), tuple(delta[k] for k in range(3))
     )
     return ca.vertcat(kin.hex_legs, kin.tri_legs), kin.det_hex(), kin.det_tri()
+
+
+def pose_trig_expressions(pose: ca.SX) -> ca.SX:
+    """``(cos alpha, sin alpha, cos beta, sin beta, cos gamma, sin gamma)`` of a pose (6x1)."""
+    return ca.vertcat(*(f(pose[3 + j]) for j in range(3) for f in (ca.cos, ca.sin)))
+
+
+def _given_trig_ops(pose: ca.SX, trig: ca.SX) -> Ops:
+    """:data:`CASADI_OPS` with the cosine and sine of each of the pose's angles (the symbol
+    itself, not an expression of it) read from ``trig``."""
+    angles = [pose[3 + j] for j in range(3)]
+
+    def given(fn, offset: int):
+        def f(x):
+            for j, angle in enumerate(angles):
+                if ca.is_equal(x, angle):
+                    return trig[2 * j + offset]
+            return fn(x)
+
+        return f
+
+    return Ops(sin=given(ca.sin, 1), cos=given(ca.cos, 0), sqrt=ca.sqrt, column=ca.DM)
 
 
 def kinematics_function(geo: Geometry, det_hex_home: float, det_tri_home: float) -> ca.Function:

@@ -74,8 +74,7 @@ def _evaluate_flat(robot, margins: Margins, flat_poses, flat_deltas, k: int):
     """:func:`evaluate_chunk` on flat (pose, Delta) pairs, pose major with ``k`` per pose."""
     whole = condition_kernel(robot, margins) if len(flat_poses) >= COMPILED_MIN else None
     if whole is not None:  # the arithmetic below, compiled with the kinematics
-        ok_f, margin_f = whole(flat_poses, flat_deltas)
-        ok, margin = ok_f[:, 0] != 0.0, margin_f[:, 0]
+        ok, margin = whole(flat_poses, flat_deltas, k)
     else:
         ev = legs_and_ratios(robot, flat_poses, flat_deltas)  # compiled for big chunks
         legs, rh, rt = ev["legs"], ev["det_hex_ratio"], ev["det_tri_ratio"]
@@ -254,12 +253,19 @@ def _chunk(lo: int, hi: int) -> dict[str, Any]:
 
 def _fmt_column(values: np.ndarray) -> list[str]:
     """Witness Deltas as text: ``.6g`` where that reads back as the same float, else the
-    shortest text that does (the very Delta proven or evaluated); empty where nan."""
-    out = []
-    for v in values.tolist():
+    shortest text that does (the very Delta proven or evaluated); empty where nan. Each
+    distinct value is formatted once (most are grid values)."""
+    if not values.size:
+        return []
+    # distinct bit patterns: -0.0 and 0.0 apart, as their texts are
+    bits, inverse = np.unique(
+        np.ascontiguousarray(values, dtype=float).view(np.int64), return_inverse=True
+    )
+    texts = []
+    for v in bits.view(np.float64).tolist():
         if v != v:
-            out.append("")
+            texts.append("")
         else:
             s = f"{v:.6g}"
-            out.append(s if float(s) == v else repr(v))
-    return out
+            texts.append(s if float(s) == v else repr(v))
+    return [texts[i] for i in inverse.ravel().tolist()]

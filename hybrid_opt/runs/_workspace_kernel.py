@@ -14,12 +14,13 @@ kinematics kernel and numpy (not the quick compiler's library: slower than those
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from hybrid_opt.certify import prepare_box_kernels
-from hybrid_opt.kinematics import kernel_digest, kernel_for, kernel_function
+from hybrid_opt.kinematics import kernel_digest, kernel_for, kernel_function, trig_function
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
     from hybrid_opt._runtime.batch_kernel import BatchKernel
     from hybrid_opt.runs._workspace_grid import Margins
 
-__all__ = ["condition_function", "condition_kernel", "prepare_kernels"]
+__all__ = ["Condition", "condition_function", "condition_kernel", "prepare_kernels"]
 
 
 def _constants(robot, margins: Margins) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -38,7 +39,9 @@ def _constants(robot, margins: Margins) -> tuple[np.ndarray, np.ndarray, float, 
 
 
 def condition_function(robot, margins: Margins) -> ca.Function:
-    """``condition(pose[6], delta[3]) -> (ok, margin)``: ``ok`` 1.0 where every leg is
+    """``condition(pose[6], delta[3], trig[6]) -> (ok, margin)`` (``trig``: the cosines and
+    sines of the pose's angles, :func:`~hybrid_opt.kinematics.trig_function`'s, computed once
+    per pose for its K Deltas): ``ok`` 1.0 where every leg is
     within its limits and both ratios reach their margins and are positive (else 0.0), and
     the smallest normalised margin (the strokes' as a fraction of half the usable stroke)."""
     import casadi as ca
@@ -47,10 +50,10 @@ def condition_function(robot, margins: Margins) -> ca.Function:
 
     lo, hi, eps_hex, eps_tri = _constants(robot, margins)
     half = 0.5 * (hi - lo)  # numpy's divisor, one rounding per leg as there
-    pose, delta = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3)
-    kinematics = kernel_function(robot)  # built as the kinematics kernel's (simplified)
+    pose, delta, trig = ca.SX.sym("pose", 6), ca.SX.sym("delta", 3), ca.SX.sym("trig", 6)
+    kinematics = kernel_function(robot, given_trig=True)  # built as the kinematics kernel's
     with literal():  # its instructions taken over as they are, then the arithmetic's
-        legs, rh, rt = kinematics(pose, delta)
+        legs, rh, rt = kinematics(pose, delta, trig)
         stroke_n = None
         inside = None
         for k in range(9):
@@ -64,10 +67,25 @@ def condition_function(robot, margins: Margins) -> ca.Function:
             ca.logic_and(ca.logic_and(inside, rh >= eps_hex), rt >= eps_tri),
             ca.logic_and(rh > 0.0, rt > 0.0),
         )
-    return ca.Function("condition", [pose, delta], [ok, margin])
+    return ca.Function("condition", [pose, delta, trig], [ok, margin])
 
 
-def condition_kernel(robot, margins: Margins) -> BatchKernel | None:
+@dataclass(frozen=True)
+class Condition:
+    """The compiled condition: the pose trig kernel and the condition kernel."""
+
+    trig: BatchKernel
+    condition: BatchKernel
+
+    def __call__(self, flat_poses: np.ndarray, flat_deltas: np.ndarray, k: int):
+        """``ok`` (bool) and ``margin`` (N,) of flat (pose, Delta) pairs, pose major with
+        ``k`` per pose (each pose's trig computed once)."""
+        (trig,) = self.trig(flat_poses[::k])
+        ok, margin = self.condition(flat_poses, flat_deltas, np.repeat(trig, k, axis=0))
+        return ok[:, 0] != 0.0, margin[:, 0]
+
+
+def condition_kernel(robot, margins: Margins) -> Condition | None:
     """:func:`condition_function` compiled, when at hand (else compiled in the background and
     None meanwhile, looked up again every few seconds: the kinematics kernel and numpy
     evaluate; not the quick compiler's library, slower than those: 0.17 against 0.105 s for
@@ -75,15 +93,11 @@ def condition_kernel(robot, margins: Margins) -> BatchKernel | None:
     from hybrid_opt._runtime import kernel_cache
 
     lo, hi, eps_hex, eps_tri = _constants(robot, margins)
-    place = (
-        str(kernel_cache.cache_dir()),
-        kernel_digest(robot),
-        lo.tobytes(),
-        hi.tobytes(),
-        eps_hex,
-        eps_tri,
-    )
-    return kernel_cache.batched_later(place, lambda: condition_function(robot, margins))
+    folder = str(kernel_cache.cache_dir())
+    place = (folder, kernel_digest(robot), lo.tobytes(), hi.tobytes(), eps_hex, eps_tri)
+    condition = kernel_cache.batched_later(place, lambda: condition_function(robot, margins))
+    trig = kernel_cache.batched_later((folder, "pose_trig"), trig_function)
+    return None if condition is None or trig is None else Condition(trig, condition)
 
 
 def prepare_kernels(robot, margins: Margins, per_freedom: bool) -> None:

@@ -213,3 +213,20 @@ def test_pose_text_is_each_poses_own_formatting(spec):
     for lo, hi in ((0, g.size), (g.size // 3, g.size // 2 + 1)):
         want = [",".join(f"{v:.6g}" for v in row) for row in g.poses(lo, hi).tolist()]
         assert g.pose_text(lo, hi) == want
+
+
+def test_witness_text_is_each_values_own_formatting():
+    """The witness column, each distinct value formatted once: ``.6g`` where it reads back,
+    else the shortest exact text, empty for nan; -0.0 and 0.0 keep their own texts."""
+    from hybrid_opt.runs._workspace_eval import _fmt_column
+
+    rng = np.random.default_rng(2)
+    values = np.concatenate(
+        [rng.choice(np.linspace(0, 1, 21), 50), rng.random(20), [np.nan, -0.0, 0.0, np.nan]]
+    )
+    rng.shuffle(values)
+    want = [
+        "" if v != v else (f"{v:.6g}" if float(f"{v:.6g}") == v else repr(v))
+        for v in values.tolist()
+    ]
+    assert _fmt_column(values) == want and "-0" in want and "0" in want
