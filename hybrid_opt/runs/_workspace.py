@@ -287,7 +287,7 @@ def run_workspace(
     t0 = time.perf_counter()
     init = (robot, margins, g, deltas, diag)
     if n_workers == 0 or len(ranges) == 1:
-        _init_worker(*init)
+        _init_worker(*init, pool=False)  # this process: its malloc left as it is
         parts = [_chunk(lo, hi) for lo, hi in ranges]
         used = 1
     else:

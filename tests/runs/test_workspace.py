@@ -14,7 +14,7 @@ from conftest import PROBLEMS
 from hybrid_opt.cli import main
 from hybrid_opt.errors import InputError
 from hybrid_opt.runs._workspace import MAX_EVALUATIONS, run_workspace
-from hybrid_opt.runs._workspace_grid import parse_grid
+from hybrid_opt.runs._workspace_grid import Margins, parse_grid
 
 ROBOT = PROBLEMS / "robots" / "default.yaml"
 GRID = ["x=-150:150:7", "y=-120:120:5", "z=-20:140:5"]
@@ -230,3 +230,20 @@ def test_witness_text_is_each_values_own_formatting():
         for v in values.tolist()
     ]
     assert _fmt_column(values) == want and "-0" in want and "0" in want
+
+
+def test_only_pool_workers_change_their_malloc(tmp_path, monkeypatch):
+    """The map's pool workers keep freed memory (glibc's mallopt); a map run in the caller's
+    own process (``workers=0``) leaves the caller's allocator as it is."""
+    from hybrid_opt.runs import _workspace_eval
+
+    calls = []
+    monkeypatch.setattr(_workspace_eval, "_keep_freed_memory", lambda: calls.append(1))
+    run_workspace(
+        PROBLEMS / "robots" / "default.yaml", ["x=-5:5:3"], tmp_path / "w", workers=0, plots=False
+    )
+    assert not calls
+    robot = ho.load_robot(PROBLEMS / "robots" / "default.yaml")
+    deltas = np.repeat(np.linspace(0, 1, 3)[:, None], 3, axis=1)
+    _workspace_eval._init_worker(robot, Margins(), parse_grid(["x=0"]), deltas, np.arange(3))
+    assert calls == [1]
