@@ -424,9 +424,45 @@ def batched_later(place: tuple, make, ask: bool = True) -> BatchKernel | None:
     """
     kernel, checked = _LATER.get(place, (None, -np.inf))
     if kernel is None and (ask or place in _LATER) and time.monotonic() - checked >= RECHECK_S:
-        kernel = batched(make(), quick=False)
+        kernel = batched(make(), quick=False) if compile_enabled() else None
         _LATER[place] = (kernel, time.monotonic())
     return kernel
+
+
+def remembered(name: str, parts, build) -> ca.Function:
+    """An SX function built once per machine: ``build()``'s, kept serialised in the cache
+    folder under a digest of ``parts`` (everything it depends on: the sources that write
+    it, a robot's digest...) and CasADi's version, and read back by later processes (13 ms
+    against 160 ms to build the workspace proofs' largest program). Where the folder cannot
+    be read or written, or the file does not read back as a function named ``name``, it is
+    built.
+
+    Parameters
+    ----------
+    name : str
+        The function's name (and the file's).
+    parts : iterable of bytes or str
+    build : callable
+        ``() -> casadi.Function``.
+    """
+    h = hashlib.sha256(ca.__version__.encode())
+    for part in parts:
+        h.update(part if isinstance(part, bytes) else part.encode())
+        h.update(b"\0")
+    path = cache_dir() / f"{name}-{h.hexdigest()[:24]}.casadi"
+    try:
+        fn = ca.Function.deserialize(path.read_text(encoding="ascii"))
+        if fn.name() == name:
+            return fn
+    except (OSError, RuntimeError, ValueError):
+        pass  # none there yet (or unreadable): built below
+    fn = build()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, fn.serialize())
+    except OSError:
+        pass
+    return fn
 
 
 def _at_hand(

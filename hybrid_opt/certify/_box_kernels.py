@@ -22,6 +22,7 @@ the plain test (12,600), measured on 20,000 boxes: 0.62 against 3.05 us and 1.44
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,28 +59,47 @@ def box_function(robot, kind: str, d: int) -> ca.Function:
     """
     key = (kernel_digest(robot), kind, d)
     if key not in _FUNCTIONS:
-        import casadi as ca
+        from hybrid_opt._runtime import kernel_cache
 
-        from hybrid_opt.kinematics import SYM_INTERVAL_OPS, SymInterval, literal, sym_concatenate
-
-        with literal():
-            pose = ca.SX.sym("pose", 6)
-            dlo, dhi = ca.SX.sym("delta_lo", d), ca.SX.sym("delta_hi", d)
-            pts = tuple(SymInterval.point(pose[k]) for k in range(6))
-            if d == 1:
-                x = SymInterval(dlo[0], dhi[0])
-                delta = (x, x, x)  # one quantity, as the numpy tests take it
-            else:
-                delta = tuple(SymInterval(dlo[j], dhi[j]) for j in range(3))
-            geo = robot.geometry
-            if kind == "legs":
-                legs = leg_enclosure(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
-                outs = [legs.lo, legs.hi]
-            else:
-                legs, dh, dt = plain_kinematics(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
-                outs = [legs.lo, legs.hi, ca.vertcat(dh.lo, dh.hi), ca.vertcat(dt.lo, dt.hi)]
-            _FUNCTIONS[key] = ca.Function(f"{kind}_box{d}", [pose, dlo, dhi], ca.cse(outs))
+        name = f"{kind}_box{d}"
+        _FUNCTIONS[key] = kernel_cache.remembered(
+            name, [*_sources(), key[0], name], lambda: _build(robot, kind, d, name)
+        )
     return _FUNCTIONS[key]
+
+
+def _sources() -> list[bytes]:
+    """The source files that write the programs: the kinematics package (the model, the
+    interval arithmetic and its symbolic form), the enclosures and this module."""
+    here = Path(__file__).resolve().parent
+    files = sorted((here.parent / "kinematics").glob("*.py"))
+    files += [here / "_plain_enclosures.py", here / "_box_kernels.py"]
+    return [f.read_bytes() for f in files]
+
+
+def _build(robot, kind: str, d: int, name: str) -> ca.Function:
+    """:func:`box_function`'s program, built."""
+    import casadi as ca
+
+    from hybrid_opt.kinematics import SYM_INTERVAL_OPS, SymInterval, literal, sym_concatenate
+
+    with literal():
+        pose = ca.SX.sym("pose", 6)
+        dlo, dhi = ca.SX.sym("delta_lo", d), ca.SX.sym("delta_hi", d)
+        pts = tuple(SymInterval.point(pose[k]) for k in range(6))
+        if d == 1:
+            x = SymInterval(dlo[0], dhi[0])
+            delta = (x, x, x)  # one quantity, as the numpy tests take it
+        else:
+            delta = tuple(SymInterval(dlo[j], dhi[j]) for j in range(3))
+        geo = robot.geometry
+        if kind == "legs":
+            legs = leg_enclosure(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
+            outs = [legs.lo, legs.hi]
+        else:
+            legs, dh, dt = plain_kinematics(geo, pts, delta, SYM_INTERVAL_OPS, sym_concatenate)
+            outs = [legs.lo, legs.hi, ca.vertcat(dh.lo, dh.hi), ca.vertcat(dt.lo, dt.hi)]
+        return ca.Function(name, [pose, dlo, dhi], ca.cse(outs))
 
 
 def _kernel(robot, kind: str, d: int, boxes: int) -> BatchKernel | None:

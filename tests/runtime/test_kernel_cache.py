@@ -419,3 +419,24 @@ def test_a_build_clears_old_temporaries_but_not_jobs_or_failure_notes(cache):
         os.utime(p, (old, old))
     assert cmod.compiled(_function(41.0)) is not None  # a build
     assert [p.exists() for p in left] == [False, False, True, True]
+
+
+def test_a_remembered_function_is_built_once_and_read_back(cache):
+    """``remembered``: built and stored at the first call, read back (not built) by a later
+    one with the same parts; other parts, or a file that does not read back as the function
+    named, build it again."""
+    built = []
+
+    def build():
+        built.append(1)
+        return small_function(5.0)
+
+    first = cmod.remembered("kernel", [b"source", "digest"], build)
+    again = cmod.remembered("kernel", [b"source", "digest"], build)
+    assert len(built) == 1 and again.serialize() == first.serialize()
+    (stored,) = cache.glob("kernel-*.casadi")
+    cmod.remembered("kernel", [b"source changed", "digest"], build)
+    assert len(built) == 2 and len(list(cache.glob("kernel-*.casadi"))) == 2
+    stored.write_text("not a function")
+    cmod.remembered("kernel", [b"source", "digest"], build)
+    assert len(built) == 3
