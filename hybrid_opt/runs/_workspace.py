@@ -73,7 +73,10 @@ MAX_POSES = 2_000_000
 MAX_EVALUATIONS = 60_000_000
 #: evaluations per second per core assumed by a refusal's estimate (measured 0.9-1.2 M)
 _RATE_ESTIMATE = 1.0e6
-_CHUNK_POSES = 8192
+#: poses per chunk: the proofs' cost per level is partly fixed, so larger chunks pay it less
+#: often (the 10^6-pose map's compute 4.50-4.54 s against 4.69-4.79 at 8,192 and 4.72 at
+#: 16,384, 4.87 at 49,152); a worker's arrays stay under glibc's 32 MB heap threshold
+_CHUNK_POSES = 24_576
 #: the least chunk a map is cut into to give every worker work (poses)
 _MIN_SPLIT = 1024
 #: what the figures import, imported while the workers compute
