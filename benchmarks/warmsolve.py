@@ -21,11 +21,19 @@ import sys
 import tarfile
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["BASE_COMMIT", "REFERENCE_WALL_S", "TARGET", "bench_warmsolve"]
+__all__ = [
+    "BASE_COMMIT",
+    "REFERENCE_WALL_S",
+    "TARGET",
+    "bench_warmsolve",
+    "paired_runs",
+    "tree_command",
+]
 
 #: the largest current / base ratio of the warm solve's wall time accepted
 TARGET = 0.7
@@ -66,10 +74,11 @@ def _extract_base(into: Path) -> Path | None:
     return tree if (tree / "hybrid_opt" / "__init__.py").is_file() else None
 
 
-def _command(tree: Path | None, problem: Path, out: Path) -> tuple[list[str], dict, Path]:
-    """The solve's arguments, environment and working folder: ``tree``'s package (its
-    folder first on the path, and the working folder) or, with None, the installed one."""
-    args = [sys.executable, "-m", "hybrid_opt.cli", "solve", str(problem), "--out", str(out)]
+def tree_command(tree: Path | None, cli: list[str], out: Path) -> tuple[list[str], dict, Path]:
+    """``hybrid-opt <cli> --out <out>``'s arguments, environment and working folder:
+    ``tree``'s package (its folder first on the path, and the working folder) or, with None,
+    the installed one."""
+    args = [sys.executable, "-m", "hybrid_opt.cli", *cli, "--out", str(out)]
     env = dict(os.environ)
     if tree is None:
         env.pop("PYTHONPATH", None)
@@ -114,23 +123,35 @@ def _timed(args: list[str], env: dict, cwd: Path) -> tuple[float, float, int]:
     return wall, cpu, proc.returncode
 
 
-def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
-    """Print and return the current and base warm solves of the paper's example (wall and
-    CPU s, medians), the median of the pairs' wall ratios and the verdict against
-    :data:`TARGET`."""
-    pairs = 2 if quick else 5
-    problem = (problems / "paper.yaml").resolve()
-    print(f"warmsolve: solve paper.yaml, warm kernel cache, against {BASE_COMMIT} ({pairs} pairs)")
+def paired_runs(command, pairs: int) -> tuple[dict, dict]:
+    """Run the current tree's and the base's command in turn, ``pairs`` times, after one
+    untimed run of each (bytecode, the shared kernel cache, imports), in a temporary folder
+    with a kernel cache of its own (``HYBRID_OPT_COMPILE=now``).
+
+    Parameters
+    ----------
+    command : callable
+        ``(tree, out) -> (args, env, cwd)``: the command of a tree (None: the installed
+        package) writing into the folder ``out``.
+    pairs : int
+
+    Returns
+    -------
+    runs : dict
+        ``label -> (args, env, cwd, package)`` of the trees run (``current``, and ``base``
+        where it could be extracted and is the package imported).
+    rows : dict
+        ``label -> [(wall s, CPU s, exit code), ...]``.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        env_base = {"HYBRID_OPT_CACHE": str(tmp / "cache"), "HYBRID_OPT_COMPILE": "now"}
-        base_tree = _extract_base(tmp)
+        shared = {"HYBRID_OPT_CACHE": str(tmp / "cache"), "HYBRID_OPT_COMPILE": "now"}
         runs = {}
-        for label, tree in (("current", None), ("base", base_tree)):
+        for label, tree in (("current", None), ("base", _extract_base(tmp))):
             if label == "base" and tree is None:
                 continue
-            args, env, cwd = _command(tree, problem, tmp / f"out_{label}")
-            env.update(env_base)
+            args, env, cwd = command(tree, out=tmp / f"out_{label}")
+            env.update(shared)
             package = _package(env, cwd)
             if tree is not None and not package.startswith(str(tree)):
                 print(f"  the base's package is not the one imported ({package}): not run")
@@ -145,6 +166,17 @@ def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
                 if label in runs:
                     args, env, cwd, _ = runs[label]
                     rows[label].append(_timed(args, env, cwd))
+    return runs, rows
+
+
+def bench_warmsolve(problems: Path, quick: bool = False) -> dict:
+    """Print and return the current and base warm solves of the paper's example (wall and
+    CPU s, medians), the median of the pairs' wall ratios and the verdict against
+    :data:`TARGET`."""
+    pairs = 2 if quick else 5
+    problem = (problems / "paper.yaml").resolve()
+    print(f"warmsolve: solve paper.yaml, warm kernel cache, against {BASE_COMMIT} ({pairs} pairs)")
+    runs, rows = paired_runs(partial(tree_command, cli=["solve", str(problem)]), pairs)
     cur = np.asarray([r[:2] for r in rows["current"]])
     out: dict = {
         "current_wall_s": float(np.median(cur[:, 0])),

@@ -10,20 +10,12 @@ x 21 poses (35,301), two pairs; full size: 101 x 101 x 98 (999,698), two pairs.
 
 from __future__ import annotations
 
-import os
-import sys
-import tempfile
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from hybrid_opt_bench.warmsolve import (
-    BASE_COMMIT,
-    _compile_bytecode,
-    _extract_base,
-    _package,
-    _timed,
-)
+from hybrid_opt_bench.warmsolve import BASE_COMMIT, paired_runs, tree_command
 
 __all__ = ["GRID", "QUICK_GRID", "TARGET", "bench_workspacemap"]
 
@@ -31,17 +23,6 @@ __all__ = ["GRID", "QUICK_GRID", "TARGET", "bench_workspacemap"]
 TARGET = 0.3
 GRID = ("x=-150:150:101", "y=-150:150:101", "z=0:150:98")
 QUICK_GRID = ("x=-150:150:41", "y=-150:150:41", "z=0:150:21")
-
-
-def _command(tree: Path | None, robot: Path, grid, out: Path) -> tuple[list[str], dict, Path]:
-    args = [sys.executable, "-m", "hybrid_opt.cli", "workspace", str(robot), "--grid", *grid]
-    args += ["--out", str(out)]
-    env = dict(os.environ)
-    if tree is None:
-        env.pop("PYTHONPATH", None)
-        return args, env, out.parent
-    env["PYTHONPATH"] = str(tree)
-    return args, env, tree
 
 
 def bench_workspacemap(problems: Path, quick: bool = False) -> dict:
@@ -52,29 +33,8 @@ def bench_workspacemap(problems: Path, quick: bool = False) -> dict:
     pairs = 2
     robot = (problems / "robots" / "default.yaml").resolve()
     print(f"workspacemap: workspace {' '.join(grid)}, warm cache, against {BASE_COMMIT}")
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp = Path(tmp)
-        shared = {"HYBRID_OPT_CACHE": str(tmp / "cache"), "HYBRID_OPT_COMPILE": "now"}
-        runs = {}
-        for label, tree in (("current", None), ("base", _extract_base(tmp))):
-            if label == "base" and tree is None:
-                continue
-            args, env, cwd = _command(tree, robot, grid, tmp / f"out_{label}")
-            env.update(shared)
-            package = _package(env, cwd)
-            if tree is not None and not package.startswith(str(tree)):
-                print(f"  the base's package is not the one imported ({package}): not run")
-                continue
-            runs[label] = (args, env, cwd, package)
-        for args, env, cwd, package in runs.values():  # bytecode, the kernels, imports once
-            _compile_bytecode(Path(package).parent, env)
-            _timed(args, env, cwd)
-        rows: dict[str, list[tuple[float, float, int]]] = {label: [] for label in runs}
-        for _ in range(pairs):
-            for label in ("base", "current"):
-                if label in runs:
-                    args, env, cwd, _ = runs[label]
-                    rows[label].append(_timed(args, env, cwd))
+    cli = ["workspace", str(robot), "--grid", *grid]
+    _, rows = paired_runs(partial(tree_command, cli=cli), pairs)
     cur = np.asarray([r[:2] for r in rows["current"]])
     out: dict = {"current_wall_s": float(np.median(cur[:, 0])), "met": False}
     failed = sorted({r[2] for v in rows.values() for r in v} - {0})

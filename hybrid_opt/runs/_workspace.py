@@ -75,8 +75,12 @@ MAX_EVALUATIONS = 60_000_000
 _RATE_ESTIMATE = 1.0e6
 #: poses per chunk: the proofs' cost per level is partly fixed, so larger chunks pay it less
 #: often (the 10^6-pose map's compute 4.50-4.54 s against 4.69-4.79 at 8,192 and 4.72 at
-#: 16,384, 4.87 at 49,152); a worker's arrays stay under glibc's 32 MB heap threshold
+#: 16,384, 4.87 at 49,152); with 21 Deltas a chunk's arrays stay under glibc's 32 MB heap
+#: threshold
 _CHUNK_POSES = 24_576
+#: and (pose, Delta) evaluations per chunk at most: a per-freedom map's 216 Deltas a pose
+#: make chunks of 9,259 poses (their arrays about 240 MB in all, as with 8,192 before)
+_CHUNK_EVALUATIONS = 2_000_000
 #: the least chunk a map is cut into to give every worker work (poses)
 _MIN_SPLIT = 1024
 #: what the figures import, imported while the workers compute
@@ -220,7 +224,7 @@ def run_workspace(
     n_deltas: int | None = None,
     workers: int | None = None,
     plots: bool = True,
-    chunk: int = _CHUNK_POSES,
+    chunk: int | None = None,
 ) -> WorkspaceResult:
     """Map a robot's singularity-free workspace over a pose grid.
 
@@ -243,8 +247,9 @@ def run_workspace(
         Worker processes (default: the cores); 0 evaluates in this process.
     plots : bool
         Write the figures.
-    chunk : int
-        Poses per task.
+    chunk : int, optional
+        Poses per task (default :data:`_CHUNK_POSES`, fewer where the Deltas are many:
+        :data:`_CHUNK_EVALUATIONS` evaluations at most).
 
     Returns
     -------
@@ -280,6 +285,8 @@ def run_workspace(
             f"{estimate:.0f} s on {cores} core(s) and write about {n * 90 / 1e6:.0f} MB); "
             "coarsen the grid or use fewer --deltas"
         )
+    if chunk is None:
+        chunk = max(1, min(_CHUNK_POSES, _CHUNK_EVALUATIONS // k))
     try:
         chunk = max(1, int(chunk))
     except (TypeError, ValueError):
