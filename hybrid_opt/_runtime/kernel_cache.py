@@ -433,33 +433,40 @@ def remembered(name: str, parts, build) -> ca.Function:
     """An SX function built once per machine: ``build()``'s, kept serialised in the cache
     folder under a digest of ``parts`` (everything it depends on: the sources that write
     it, a robot's digest...) and CasADi's version, and read back by later processes (13 ms
-    against 160 ms to build the workspace proofs' largest program). Where the folder cannot
-    be read or written, or the file does not read back as a function named ``name``, it is
-    built.
+    against 160 ms to build the workspace proofs' largest program). The file's first line is
+    the SHA-256 of the rest: a file that does not match it (truncated, damaged) is not
+    deserialised. Where the folder cannot be read or written, the file does not match, or it
+    does not read back as a function named ``name``, the function is built (and the file
+    written again). ``parts`` None: nothing to key the file on, built.
 
     Parameters
     ----------
     name : str
         The function's name (and the file's).
-    parts : iterable of bytes or str
+    parts : iterable of bytes or str, or None
     build : callable
         ``() -> casadi.Function``.
     """
+    if parts is None:
+        return build()
     h = hashlib.sha256(ca.__version__.encode())
     for part in parts:
         h.update(part if isinstance(part, bytes) else part.encode())
         h.update(b"\0")
     path = cache_dir() / f"{name}-{h.hexdigest()[:24]}.casadi"
     try:
-        fn = ca.Function.deserialize(path.read_text(encoding="ascii"))
-        if fn.name() == name:
-            return fn
+        check, _, text = path.read_text(encoding="ascii").partition("\n")
+        if check == hashlib.sha256(text.encode()).hexdigest():
+            fn = ca.Function.deserialize(text)
+            if fn.name() == name:
+                return fn
     except (OSError, RuntimeError, ValueError):
         pass  # none there yet (or unreadable): built below
     fn = build()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, fn.serialize())
+        text = fn.serialize()
+        write_atomic(path, hashlib.sha256(text.encode()).hexdigest() + "\n" + text)
     except OSError:
         pass
     return fn

@@ -28,7 +28,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hybrid_opt.certify._plain_enclosures import leg_enclosure, plain_kinematics
-from hybrid_opt.kinematics import Interval, kernel_digest
+from hybrid_opt.kinematics import (
+    SYM_INTERVAL_OPS,  # imported here, before the sources are read for their digest
+    Interval,
+    SymInterval,
+    kernel_digest,
+    literal,
+    sym_concatenate,
+)
 
 if TYPE_CHECKING:
     import casadi as ca
@@ -62,26 +69,34 @@ def box_function(robot, kind: str, d: int) -> ca.Function:
         from hybrid_opt._runtime import kernel_cache
 
         name = f"{kind}_box{d}"
-        _FUNCTIONS[key] = kernel_cache.remembered(
-            name, [*_sources(), key[0], name], lambda: _build(robot, kind, d, name)
-        )
+        parts = None if _SOURCES is None else [_SOURCES, key[0], name]
+        _FUNCTIONS[key] = kernel_cache.remembered(name, parts, lambda: _build(robot, kind, d, name))
     return _FUNCTIONS[key]
 
 
-def _sources() -> list[bytes]:
-    """The source files that write the programs: the kinematics package (the model, the
-    interval arithmetic and its symbolic form), the enclosures and this module."""
+def _sources() -> str | None:
+    """A digest of the source files that write the programs, read when this module is
+    imported, once the modules that build them are (the kinematics package: the model, the
+    interval arithmetic and its symbolic form; the enclosures; this module): an edit or an
+    upgrade after that is not taken for the code this process runs. None where a source
+    cannot be read (an installation without them): the programs are then built, not kept."""
+    import hashlib
+
     here = Path(__file__).resolve().parent
     files = sorted((here.parent / "kinematics").glob("*.py"))
     files += [here / "_plain_enclosures.py", here / "_box_kernels.py"]
-    return [f.read_bytes() for f in files]
+    h = hashlib.sha256()
+    try:
+        for f in files:
+            h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    except OSError:
+        return None
+    return h.hexdigest() if files[:-2] else None
 
 
 def _build(robot, kind: str, d: int, name: str) -> ca.Function:
     """:func:`box_function`'s program, built."""
     import casadi as ca
-
-    from hybrid_opt.kinematics import SYM_INTERVAL_OPS, SymInterval, literal, sym_concatenate
 
     with literal():
         pose = ca.SX.sym("pose", 6)
@@ -160,3 +175,7 @@ def plain_bounds(
         Interval(dh[:, 0], dh[:, 1]),
         Interval(dt[:, 0], dt[:, 1]),
     )
+
+
+#: the digest of :func:`_sources`, taken at import, after the modules that write the programs
+_SOURCES = _sources()

@@ -50,6 +50,7 @@ import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -79,7 +80,8 @@ _RATE_ESTIMATE = 1.0e6
 #: threshold
 _CHUNK_POSES = 24_576
 #: and (pose, Delta) evaluations per chunk at most: a per-freedom map's 216 Deltas a pose
-#: make chunks of 9,259 poses (their arrays about 240 MB in all, as with 8,192 before)
+#: make chunks of 9,259 poses (a chunk's evaluation peaks at about 270 MB, measured with
+#: tracemalloc; 8,192 poses a chunk peaked at about 160 MB)
 _CHUNK_EVALUATIONS = 2_000_000
 #: the least chunk a map is cut into to give every worker work (poses)
 _MIN_SPLIT = 1024
@@ -297,7 +299,7 @@ def run_workspace(
     t0 = time.perf_counter()
     init = (robot, margins, g, deltas, diag)
     if n_workers == 0 or len(ranges) == 1:
-        _init_worker(*init, pool=False)  # this process: its malloc left as it is
+        _init_worker(*init)  # this process: its malloc left as it is
         parts = [_chunk(lo, hi) for lo, hi in ranges]
         used = 1
     else:
@@ -309,7 +311,7 @@ def run_workspace(
             max_workers=used,
             mp_context=get_context("spawn"),
             initializer=forked.pool_initializer,  # the workers die with this process
-            initargs=(os.getpid(), _init_worker, *init),
+            initargs=(os.getpid(), partial(_init_worker, pool=True), *init),
         ) as pool:
             pending = pool.map(_chunk, *zip(*ranges, strict=True))  # every chunk submitted
             if plots:  # the figures' imports (0.35 s) while the workers compute

@@ -35,8 +35,10 @@ _STATE: dict[str, Any] = {}
 
 
 def _init_worker(
-    robot, margins: Margins, grid: Grid, deltas: np.ndarray, diag: np.ndarray, pool: bool = True
+    robot, margins: Margins, grid: Grid, deltas: np.ndarray, diag: np.ndarray, pool: bool = False
 ):
+    """Set a process up to evaluate chunks; ``pool``: a pool worker of its own, whose malloc
+    may be tuned (:func:`_keep_freed_memory`), not the caller's process."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if pool:
         _keep_freed_memory()
@@ -48,17 +50,15 @@ def _keep_freed_memory() -> None:
     """In a pool worker: glibc's malloc told to serve arrays up to 32 MB from its heap and
     keep what is freed, not hand it back to the system, as it does by default with the
     chunks' tens of MB of arrays; each fresh page was then faulted in again (about 1 s of
-    system time over the 10^6-pose map). A C library without ``mallopt`` is left as it is."""
+    system time over the 10^6-pose map). The process's own symbols are searched (no
+    ``ldconfig`` run); a C library without ``mallopt`` (musl, macOS) is left as it is."""
     import ctypes
-    import ctypes.util
 
-    name = ctypes.util.find_library("c")
     try:
-        libc = ctypes.CDLL(name) if name else None
-        if libc is not None:
-            libc.mallopt(-3, 32 * 1024 * 1024)  # M_MMAP_THRESHOLD: glibc's largest
-            libc.mallopt(-1, 1024 * 1024 * 1024)  # M_TRIM_THRESHOLD
-    except (OSError, AttributeError):
+        mallopt = ctypes.CDLL(None).mallopt
+        mallopt(-3, 32 * 1024 * 1024)  # M_MMAP_THRESHOLD: glibc's largest
+        mallopt(-1, 1024 * 1024 * 1024)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError, TypeError):  # TypeError: no CDLL(None) (Windows)
         pass
 
 

@@ -235,3 +235,20 @@ def test_a_zero_times_an_unbounded_factor_is_tighter_than_numpy_and_sound(robot)
         legs = robot.evaluate(poses, np.full((2, 3), delta), any_delta=True)["legs"]
         finite = np.isfinite(legs)
         assert np.all((legs_lo <= legs)[finite]) and np.all((legs <= legs_hi)[finite])
+
+
+def test_the_programs_are_kept_under_the_sources_read_at_import(robot, monkeypatch, tmp_path):
+    """The programs' file is keyed on the sources as this process imported them (read once,
+    at import: a source edited later is not taken for the code that runs); without readable
+    sources the program is built and not kept."""
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(tmp_path))
+    monkeypatch.setattr(_box_kernels, "_FUNCTIONS", {})
+    monkeypatch.setattr(_box_kernels, "_sources", lambda: pytest.fail("sources read again"))
+    assert _box_kernels._SOURCES and len(_box_kernels._SOURCES) == 64
+    fn = box_function(robot, "legs", 1)
+    (kept,) = tmp_path.glob("legs_box1-*.casadi")
+    assert kept.read_text().partition("\n")[2] == fn.serialize()
+    monkeypatch.setattr(_box_kernels, "_FUNCTIONS", {})
+    monkeypatch.setattr(_box_kernels, "_SOURCES", None)
+    again = box_function(robot, "legs", 3)
+    assert again.name() == "legs_box3" and not list(tmp_path.glob("legs_box3-*"))

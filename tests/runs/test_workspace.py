@@ -246,4 +246,30 @@ def test_only_pool_workers_change_their_malloc(tmp_path, monkeypatch):
     robot = ho.load_robot(PROBLEMS / "robots" / "default.yaml")
     deltas = np.repeat(np.linspace(0, 1, 3)[:, None], 3, axis=1)
     _workspace_eval._init_worker(robot, Margins(), parse_grid(["x=0"]), deltas, np.arange(3))
+    assert not calls  # the default: the caller's process
+    # the pool's workers are set up with pool=True (the pool itself is not started here)
+    from hybrid_opt.runs import _workspace
+
+    seen = {}
+
+    class Started(Exception):
+        pass
+
+    def pool(**kwargs):
+        seen.update(kwargs)
+        raise Started
+
+    monkeypatch.setattr(_workspace, "ProcessPoolExecutor", pool)
+    with pytest.raises(Started):
+        run_workspace(
+            PROBLEMS / "robots" / "default.yaml",
+            ["x=-5:5:3"],
+            tmp_path / "p",
+            workers=2,
+            chunk=1,
+            plots=False,
+        )
+    _parent, init, *args = seen["initargs"]
+    init(*args)
     assert calls == [1]
+    _workspace_eval._keep_freed_memory()  # the real one: glibc's mallopt, or nothing

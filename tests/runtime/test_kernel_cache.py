@@ -440,3 +440,33 @@ def test_a_remembered_function_is_built_once_and_read_back(cache):
     stored.write_text("not a function")
     cmod.remembered("kernel", [b"source", "digest"], build)
     assert len(built) == 3
+
+
+def test_a_remembered_file_that_does_not_match_its_digest_is_not_read(cache):
+    """The stored file's first line is the SHA-256 of the rest: one character changed in the
+    serialised function, or the file cut short, and it is built again (never deserialised:
+    a damaged serialisation can read back as another function, or crash when evaluated);
+    without parts it is built and nothing is stored."""
+    built = []
+
+    def build():
+        built.append(1)
+        return small_function(5.0)
+
+    cmod.remembered("kernel", [b"source"], build)
+    (stored,) = cache.glob("kernel-*.casadi")
+    text = stored.read_text()
+    check, _, body = text.partition("\n")
+    assert check == hashlib.sha256(body.encode()).hexdigest()
+    k = len(check) + 1 + len(body) // 2
+    stored.write_text(text[:k] + ("1" if text[k] != "1" else "2") + text[k + 1 :])
+    fn = cmod.remembered("kernel", [b"source"], build)
+    x = [0.5, 2.0, -1.0]
+    assert len(built) == 2 and np.array_equal(fn(x).full(), small_function(5.0)(x).full())
+    assert stored.read_text() == text  # written again, whole
+    stored.write_text(text[:-1])
+    cmod.remembered("kernel", [b"source"], build)
+    assert len(built) == 3 and stored.read_text() == text
+    before = sorted(p.name for p in cache.iterdir())
+    cmod.remembered("other", None, build)
+    assert len(built) == 4 and sorted(p.name for p in cache.iterdir()) == before
