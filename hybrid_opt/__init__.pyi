@@ -14,7 +14,14 @@ from . import (
     timing,
 )
 from .certify import Certificate, PoseCheck, Violation, certify_path, check_poses
-from .errors import HybridOptError, InputError, KinematicsError, ProblemFileError, TimingError
+from .errors import (
+    HybridOptError,
+    InputError,
+    KinematicsError,
+    ProblemFileError,
+    TimingError,
+    WorkersError,
+)
 from .kinematics import ForwardResult, Robot, forward_kinematics
 from .paths import PlannedPath, nominal_poses, sample_u, septic
 from .planners import check_endpoints, nominal_path, plan_greedy, plan_nominal, plan_optimal

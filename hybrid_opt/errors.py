@@ -48,6 +48,12 @@ class KinematicsError(HybridOptError):
     """Forward kinematics did not converge from the given initial guess."""
 
 
+class WorkersError(HybridOptError):
+    """Worker processes ended before their work was done: one was killed (out of memory, a
+    signal) or could not start (a script that starts them must do so under ``if __name__ ==
+    "__main__":``, as they start by importing the main module). Nothing is written."""
+
+
 class Interrupted(KeyboardInterrupt):
     """The run was stopped by a signal (SIGINT, SIGTERM or SIGHUP).
 

@@ -49,6 +49,7 @@ import os
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from functools import partial
 from multiprocessing import get_context
@@ -59,7 +60,7 @@ import numpy as np
 
 from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import write_atomic
-from hybrid_opt.errors import InputError
+from hybrid_opt.errors import InputError, WorkersError
 from hybrid_opt.kinematics import COMPILED_MIN
 from hybrid_opt.runs._workspace_eval import _chunk, _init_worker
 from hybrid_opt.runs._workspace_grid import AXES, Grid, Margins, _delta_grid, parse_grid
@@ -262,6 +263,8 @@ def run_workspace(
     InputError
         A bad file, grid or option; a grid over :data:`MAX_POSES` poses or
         :data:`MAX_EVALUATIONS` evaluations (with the estimate).
+    WorkersError
+        A worker process ended before the map was computed (nothing is written).
     """
     from hybrid_opt.outputs import column_units, write_staged
 
@@ -307,16 +310,24 @@ def run_workspace(
         if chunk * len(deltas) >= COMPILED_MIN:
             prepare_kernels(robot, margins, per_freedom=delta_mode != "scalar")
         forked.resource_tracker_without_sighup()
-        with ProcessPoolExecutor(
-            max_workers=used,
-            mp_context=get_context("spawn"),
-            initializer=forked.pool_initializer,  # the workers die with this process
-            initargs=(os.getpid(), partial(_init_worker, pool=True), *init),
-        ) as pool:
-            pending = pool.map(_chunk, *zip(*ranges, strict=True))  # every chunk submitted
-            if plots:  # the figures' imports (0.35 s) while the workers compute
-                _import_all(PLOT_IMPORTS)
-            parts = list(pending)
+        try:
+            with ProcessPoolExecutor(
+                max_workers=used,
+                mp_context=get_context("spawn"),
+                initializer=forked.pool_initializer,  # the workers die with this process
+                initargs=(os.getpid(), partial(_init_worker, pool=True), *init),
+            ) as pool:
+                pending = pool.map(_chunk, *zip(*ranges, strict=True))  # every chunk submitted
+                if plots:  # the figures' imports (0.35 s) while the workers compute
+                    _import_all(PLOT_IMPORTS)
+                parts = list(pending)
+        except BrokenProcessPool as exc:
+            raise WorkersError(
+                f"workspace: a worker process ended before the map was computed (nothing "
+                f"written): it was killed (out of memory?) or could not start; a script that "
+                f'calls run_workspace must call it under `if __name__ == "__main__":` (each '
+                f"of the {used} workers starts by importing the main module), or pass workers=0"
+            ) from exc
     compute_s = time.perf_counter() - t0
     feasible = np.concatenate([p["feasible"] for p in parts])
     margin_best = np.concatenate([p["margin_best"] for p in parts])

@@ -273,3 +273,59 @@ def test_only_pool_workers_change_their_malloc(tmp_path, monkeypatch):
     init(*args)
     assert calls == [1]
     _workspace_eval._keep_freed_memory()  # the real one: glibc's mallopt, or nothing
+
+
+def test_workers_that_end_early_are_told_and_nothing_is_written(tmp_path, monkeypatch):
+    """A pool whose workers end before the map is computed (killed, or unable to start)
+    raises WorkersError naming both causes and the fix; no output folder is written."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    from hybrid_opt.errors import WorkersError
+    from hybrid_opt.runs import _workspace
+
+    class Broken:
+        def __init__(self, **kwargs):
+            pass
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def map(self, *args):
+            raise BrokenProcessPool("a process in the pool was terminated abruptly")
+
+    monkeypatch.setattr(_workspace, "ProcessPoolExecutor", Broken)
+    with pytest.raises(WorkersError, match='if __name__ == "__main__"') as err:
+        run_workspace(
+            PROBLEMS / "robots" / "default.yaml",
+            ["x=-5:5:3"],
+            tmp_path / "w",
+            workers=2,
+            chunk=1,
+            plots=False,
+        )
+    assert "out of memory" in str(err.value) and "workers=0" in str(err.value)
+    assert not (tmp_path / "w").exists()
+
+
+def test_a_script_without_a_main_guard_gets_the_reason(tmp_path):
+    """The real case: a script calling run_workspace at its top level; its spawned workers
+    import it, cannot start a pool of their own, and end."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "map.py"
+    robot = PROBLEMS / "robots" / "default.yaml"
+    script.write_text(
+        "from hybrid_opt.runs import run_workspace\n"
+        f"run_workspace({str(robot)!r}, ['x=-150:150:41', 'y=-150:150:41', 'z=0:150:3'],\n"
+        "              'out', workers=2, plots=False)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode != 0
+    assert "WorkersError" in proc.stderr and '__name__ == "__main__"' in proc.stderr
+    assert not (tmp_path / "out").exists()
