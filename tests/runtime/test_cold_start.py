@@ -1,7 +1,7 @@
 """Background compiles (the default ``HYBRID_OPT_COMPILE``): the command goes on with the
 SX function while a detached process fills the cache; concurrent first runs compile each
-library once; a cache folder that cannot be written degrades to the virtual machine with
-one notice; a cold cache never changes a result."""
+library once; a cache folder that cannot be written, or one on a full file system, degrades
+to the virtual machine with one notice; a cold cache never changes a result."""
 
 from __future__ import annotations
 
@@ -105,6 +105,55 @@ def test_a_cache_folder_that_cannot_be_made_degrades_with_one_notice(
     notices = [r for r in caplog.records if "virtual machine is used" in r.getMessage()]
     assert len(notices) == 1
     assert cmod.stats.fallbacks == 2 and cmod.stats.scheduled == 0
+
+
+@pytest.fixture
+def full_folder(tmp_path):
+    """A 64 KiB tmpfs filled to its last block: a cache folder on a full file system
+    (mounting needs root; skipped where it cannot be mounted)."""
+    where = tmp_path / "full"
+    where.mkdir()
+    mount = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)],
+        capture_output=True,
+        text=True,
+    )
+    if mount.returncode:
+        pytest.skip(f"no small tmpfs can be mounted here: {mount.stderr.strip()}")
+    try:
+        with open(where / "filler", "wb", buffering=0) as fh:
+            try:
+                while True:
+                    fh.write(b"\0" * 4096)
+            except OSError:  # no space left: full
+                pass
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+@pytest.mark.parametrize("mode", ["now", "background"])
+@pytest.mark.parametrize("quick", [False, True])
+def test_a_full_cache_folder_degrades_with_one_notice(
+    full_folder, monkeypatch, tmp_path, caplog, mode, quick
+):
+    """No space left on the cache's file system: every kernel falls back to the virtual
+    machine (or its uncompiled form) with one notice in all, and nothing is left behind."""
+    if quick and shutil.which("tcc") is None:
+        pytest.skip("no tcc")
+    folder = fresh_cache(tmp_path, monkeypatch, mode)
+    monkeypatch.setenv("HYBRID_OPT_CACHE", str(full_folder / "cache"))
+    if quick:
+        monkeypatch.setenv("HYBRID_OPT_QUICK_CC", shutil.which("tcc"))
+    with caplog.at_level(logging.WARNING, logger="hybrid_opt._runtime.kernel_cache"):
+        assert cmod.compiled(_function(2.0)) is None
+        assert cmod.compiled(_function(3.0)) is None
+        assert cmod.batched(_function(4.0)) is None
+    notices = [r.getMessage() for r in caplog.records]
+    assert len(notices) == 1 and "No space left on device" in notices[0], notices
+    assert cmod.stats.fallbacks == 3 and cmod.stats.compiled == cmod.stats.scheduled == 0
+    assert not list((full_folder / "cache").glob("*"))  # nothing half-written
+    assert not folder.exists()
 
 
 def _target(cache: Path, f: ca.Function) -> Path:
