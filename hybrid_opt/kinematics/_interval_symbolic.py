@@ -70,6 +70,20 @@ def _const(x) -> ca.DM | float:
     return float(x) if isinstance(x, float | int) else ca.DM(np.asarray(x, dtype=float))
 
 
+def _is_zero(x) -> bool:
+    """A literal 0 (an interval plus or minus it is the interval itself, as in numpy's)."""
+    return isinstance(x, float | int) and x == 0
+
+
+def _ends(other) -> tuple:
+    """The ends of the other operand of ``+`` and ``-``: an interval's, or a float's or an
+    array's (a point)."""
+    if isinstance(other, SymInterval):
+        return other.lo, other.hi
+    o = float(other) if isinstance(other, float | int) else _const(other)
+    return o, o
+
+
 class SymInterval:
     """Intervals ``[lo, hi]`` of SX columns, with :class:`~hybrid_opt.kinematics.Interval`'s
     operations (``+ - * /`` with intervals, floats and arrays either side, unary ``-``,
@@ -102,27 +116,17 @@ class SymInterval:
         return self
 
     def __add__(self, other) -> SymInterval:
-        if isinstance(other, SymInterval):
-            o_lo, o_hi = other.lo, other.hi
-        elif isinstance(other, float | int):
-            if other == 0:
-                return self
-            o_lo = o_hi = float(other)
-        else:
-            o_lo = o_hi = _const(other)
+        if _is_zero(other):
+            return self
+        o_lo, o_hi = _ends(other)
         return _sound(_down(self.lo + o_lo), _up(self.hi + o_hi))
 
     __radd__ = __add__
 
     def __sub__(self, other) -> SymInterval:
-        if isinstance(other, SymInterval):
-            o_lo, o_hi = other.lo, other.hi
-        elif isinstance(other, float | int):
-            if other == 0:
-                return self
-            o_lo = o_hi = float(other)
-        else:
-            o_lo = o_hi = _const(other)
+        if _is_zero(other):
+            return self
+        o_lo, o_hi = _ends(other)
         return _sound(_down(self.lo - o_hi), _up(self.hi - o_lo))
 
     def __rsub__(self, other) -> SymInterval:

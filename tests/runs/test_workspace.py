@@ -232,6 +232,13 @@ def test_witness_text_is_each_values_own_formatting():
     assert _fmt_column(values) == want and "-0" in want and "0" in want
 
 
+def _pooled_map(out):
+    """A three-pose map cut into chunks of one pose for two workers: the pool's path."""
+    return run_workspace(
+        PROBLEMS / "robots" / "default.yaml", ["x=-5:5:3"], out, workers=2, chunk=1, plots=False
+    )
+
+
 def test_only_pool_workers_change_their_malloc(tmp_path, monkeypatch):
     """The map's pool workers keep freed memory (glibc's mallopt); a map run in the caller's
     own process (``workers=0``) leaves the caller's allocator as it is."""
@@ -261,14 +268,7 @@ def test_only_pool_workers_change_their_malloc(tmp_path, monkeypatch):
 
     monkeypatch.setattr(_workspace, "ProcessPoolExecutor", pool)
     with pytest.raises(Started):
-        run_workspace(
-            PROBLEMS / "robots" / "default.yaml",
-            ["x=-5:5:3"],
-            tmp_path / "p",
-            workers=2,
-            chunk=1,
-            plots=False,
-        )
+        _pooled_map(tmp_path / "p")
     _parent, init, *args = seen["initargs"]
     init(*args)
     assert calls == [1]
@@ -298,14 +298,7 @@ def test_workers_that_end_early_are_told_and_nothing_is_written(tmp_path, monkey
 
     monkeypatch.setattr(_workspace, "ProcessPoolExecutor", Broken)
     with pytest.raises(WorkersError, match='if __name__ == "__main__"') as err:
-        run_workspace(
-            PROBLEMS / "robots" / "default.yaml",
-            ["x=-5:5:3"],
-            tmp_path / "w",
-            workers=2,
-            chunk=1,
-            plots=False,
-        )
+        _pooled_map(tmp_path / "w")
     assert "out of memory" in str(err.value) and "workers=0" in str(err.value)
     assert not (tmp_path / "w").exists()
 
