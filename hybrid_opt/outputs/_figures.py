@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import replace_atomic
@@ -333,14 +334,28 @@ def _title(ax, text: str) -> None:
 TICK_BINS = 5
 
 
-def _subplots(*args, figsize, **kwargs):
-    from matplotlib.ticker import MaxNLocator
+class _InViewLocator(MaxNLocator):
+    """:class:`~matplotlib.ticker.MaxNLocator` giving only the ticks inside the axis' view.
 
+    MaxNLocator adds one beyond each end, which matplotlib makes a tick object of (five
+    artists) and then leaves undrawn; without them the paper's four figures took 13 % less
+    time (medians of 6: 1.46 -> 1.27 s) and are the same pixels. The tolerance is ten times
+    matplotlib's own test of a tick to draw (``_interval_contains_close``), so every tick it
+    draws is kept."""
+
+    def __call__(self):
+        locs = np.asarray(super().__call__())
+        lo, hi = sorted(self.axis.get_view_interval())
+        tol = 1e-9 * (hi - lo)
+        return locs[(locs >= lo - tol) & (locs <= hi + tol)]
+
+
+def _subplots(*args, figsize, **kwargs):
     fig = Figure(figsize=figsize)
     axes = fig.subplots(*args, **kwargs)
     for ax in np.ravel(axes):  # steps as matplotlib's default locator: 0.25, not 0.3
-        ax.xaxis.set_major_locator(MaxNLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
-        ax.yaxis.set_major_locator(MaxNLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+        ax.xaxis.set_major_locator(_InViewLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+        ax.yaxis.set_major_locator(_InViewLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
     return fig, axes
 
 

@@ -139,3 +139,36 @@ def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, tmp_path, mo
     assert children[0]._status == -9  # killed, reaped
     assert not children[0].folder.exists()
     assert not list(tmp_path.iterdir())  # nothing drawn here
+
+
+def test_every_tick_made_is_drawn_and_the_pixels_are_matplotlibs(drawn, tmp_path, monkeypatch):
+    """The figures' locator leaves out the ticks beyond the view that MaxNLocator adds (a
+    tick object each, never drawn): every tick of every axes lies in its view, and the
+    figures are the pixels matplotlib's own MaxNLocator draws."""
+    import numpy as np
+    from matplotlib.ticker import MaxNLocator
+
+    monkeypatch.setattr(forked, "processors", lambda: 1)  # every figure drawn here
+    figs = []
+    save = plotting._save
+
+    def keep(fig, target, *args):
+        figs.append(fig)
+        return save(fig, target, *args)
+
+    monkeypatch.setattr(plotting, "_save", keep)
+    _draw(drawn, tmp_path / "ours")
+    assert len(figs) == 4
+    for fig in figs:
+        for ax in fig.axes:
+            for axis in (ax.xaxis, ax.yaxis):
+                lo, hi = sorted(axis.get_view_interval())
+                locs = np.asarray(axis.get_majorticklocs())
+                assert 2 <= len(locs) <= plotting.TICK_BINS + 1
+                slack = 1e-9 * (hi - lo)
+                assert np.all((locs >= lo - slack) & (locs <= hi + slack)), (lo, hi, locs)
+    monkeypatch.setattr(plotting, "_save", save)
+    monkeypatch.setattr(plotting, "_InViewLocator", MaxNLocator)
+    _draw(drawn, tmp_path / "theirs")
+    for name in FIGURES:
+        assert (tmp_path / "ours" / name).read_bytes() == (tmp_path / "theirs" / name).read_bytes()
