@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybrid_opt._runtime import forked
 from hybrid_opt._runtime.atomic import replace_atomic
 
 __all__ = ["plot_workspace"]
@@ -32,8 +33,16 @@ def plot_workspace(
     n,
     title: str = "",
     verdict=None,
+    meanwhile=None,
 ) -> None:
     """Write ``workspace_slices.png`` and ``workspace_volume.png`` into ``folder``.
+
+    With two processors (:func:`hybrid_opt._runtime.forked.start`) a forked child draws the
+    slices (0.53 s of the 10^6-pose map's 0.77 s of figures) while this process calls
+    ``meanwhile`` (a callable or None: :func:`hybrid_opt.runs.run_workspace` writes
+    ``workspace.csv`` then) and draws the volume figure; a child that fails or hangs leaves
+    the slices to this process. What ``meanwhile`` raises is raised here, the child killed
+    first.
 
     Parameters
     ----------
@@ -55,7 +64,30 @@ def plot_workspace(
         Each pose's verdict (1 feasible, 0 undecided, -1 proven infeasible): the slices then
         mark the poses feasible only between grid Deltas and the undecided ones, with a
         legend of the three verdicts.
+    meanwhile : callable, optional
+        Called once in this process, before the volume figure.
     """
+    folder = Path(folder)
+
+    def slices(into: Path) -> None:
+        _plot_slices(into, grid, feasible, margin_best, title, verdict)
+
+    child = forked.start(slices)
+    try:
+        if meanwhile is not None:
+            meanwhile()
+        _plot_volume(folder, feasible, deltas, per_delta, diag, n, title, verdict)
+    except BaseException:
+        if child is not None:
+            child.cancel()
+        raise
+    if child is None or child.collect(folder) is None:  # no child, or it failed
+        slices(folder)
+
+
+def _plot_slices(folder: Path, grid, feasible, margin_best, title: str, verdict) -> None:
+    """``workspace_slices.png``: the best margin over x-y at up to :data:`_MAX_SLICES`
+    values of z (:func:`plot_workspace`'s parameters)."""
     from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import ListedColormap
@@ -149,6 +181,14 @@ def plot_workspace(
     if title:
         fig.suptitle(f"{title}: best margin over x-y at each z", y=1 - 0.12 / fig.get_figheight())
     _save(fig, folder / "workspace_slices.png")
+
+
+def _plot_volume(folder: Path, feasible, deltas, per_delta, diag, n, title: str, verdict) -> None:
+    """``workspace_volume.png``: the fraction of the grid singularity-free at each scalar
+    Delta, and with some Delta (:func:`plot_workspace`'s parameters)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     # the volume fraction reachable at each scalar Delta, and with any Delta of the grid
     fig = Figure(figsize=(6, 3.8), layout="constrained")
     FigureCanvasAgg(fig)
@@ -197,5 +237,7 @@ def _place(fig, rows: int, cols: int, legend: bool) -> None:
 
 def _save(fig, target: Path) -> None:
     tmp = target.with_name(f".{target.name}.tmp.png")
-    fig.savefig(tmp, dpi=90)
+    # zlib level 1: the 10^6-pose map's slices in 0.27-0.29 s against 0.35-0.5 s at the
+    # default 6, the file 358 kB against 289 kB
+    fig.savefig(tmp, dpi=90, pil_kwargs={"compress_level": 1})
     replace_atomic(tmp, target)

@@ -411,8 +411,12 @@ def run_workspace(
     }
 
     def fill(folder: Path) -> None:
-        write_atomic(folder / "workspace.csv", [header, *(p["text"] for p in parts)])
-        if plots:
+        def table() -> None:
+            write_atomic(folder / "workspace.csv", [header, *(p["text"] for p in parts)])
+
+        if not plots:
+            table()
+        else:  # the table is written while a forked child draws the slices
             from hybrid_opt.outputs import plot_workspace
 
             title = (
@@ -430,6 +434,7 @@ def run_workspace(
                 n,
                 title=title,
                 verdict=verdict,
+                meanwhile=table,
             )
         write_atomic(folder / "workspace.json", json.dumps(meta, indent=2) + "\n")
 

@@ -322,3 +322,64 @@ def test_a_script_without_a_main_guard_gets_the_reason(tmp_path):
     assert proc.returncode != 0
     assert "WorkersError" in proc.stderr and '__name__ == "__main__"' in proc.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture
+def single_threaded(monkeypatch):
+    """Forks allowed although an earlier test left a thread behind (Dask's offload pool)."""
+    import hybrid_opt._runtime.forked as forked
+
+    monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+    return forked
+
+
+def test_the_slices_drawn_by_a_child_are_those_drawn_alone(tmp_path, monkeypatch, single_threaded):
+    """With two processors a forked child draws the slices while the map's process writes
+    workspace.csv and draws the volume figure: the same files as one process writes."""
+    import os
+
+    forks = []
+    real_fork = os.fork
+
+    def counting_fork():
+        forks.append(1)
+        return real_fork()
+
+    grid = ["x=-150:150:9", "y=-150:150:9", "z=0:150:4"]
+    monkeypatch.setattr(single_threaded, "processors", lambda: 2)
+    monkeypatch.setattr(os, "fork", counting_fork)
+    run_workspace(ROBOT, grid, tmp_path / "two", workers=0)
+    assert forks == [1]
+    monkeypatch.setattr(single_threaded, "processors", lambda: 1)
+    run_workspace(ROBOT, grid, tmp_path / "one", workers=0)
+    assert forks == [1]
+    names = ["workspace.csv", "workspace_slices.png", "workspace_volume.png"]
+    for name in names:
+        assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
+    assert sorted(p.name for p in (tmp_path / "two").iterdir()) == sorted(
+        [*names, "workspace.json"]
+    )
+
+
+def test_a_failing_slices_child_leaves_them_to_the_map(tmp_path, monkeypatch, single_threaded):
+    """A child that cannot draw costs nothing but the time: the slices are drawn here."""
+    import os
+
+    from hybrid_opt.outputs import _workspace_figures as figures
+
+    parent = os.getpid()
+    real = figures._plot_slices
+    calls = []
+
+    def fails_in_a_child(*args, **kwargs):
+        calls.append(os.getpid() == parent)
+        if os.getpid() != parent:
+            raise RuntimeError("a child that cannot draw")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(single_threaded, "processors", lambda: 2)
+    monkeypatch.setattr(figures, "_plot_slices", fails_in_a_child)
+    run_workspace(ROBOT, ["x=-150:150:5", "z=0:150:3"], tmp_path, workers=0)
+    assert calls == [True]  # the child's call is not seen here: only the parent's
+    assert (tmp_path / "workspace_slices.png").stat().st_size > 1000
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
