@@ -266,6 +266,17 @@ def cmd_check(args) -> int:
 
 
 def cmd_solve(args) -> int:
+    from hybrid_opt.outputs import start_drawer, stop_drawer
+
+    if not args.no_plots:  # matplotlib imported on the second processor meanwhile
+        start_drawer()
+    try:
+        return _solve(args)
+    finally:
+        stop_drawer()  # one the figures did not claim (a task, an error)
+
+
+def _solve(args) -> int:
     from hybrid_opt import runs
     from hybrid_opt.problem import load_task
 

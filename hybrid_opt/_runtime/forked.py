@@ -108,6 +108,11 @@ class Forked:
         self.started = time.monotonic()
         self._status: int | None = None
 
+    def allow(self, seconds: float) -> None:
+        """The child is killed when still running ``seconds`` from now (instead of
+        :attr:`timeout_s` after it started)."""
+        self.timeout_s = time.monotonic() - self.started + seconds
+
     def _wait(self) -> int:
         """The child's exit code (waiting for it, at most until the deadline; -9 when it
         was killed)."""

@@ -8,6 +8,7 @@ import lazy_loader as _lazy
 __getattr__, __dir__, __all__ = _lazy.attach(
     __name__,
     submod_attrs={
+        "_drawer": ["figure_imports", "start_drawer", "stop_drawer"],
         "_figures": ["plot_results", "plot_task"],
         "_files": [
             "JERK_COLUMNS",

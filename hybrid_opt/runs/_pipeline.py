@@ -20,6 +20,7 @@ from hybrid_opt._runtime import forked
 from hybrid_opt.errors import TimingError
 from hybrid_opt.kinematics import require
 from hybrid_opt.outputs import (
+    figure_imports,
     is_plan_file,
     joint_figures,
     run_files,
@@ -96,14 +97,6 @@ SOLO = ("optimal_fast",)
 #: a planning child still running after this long (s) is given up (a deadlock: it would
 #: otherwise be as slow as this process) and its work done here
 PLAN_TIMEOUT_S = 3600.0
-#: what the figures (0.35-0.65 s of CPU by the machine's speed) and the views (0.02 s)
-#: import, imported by :func:`run` while forked children plan and time the paths
-PLOT_IMPORTS = (
-    "matplotlib.figure",
-    "matplotlib.backends.backend_agg",
-    "hybrid_opt.outputs._figures",
-    "hybrid_opt.outputs._views",
-)
 
 
 def _import_all(modules: Iterable[str]) -> None:
@@ -244,7 +237,7 @@ def run(
             return run(problem, methods, timing=timing, out=out, plots=plots)
     names = methods_for(problem, methods)
     drawing = plots and out is not None
-    later = [m for m in PLOT_IMPORTS if m not in sys.modules] if drawing else []
+    later = [m for m in figure_imports() if m not in sys.modules] if drawing else []
     runs = plan_and_time(
         problem,
         names,

@@ -1,13 +1,17 @@
-"""The figures drawn in two processes: the same files as drawn in one, and a child that fails
-or hangs never loses a figure."""
+"""The figures drawn by other processes (a forked child, or the command's drawing process):
+the same files as drawn in one, and a process that fails or hangs never loses a figure."""
 
 from __future__ import annotations
 
 import os
+import pickle
+import time
 
 import pytest
 
 import hybrid_opt._runtime.forked as forked
+import hybrid_opt.outputs._drawer as drawer
+import hybrid_opt.outputs._figure_draw as draw_module
 import hybrid_opt.outputs._figures as plotting
 
 FIGURES = ["delta.png", "measures.png", "platforms.png", "profiles.png"]
@@ -17,6 +21,8 @@ FIGURES = ["delta.png", "measures.png", "platforms.png", "profiles.png"]
 def alone(monkeypatch):
     """Forks allowed although an earlier test left a thread behind (Dask's offload pool)."""
     monkeypatch.setattr(forked, "_single_threaded", lambda: True)
+    yield
+    drawer.stop_drawer()  # one a test left unclaimed
 
 
 @pytest.fixture(scope="module")
@@ -25,11 +31,39 @@ def drawn(paper_run):
     return outcome
 
 
-def _draw(outcome, folder):
-    return plotting.plot_results(folder, outcome.problem, outcome.results, outcome.profiles)
+@pytest.fixture(params=["child", "drawer"])
+def way(request, monkeypatch):
+    """Who draws beside this process: a child forked by plot_results, or the drawing process
+    started before (as the command starts it), which must be started after the test's
+    patches: ``way.ready()``."""
+
+    class Way:
+        name = request.param
+
+        def ready(self):
+            monkeypatch.setattr(forked, "processors", lambda: 2)
+            if self.name == "drawer":
+                drawer.start_drawer()
+                assert drawer._prepared is not None
+
+    return Way()
 
 
-def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
+def _draw(outcome, folder, meanwhile=None):
+    return plotting.plot_results(
+        folder, outcome.problem, outcome.results, outcome.profiles, meanwhile=meanwhile
+    )
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_two_processes_draw_what_one_draws(drawn, way, tmp_path, monkeypatch):
     forks = []
     real_fork = os.fork
 
@@ -37,12 +71,14 @@ def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
         forks.append(1)
         return real_fork()
 
-    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(os, "fork", counting_fork)
+    way.ready()
     paths = _draw(drawn, tmp_path / "two")
     monkeypatch.setattr(forked, "processors", lambda: 1)
     serial = _draw(drawn, tmp_path / "one")
-    assert forks == [1]  # the profiles and delta figures were drawn by a child, once
+    # one fork here: the delta and profiles child, or the drawing process (whose own child
+    # is forked there)
+    assert forks == [1]
     in_order = ["platforms.png", "delta.png", "measures.png", "profiles.png"]
     assert [p.name for p in paths] == [p.name for p in serial] == in_order
     for name in FIGURES:  # the same pixels (PNG bytes) however they were drawn
@@ -50,55 +86,55 @@ def test_two_processes_draw_what_one_draws(drawn, tmp_path, monkeypatch):
     assert not [p for p in (tmp_path / "two").iterdir() if p.name.startswith(".")]
 
 
-def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, tmp_path, monkeypatch):
+def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, way, tmp_path, monkeypatch):
     parent = os.getpid()
-    real = plotting.plot_profiles
+    real = draw_module.DRAW["profiles"]
 
-    def fails_in_a_child(*args, **kwargs):
+    def fails_elsewhere(*args, **kwargs):
         if os.getpid() != parent:
-            raise RuntimeError("a child that cannot draw")
+            raise RuntimeError("a process that cannot draw")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(forked, "processors", lambda: 2)
-    monkeypatch.setattr(plotting, "plot_profiles", fails_in_a_child)
+    monkeypatch.setitem(draw_module.DRAW, "profiles", fails_elsewhere)
+    way.ready()
     paths = _draw(drawn, tmp_path)
     assert sorted(p.name for p in paths) == FIGURES
     assert (tmp_path / "profiles.png").stat().st_size > 10_000
 
 
-def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, tmp_path, monkeypatch):
-    import time
-
+def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, way, tmp_path, monkeypatch):
     parent = os.getpid()
-    real = plotting.plot_profiles
+    real = draw_module.DRAW["profiles"]
 
-    def hangs_in_a_child(*args, **kwargs):
+    def hangs_elsewhere(*args, **kwargs):
         if os.getpid() != parent:
             time.sleep(60)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 0.5)
-    monkeypatch.setattr(plotting, "plot_profiles", hangs_in_a_child)
+    monkeypatch.setattr(drawer, "DRAW_TIMEOUT_S", 0.5)
+    monkeypatch.setitem(draw_module.DRAW, "profiles", hangs_elsewhere)
+    way.ready()
     t0 = time.monotonic()
     paths = _draw(drawn, tmp_path)
     assert time.monotonic() - t0 < 30
     assert sorted(p.name for p in paths) == FIGURES
 
 
-def test_nothing_to_draw_in_the_child_is_no_figure(drawn, tmp_path, monkeypatch):
-    monkeypatch.setattr(forked, "processors", lambda: 2)
+def test_nothing_to_draw_in_the_child_is_no_figure(drawn, way, tmp_path):
+    way.ready()
     outcome = drawn
     paths = plotting.plot_results(tmp_path, outcome.problem, outcome.results, {})
     assert "profiles.png" not in [p.name for p in paths]
     assert not (tmp_path / "profiles.png").exists()
 
 
-def test_meanwhile_runs_here_once_while_the_child_draws(drawn, tmp_path, monkeypatch):
-    """``meanwhile`` (the run's CSV files) is called once, in this process, after the child
-    is started and before this process's own figures."""
+def test_meanwhile_runs_here_once_while_the_child_draws(drawn, way, tmp_path, monkeypatch):
+    """``meanwhile`` (the run's CSV files) is called once, in this process, after the
+    drawing started elsewhere and before this process's own figures."""
     parent = os.getpid()
     calls = []
+    way.ready()
     real_start = forked.start
 
     def start(work, *args, **kwargs):
@@ -108,17 +144,16 @@ def test_meanwhile_runs_here_once_while_the_child_draws(drawn, tmp_path, monkeyp
     def meanwhile():
         calls.append(("meanwhile", os.getpid(), (tmp_path / "platforms.png").exists()))
 
-    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(forked, "start", start)
-    paths = plotting.plot_results(
-        tmp_path, drawn.problem, drawn.results, drawn.profiles, meanwhile=meanwhile
-    )
-    assert calls == ["child started", ("meanwhile", parent, False)]
+    paths = _draw(drawn, tmp_path, meanwhile=meanwhile)
+    started = ["child started"] if way.name == "child" else []  # the drawer was, before
+    assert calls == [*started, ("meanwhile", parent, False)]
     assert sorted(p.name for p in paths) == FIGURES
 
 
-def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, tmp_path, monkeypatch):
+def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, way, tmp_path, monkeypatch):
     children = []
+    way.ready()
     real_start = forked.start
 
     def start(work, *args, **kwargs):
@@ -129,16 +164,71 @@ def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, tmp_path, mo
     def meanwhile():
         raise OSError("disk full")
 
-    monkeypatch.setattr(forked, "processors", lambda: 2)
     monkeypatch.setattr(forked, "start", start)
+    if way.name == "drawer":
+        children.append(drawer._prepared._child)
     with pytest.raises(OSError, match="disk full"):
-        plotting.plot_results(
-            tmp_path, drawn.problem, drawn.results, drawn.profiles, meanwhile=meanwhile
-        )
+        _draw(drawn, tmp_path, meanwhile=meanwhile)
     assert len(children) == 1 and children[0] is not None
     assert children[0]._status == -9  # killed, reaped
     assert not children[0].folder.exists()
     assert not list(tmp_path.iterdir())  # nothing drawn here
+
+
+class _PlainOnly(pickle.Unpickler):
+    """Unpickles numbers, text, containers and numpy arrays, nothing else."""
+
+    def find_class(self, module, name):
+        if module == "numpy" or module.startswith("numpy._core") or module == "builtins":
+            return super().find_class(module, name)
+        raise pickle.UnpicklingError(f"{module}.{name} is not plain data")
+
+
+@pytest.mark.parametrize("name", ["paper", "payload"])
+def test_the_drawing_process_gets_plain_data_only(name, paper_run, tmp_path):
+    """What is sent to the drawing process unpickles with numpy and the built-ins alone:
+    it needs nothing of the stages (a forces figure under a load included)."""
+    import io
+
+    from conftest import PROBLEMS
+    from hybrid_opt.problem import load_problem
+    from hybrid_opt.runs import run
+
+    if name == "paper":
+        outcome = paper_run[0]
+    else:
+        outcome = run(load_problem(PROBLEMS / "payload.yaml"), "optimal", children=False)
+    jobs = plotting._computed(
+        plotting.figure_jobs(outcome.problem, outcome.results, outcome.profiles)
+    )
+    names = [j[0] for j in jobs]
+    assert names[:4] == ["platforms", "delta", "measures", "profiles"]
+    assert ("forces" in names) == (name == "payload")
+    back = _PlainOnly(io.BytesIO(pickle.dumps(jobs))).load()
+    paths = draw_module.draw(tmp_path / "back", back)
+    direct = draw_module.draw(tmp_path / "direct", jobs)
+    for a, b in zip(paths, direct, strict=True):
+        assert a.read_bytes() == b.read_bytes()
+
+
+def test_an_unclaimed_drawing_process_is_stopped(monkeypatch):
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    drawer.start_drawer()
+    waiting = drawer._prepared
+    assert waiting is not None
+    drawer.start_drawer()  # a second start while one waits: the same one
+    assert drawer._prepared is waiting
+    pid = waiting._child.pid
+    drawer.stop_drawer()
+    assert drawer._prepared is None and _gone(pid)
+    assert waiting._child._status == -9
+
+
+def test_no_drawing_process_on_one_processor(monkeypatch):
+    monkeypatch.setattr(forked, "processors", lambda: 1)
+    drawer.start_drawer()
+    assert drawer._prepared is None
+    assert drawer.figure_imports() == (*drawer.IMPORTS, *drawer._OWN_IMPORTS)
 
 
 def test_every_tick_made_is_drawn_and_the_pixels_are_matplotlibs(drawn, tmp_path, monkeypatch):
@@ -150,13 +240,13 @@ def test_every_tick_made_is_drawn_and_the_pixels_are_matplotlibs(drawn, tmp_path
 
     monkeypatch.setattr(forked, "processors", lambda: 1)  # every figure drawn here
     figs = []
-    save = plotting._save
+    save = draw_module._save
 
     def keep(fig, target, *args):
         figs.append(fig)
         return save(fig, target, *args)
 
-    monkeypatch.setattr(plotting, "_save", keep)
+    monkeypatch.setattr(draw_module, "_save", keep)
     _draw(drawn, tmp_path / "ours")
     assert len(figs) == 4
     for fig in figs:
@@ -164,11 +254,55 @@ def test_every_tick_made_is_drawn_and_the_pixels_are_matplotlibs(drawn, tmp_path
             for axis in (ax.xaxis, ax.yaxis):
                 lo, hi = sorted(axis.get_view_interval())
                 locs = np.asarray(axis.get_majorticklocs())
-                assert 2 <= len(locs) <= plotting.TICK_BINS + 1
+                assert 2 <= len(locs) <= draw_module.TICK_BINS + 1
                 slack = 1e-9 * (hi - lo)
                 assert np.all((locs >= lo - slack) & (locs <= hi + slack)), (lo, hi, locs)
-    monkeypatch.setattr(plotting, "_save", save)
-    monkeypatch.setattr(plotting, "_InViewLocator", MaxNLocator)
+    monkeypatch.setattr(draw_module, "_save", save)
+    monkeypatch.setattr(draw_module, "_InViewLocator", MaxNLocator)
     _draw(drawn, tmp_path / "theirs")
     for name in FIGURES:
         assert (tmp_path / "ours" / name).read_bytes() == (tmp_path / "theirs" / name).read_bytes()
+
+
+@pytest.mark.slow
+def test_a_solve_draws_through_its_drawing_process(tmp_path):
+    """``hybrid-opt solve`` in a process of its own: the drawing process draws the four
+    figures, the command never imports matplotlib, and the files are those of a solve drawn
+    in one process (``HYBRID_OPT_PARALLEL=0``)."""
+    import subprocess
+    import sys
+
+    from conftest import PROBLEMS, ROOT
+
+    script = (
+        "import os, sys\n"
+        "import hybrid_opt.outputs._drawer as d\n"
+        "used = []\n"
+        "real = d.Drawer.draw\n"
+        "def draw(self, *args, **kwargs):\n"
+        "    out = real(self, *args, **kwargs)\n"
+        "    used.append(None if out is None else sorted(p.name for p in out))\n"
+        "    return out\n"
+        "d.Drawer.draw = draw\n"
+        "from hybrid_opt.cli import main\n"
+        "rc = main(['solve', sys.argv[1], '--out', sys.argv[2]])\n"
+        "print(rc, used, 'matplotlib' in sys.modules)\n"
+    )
+    problem = str(PROBLEMS / "paper.yaml")
+    env = {k: v for k, v in os.environ.items() if k != "HYBRID_OPT_PARALLEL"}
+    runs = {}
+    for label, extra in (("drawer", {}), ("one", {"HYBRID_OPT_PARALLEL": "0"})):
+        proc = subprocess.run(
+            [sys.executable, "-c", script, problem, str(tmp_path / label)],
+            cwd=ROOT,
+            env={**env, **extra},
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert proc.returncode == 0, proc.stderr
+        runs[label] = proc.stdout.strip().splitlines()[-1]
+    assert runs["drawer"] == f"0 [{FIGURES!r}] False"
+    assert runs["one"] == "0 [] True"
+    for name in FIGURES:
+        assert (tmp_path / "drawer" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()

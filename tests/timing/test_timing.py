@@ -101,16 +101,17 @@ def test_plots_written(paper_run, tmp_path):
 
 def _drawn_figures(monkeypatch):
     """Capture each figure the plotting module saves (drawn once, with its own margins)."""
+    import hybrid_opt.outputs._figure_draw as drawing
     import hybrid_opt.outputs._figures as plotting
 
     figs = []
-    save = plotting._save
+    save = drawing._save
 
     def keep(fig, target, *args):
         figs.append((target.name, fig))
         return save(fig, target, *args)
 
-    monkeypatch.setattr(plotting, "_save", keep)
+    monkeypatch.setattr(drawing, "_save", keep)
     return plotting, figs
 
 
@@ -161,7 +162,11 @@ def test_figures_keep_their_text_inside(paper_run, tmp_path, monkeypatch):
         jerks=np.linspace(-123456.0, 98765.0, len(prof.t)),
         duration_s=prof.duration_s,
     )
-    plotting.plot_profiles(tmp_path / "f", problem, {"optimal": prof, "odd": odd})
+    from hybrid_opt.outputs._figure_draw import draw_one
+
+    draw_one(
+        tmp_path / "f", "profiles", plotting.profiles_data(problem, {"optimal": prof, "odd": odd})
+    )
     assert {n for n, _ in figs} == {"platforms.png", "delta.png", "measures.png", "profiles.png"}
     for name, fig in figs:
         _assert_text_inside_and_apart(name, fig)
