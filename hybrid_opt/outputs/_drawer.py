@@ -51,24 +51,25 @@ class Drawer:
 
     def draw(self, jobs: list[tuple[str, dict]], directory: Path, meanwhile=None):
         """Send ``jobs`` (``(name, data)``, data plain) and, while they are drawn, call
-        ``meanwhile()``; then move the figures into ``directory``: their paths, or None when
-        the drawing process failed (nothing moved). What ``meanwhile`` raises is raised
-        here, the drawing process killed first."""
+        ``meanwhile()`` (once, whatever became of the drawing process); then move the
+        figures into ``directory``: their paths, or None when the drawing process failed
+        (nothing moved). What ``meanwhile`` raises is raised here, the drawing process
+        killed first."""
         try:
             sent = _send(self._fd, pickle.dumps(jobs, protocol=pickle.HIGHEST_PROTOCOL))
         finally:
             self._close()
-        if not sent:
+        if sent:
+            self._child.allow(DRAW_TIMEOUT_S)
+        else:  # gone, or not reading: the figures are the caller's
             self._child.cancel()
-            return None
-        self._child.allow(DRAW_TIMEOUT_S)
         try:
             if meanwhile is not None:
                 meanwhile()
         except BaseException:
             self._child.cancel()
             raise
-        return self._child.collect(Path(directory))
+        return self._child.collect(Path(directory))  # None once cancelled
 
     def stop(self) -> None:
         """End the drawing process unused (it was waiting: nothing is lost)."""

@@ -306,3 +306,19 @@ def test_a_solve_draws_through_its_drawing_process(tmp_path):
     assert runs["one"] == "0 [] True"
     for name in FIGURES:
         assert (tmp_path / "drawer" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
+
+
+def test_a_drawing_process_gone_before_its_jobs_leaves_them_here(drawn, tmp_path, monkeypatch):
+    """Killed while it waits (the pipe then has no reader): the figures are drawn here, and
+    ``meanwhile`` still runs once."""
+    import signal
+
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    drawer.start_drawer()
+    pid = drawer._prepared._child.pid
+    os.kill(pid, signal.SIGKILL)  # the jobs (over 64 kB) meet a closed pipe, at once or soon
+    calls = []
+    paths = _draw(drawn, tmp_path, meanwhile=lambda: calls.append(os.getpid()))
+    assert calls == [os.getpid()]
+    assert sorted(p.name for p in paths) == FIGURES
+    assert drawer._prepared is None
