@@ -36,7 +36,7 @@ WAIT_S = 4 * 3600.0
 #: what the drawing process imports before it waits
 IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg")
 #: the jobs its own forked child draws (the rest it draws itself)
-THEIRS = ("delta", "profiles", "forces")
+THEIRS = ("delta", "profiles", "forces", "task_profiles")
 _HEADER = struct.Struct("<Q")
 
 _prepared: Drawer | None = None

@@ -194,6 +194,62 @@ def draw_forces(directory: Path, data: dict) -> Path:
     return _save(fig, directory / "forces.png", f"{data['name']}: actuator forces under the load")
 
 
+def draw_task(directory: Path, data: dict) -> Path:
+    """``task.png``: platform E's centre (x, y, z, mm) of each method along the whole task
+    (segment k spans [k, k + 1]), the waypoints as grey lines. ``data``: ``name``,
+    ``lines`` (each ``method``, segment ``k``, ``u`` (N,), ``e`` (N, 3) mm), ``marks`` (each
+    segment's waypoints on the abscissa)."""
+    fig, axes = _subplots(3, 1, figsize=(8.6, 8.5), sharex=True)
+    for line in data["lines"]:
+        st = _style(line["method"])
+        if line["k"]:
+            st = {**st, "label": None}
+        for c in range(3):
+            axes[c].plot(line["k"] + line["u"], line["e"][:, c], **st)
+    for marks in data["marks"]:
+        for c in range(3):
+            for x in marks:
+                axes[c].axvline(x, color="0.8", linewidth=0.8, zorder=0)
+    for c, name in enumerate("xyz"):
+        axes[c].set_ylabel(f"E centre {name} (mm)")
+    axes[2].set_xlabel("segment + u (waypoints: grey lines)")
+    axes[0].legend()
+    return _save(
+        fig, directory / "task.png", f"{data['name']}: the task's path through its waypoints"
+    )
+
+
+def draw_task_profiles(directory: Path, data: dict) -> Path:
+    """A task's ``profiles.png``: the whole timed task's actuator lengths (mm), speeds
+    (mm/s) and accelerations (mm/s^2) against t (s), the first segment's limits in red, the
+    segments' starts in grey. ``data``: ``name``, ``v_max``, ``a_max``, ``columns`` (each
+    ``method``, ``t`` (T,), ``legs``, ``speeds``, ``accels`` (T, 9), ``starts`` (s))."""
+    columns = data["columns"]
+    fig, axes = _subplots(3, len(columns), figsize=(5 * len(columns), 8.5), squeeze=False)
+    for c, col in enumerate(columns):
+        t = col["t"]
+        for i in range(9):
+            axes[0, c].plot(t, col["legs"][:, i], label=f"l{i + 1}")
+            axes[1, c].plot(t, col["speeds"][:, i])
+            axes[2, c].plot(t, col["accels"][:, i])
+        for row, lim in ((1, data["v_max"]), (2, data["a_max"])):
+            axes[row, c].axhline(lim, color="red", linewidth=1)
+            axes[row, c].axhline(-lim, color="red", linewidth=1)
+        for x in col["starts"]:
+            axes[0, c].axvline(x, color="0.8", linewidth=0.8)
+        _title(axes[0, c], f"{col['method']}: {t[-1]:.2f} s (dwells included)")
+        axes[2, c].set_xlabel("t (s)")
+    axes[0, 0].set_ylabel("length (mm)")
+    axes[1, 0].set_ylabel("speed (mm/s)")
+    axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+    axes[0, 0].legend(ncol=3, fontsize=7)
+    return _save(
+        fig,
+        directory / "profiles.png",
+        f"{data['name']}: actuator profiles of the whole task (limits in red)",
+    )
+
+
 #: each figure's drawing, by the name of its job
 DRAW = {
     "platforms": draw_platforms,
@@ -201,6 +257,8 @@ DRAW = {
     "measures": draw_measures,
     "profiles": draw_profiles,
     "forces": draw_forces,
+    "task": draw_task,
+    "task_profiles": draw_task_profiles,
 }
 
 

@@ -202,74 +202,67 @@ def _draw_here(directory: Path, jobs: list[tuple[str, dict]]) -> list[Path]:
     return draw(directory, jobs)
 
 
+def task_jobs(outcome, profiles: dict) -> list[tuple[str, dict]]:
+    """A task's figure jobs with their data: ``task`` (platform E's centre, mm, of each
+    method along every segment, and the waypoints) and, where a method is timed,
+    ``task_profiles`` (the whole task's actuator table rows against t, s)."""
+    task = outcome.task
+    lines = []
+    for method in outcome.methods:
+        for k, seg in enumerate(outcome.segments):
+            path = seg.runs[method].result.path
+            u = dense_u(len(path.u), 4)
+            _, e = platform_centres(task.robot, *path.curve(u))
+            lines.append({"method": method, "k": k, "u": u, "e": e})
+    marks = [[k + x for x in (0.0, *seg.via_u, 1.0)] for k, seg in enumerate(task.segments)]
+    jobs = [("task", {"name": task.name, "lines": lines, "marks": marks})]
+    timed = {m: t for m, t in profiles.items() if t is not None}
+    if timed:
+        first = task.segments[0]
+        columns = []
+        for method, table in timed.items():
+            t = table[:, 1]
+            columns.append(
+                {
+                    "method": method,
+                    "t": t,
+                    "legs": table[:, 3:12],
+                    "speeds": table[:, 12:21],
+                    "accels": table[:, 21:30],
+                    "starts": [
+                        float(t[np.argmax(table[:, 0] == k)]) for k in range(len(task.segments))
+                    ],
+                }
+            )
+        jobs.append(
+            (
+                "task_profiles",
+                {
+                    "name": task.name,
+                    "v_max": first.v_max.max(),
+                    "a_max": first.a_max.max(),
+                    "columns": columns,
+                },
+            )
+        )
+    return jobs
+
+
 def plot_task(directory, outcome, profiles: dict) -> list[Path]:
     """The figures of a task (a ``TaskRun`` of :mod:`hybrid_opt.runs`): ``task.png``,
     platform E's centre (x, y, z, mm) of each method along the whole task (segment k spans
     [k, k + 1] of the abscissa) with every waypoint marked, and ``profiles.png``, the
     actuator lengths, speeds and accelerations of the whole timed task against t (s).
     ``profiles`` maps each method to its whole-task profile table (the rows of its profile
-    CSV, segment first) or None when it was not timed."""
-    from hybrid_opt.outputs._figure_draw import _literal_text
-
-    return _literal_text(_plot_task)(directory, outcome, profiles)
-
-
-def _plot_task(directory, outcome, profiles: dict) -> list[Path]:
-    from hybrid_opt.outputs._figure_draw import _save, _style, _subplots, _title
-
+    CSV, segment first) or None when it was not timed. Drawn by the command's drawing
+    process where one waits (:func:`plot_results`), else here."""
     directory = Path(directory)
-    task = outcome.task
-    robot = task.robot
-    fig, axes = _subplots(3, 1, figsize=(8.6, 8.5), sharex=True)
-    for method in outcome.methods:
-        for k, seg in enumerate(outcome.segments):
-            path = seg.runs[method].result.path
-            u = dense_u(len(path.u), 4)
-            _, e = platform_centres(robot, *path.curve(u))
-            st = _style(method)
-            if k:
-                st = {**st, "label": None}
-            for c in range(3):
-                axes[c].plot(k + u, e[:, c], **st)
-    for k, seg in enumerate(task.segments):
-        marks = [k + x for x in (0.0, *seg.via_u, 1.0)]
-        for c in range(3):
-            for x in marks:
-                axes[c].axvline(x, color="0.8", linewidth=0.8, zorder=0)
-    for c, name in enumerate("xyz"):
-        axes[c].set_ylabel(f"E centre {name} (mm)")
-    axes[2].set_xlabel("segment + u (waypoints: grey lines)")
-    axes[0].legend()
-    out = [
-        _save(fig, directory / "task.png", f"{task.name}: the task's path through its waypoints")
-    ]
-    timed = {m: t for m, t in profiles.items() if t is not None}
-    if timed:
-        first = task.segments[0]
-        fig, axes = _subplots(3, len(timed), figsize=(5 * len(timed), 8.5), squeeze=False)
-        for c, (method, table) in enumerate(timed.items()):
-            t = table[:, 1]
-            for i in range(9):
-                axes[0, c].plot(t, table[:, 3 + i], label=f"l{i + 1}")
-                axes[1, c].plot(t, table[:, 12 + i])
-                axes[2, c].plot(t, table[:, 21 + i])
-            for row, lim in ((1, first.v_max), (2, first.a_max)):
-                axes[row, c].axhline(lim.max(), color="red", linewidth=1)
-                axes[row, c].axhline(-lim.max(), color="red", linewidth=1)
-            starts = [float(t[np.argmax(table[:, 0] == k)]) for k in range(len(task.segments))]
-            for x in starts:
-                axes[0, c].axvline(x, color="0.8", linewidth=0.8)
-            _title(axes[0, c], f"{method}: {t[-1]:.2f} s (dwells included)")
-            axes[2, c].set_xlabel("t (s)")
-        axes[0, 0].set_ylabel("length (mm)")
-        axes[1, 0].set_ylabel("speed (mm/s)")
-        axes[2, 0].set_ylabel("acceleration (mm/s^2)")
-        axes[0, 0].legend(ncol=3, fontsize=7)
-        out.append(
-            _save(
-                fig,
-                directory / "profiles.png",
-                f"{task.name}: actuator profiles of the whole task (limits in red)",
-            )
-        )
-    return out
+    jobs = task_jobs(outcome, profiles)
+    drawer = _drawer.claim()
+    drawn = None
+    if drawer is not None:
+        directory.mkdir(parents=True, exist_ok=True)
+        drawn = drawer.draw(jobs, directory)
+    if drawn is None:  # no drawing process, or it failed: drawn here
+        drawn = _draw_here(directory, jobs)
+    return sorted(drawn, key=lambda p: p.name != "task.png")

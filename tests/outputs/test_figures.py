@@ -265,10 +265,14 @@ def test_every_tick_made_is_drawn_and_the_pixels_are_matplotlibs(drawn, tmp_path
 
 
 @pytest.mark.slow
-def test_a_solve_draws_through_its_drawing_process(tmp_path):
-    """``hybrid-opt solve`` in a process of its own: the drawing process draws the four
-    figures, the command never imports matplotlib, and the files are those of a solve drawn
-    in one process (``HYBRID_OPT_PARALLEL=0``)."""
+@pytest.mark.parametrize(
+    "name, figures",
+    [("paper", FIGURES), ("task_square", ["profiles.png", "task.png"])],
+)
+def test_a_solve_draws_through_its_drawing_process(name, figures, tmp_path):
+    """``hybrid-opt solve`` of a problem and of a task, each in a process of its own: the
+    drawing process draws the figures, the command never imports matplotlib, and the files
+    are those of a solve drawn in one process (``HYBRID_OPT_PARALLEL=0``)."""
     import subprocess
     import sys
 
@@ -288,7 +292,7 @@ def test_a_solve_draws_through_its_drawing_process(tmp_path):
         "rc = main(['solve', sys.argv[1], '--out', sys.argv[2]])\n"
         "print(rc, used, 'matplotlib' in sys.modules)\n"
     )
-    problem = str(PROBLEMS / "paper.yaml")
+    problem = str(PROBLEMS / f"{name}.yaml")
     env = {k: v for k, v in os.environ.items() if k != "HYBRID_OPT_PARALLEL"}
     runs = {}
     for label, extra in (("drawer", {}), ("one", {"HYBRID_OPT_PARALLEL": "0"})):
@@ -302,10 +306,10 @@ def test_a_solve_draws_through_its_drawing_process(tmp_path):
         )
         assert proc.returncode == 0, proc.stderr
         runs[label] = proc.stdout.strip().splitlines()[-1]
-    assert runs["drawer"] == f"0 [{FIGURES!r}] False"
+    assert runs["drawer"] == f"0 [{figures!r}] False"
     assert runs["one"] == "0 [] True"
-    for name in FIGURES:
-        assert (tmp_path / "drawer" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
+    for fig in figures:
+        assert (tmp_path / "drawer" / fig).read_bytes() == (tmp_path / "one" / fig).read_bytes()
 
 
 def test_a_drawing_process_gone_before_its_jobs_leaves_them_here(drawn, tmp_path, monkeypatch):
