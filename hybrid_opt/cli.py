@@ -273,7 +273,7 @@ def cmd_solve(args) -> int:
     try:
         return _solve(args)
     finally:
-        stop_drawer()  # one the figures did not claim (a task, an error)
+        stop_drawer()  # one the figures did not claim (an error before them)
 
 
 def _solve(args) -> int:

@@ -124,7 +124,7 @@ def claim() -> Drawer | None:
 
 
 def stop_drawer() -> None:
-    """End a drawing process nobody claimed (a task's solve, an error before the figures)."""
+    """End a drawing process nobody claimed (an error before the figures)."""
     drawer = claim()
     if drawer is not None:
         drawer.stop()
