@@ -50,6 +50,7 @@ def bench_timing(problems: Path, quick: bool = False) -> dict:
     imports = run(
         "-c",
         "import hybrid_opt.cli, hybrid_opt.timing._time_optimal, hybrid_opt.outputs._figures, "
+        "hybrid_opt.outputs._figure_draw, "
         "hybrid_opt.planners._optimal",
     )
     print(

@@ -270,13 +270,23 @@ def share(
                 child.cancel()  # a collected child is gone: nothing happens
 
 
-def start(work: Callable[[Path], object], timeout_s: float | None = None) -> Forked | None:
+def start(
+    work: Callable[[Path], object],
+    timeout_s: float | None = None,
+    within: Path | None = None,
+) -> Forked | None:
     """Run ``work(folder)`` in a forked child; None (the caller does the work) when
-    :func:`enabled` is not, or when the fork fails."""
+    :func:`enabled` is not, or when the fork fails. The child's folder is made in the
+    temporary folder, or (``within``) as a dot folder inside a folder of the caller's, which
+    :meth:`Forked.collect` leaves and whose removal removes it: a child's own child then
+    leaves nothing behind when the caller is killed."""
     if not enabled():
         return None
     try:
-        folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
+        if within is None:
+            folder = Path(tempfile.mkdtemp(prefix="hybrid_opt-"))
+        else:
+            folder = Path(tempfile.mkdtemp(prefix=".hybrid_opt-", dir=within))
     except OSError:  # no room for the child's folder: the caller does the work
         return None
     _flush()  # what this process has buffered is written once, not once more by the child

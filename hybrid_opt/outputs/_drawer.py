@@ -29,17 +29,38 @@ from hybrid_opt._runtime import forked
 
 __all__ = ["DRAW_TIMEOUT_S", "Drawer", "claim", "figure_imports", "start_drawer", "stop_drawer"]
 
-#: a drawing process not done this long after its jobs were sent is killed (s)
+#: a drawing process not done this long after its jobs were sent is killed (s); its own
+#: child is given half of it, so that the drawing process can still draw that child's
+#: figures itself
 DRAW_TIMEOUT_S = forked.CHILD_TIMEOUT_S
-#: a drawing process waits this long for its jobs (s): the command's planning at most
-WAIT_S = 4 * 3600.0
+#: the jobs not read by the drawing process within this long are drawn by the command (s)
+SEND_TIMEOUT_S = 30.0
 #: what the drawing process imports before it waits
 IMPORTS = ("matplotlib.figure", "matplotlib.backends.backend_agg")
-#: the jobs its own forked child draws (the rest it draws itself)
+#: the jobs drawn by a forked child (the drawing process's, or the command's without one),
+#: about half the drawing: on the paper's example 0.42 + 0.10 s of CPU, against 0.35 +
+#: 0.20 s for platforms and measures
 THEIRS = ("delta", "profiles", "forces", "task_profiles")
 _HEADER = struct.Struct("<Q")
 
 _prepared: Drawer | None = None
+
+
+def _forget() -> None:
+    """In a forked child of the command (a planning child, a figures child): the drawing
+    process is not its own; its end of the pipe is closed, so that the command's exit is
+    the drawing process's end of file."""
+    global _prepared
+    drawer, _prepared = _prepared, None
+    if drawer is not None and drawer._fd >= 0:
+        try:
+            os.close(drawer._fd)
+        except OSError:
+            pass
+        drawer._fd = -1
+
+
+os.register_at_fork(after_in_child=_forget)
 
 
 class Drawer:
@@ -92,10 +113,11 @@ def start_drawer() -> None:
     read_fd, write_fd = os.pipe()
 
     def serve(folder: Path) -> None:
-        os.close(write_fd)  # the jobs' end is the command's alone: its exit is an end of file
+        os.close(write_fd)  # the jobs' end: the command's alone (its other children: _forget)
         _serve(read_fd, folder)
 
-    child = forked.start(serve, timeout_s=WAIT_S)
+    # it waits for its jobs without a limit: its clock starts when they are sent (allow)
+    child = forked.start(serve)
     os.close(read_fd)
     if child is None:
         os.close(write_fd)
@@ -132,9 +154,10 @@ def stop_drawer() -> None:
 
 def _send(fd: int, payload: bytes) -> bool:
     """Write a length and ``payload`` into the pipe; False when the drawing process is gone
-    or has not read it within :data:`DRAW_TIMEOUT_S` (it is busy importing meanwhile)."""
+    or has not read it within :data:`SEND_TIMEOUT_S` (still importing, on a machine that
+    busy)."""
     view = memoryview(_HEADER.pack(len(payload)) + payload)
-    deadline = time.monotonic() + DRAW_TIMEOUT_S
+    deadline = time.monotonic() + SEND_TIMEOUT_S
     os.set_blocking(fd, False)
     try:
         while view:
@@ -177,7 +200,9 @@ def _serve(fd: int, folder: Path) -> None:
     jobs = pickle.loads(_read(fd, size))
     os.close(fd)
     theirs = [j for j in jobs if j[0] in THEIRS]
-    child = forked.start(lambda into: draw(into, theirs)) if theirs else None
+    child = None
+    if theirs:
+        child = forked.start(lambda into: draw(into, theirs), DRAW_TIMEOUT_S / 2, within=folder)
     try:
         draw(folder, [j for j in jobs if j[0] not in THEIRS])
     except BaseException:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, ScalarFormatter
 
 from hybrid_opt._runtime.atomic import replace_atomic
 
@@ -291,9 +291,10 @@ class _InViewLocator(MaxNLocator):
 
     MaxNLocator adds one beyond each end, which matplotlib makes a tick object of (five
     artists) and then leaves undrawn; without them the paper's four figures took 13 % less
-    time (medians of 6: 1.46 -> 1.27 s) and are the same pixels. The tolerance is ten times
-    matplotlib's own test of a tick to draw (``_interval_contains_close``), so every tick it
-    draws is kept."""
+    time (medians of 6: 1.46 -> 1.27 s). The tolerance is ten times matplotlib's own test of
+    a tick to draw (``_interval_contains_close``), so every tick it draws is kept; the
+    labels' format comes from all of MaxNLocator's ticks (:class:`_FullTicksFormatter`), so
+    the pixels are those of MaxNLocator."""
 
     def __call__(self):
         locs = np.asarray(super().__call__())
@@ -302,12 +303,26 @@ class _InViewLocator(MaxNLocator):
         return locs[(locs >= lo - tol) & (locs <= hi + tol)]
 
 
+class _FullTicksFormatter(ScalarFormatter):
+    """matplotlib's ScalarFormatter, its format (the decimals) taken from every tick
+    MaxNLocator gives, those beyond the view included, as with MaxNLocator itself: on an
+    axis whose data are constant but for rounding, the in-view ticks alone asked for other
+    decimals (``7.5000`` for ``7.5``)."""
+
+    def set_locs(self, locs):
+        locator = self.axis.get_major_locator() if self.axis is not None else None
+        if isinstance(locator, _InViewLocator):
+            locs = MaxNLocator.__call__(locator)
+        super().set_locs(locs)
+
+
 def _subplots(*args, figsize, **kwargs):
     fig = Figure(figsize=figsize)
     axes = fig.subplots(*args, **kwargs)
     for ax in np.ravel(axes):  # steps as matplotlib's default locator: 0.25, not 0.3
-        ax.xaxis.set_major_locator(_InViewLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
-        ax.yaxis.set_major_locator(_InViewLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(_InViewLocator(TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+            axis.set_major_formatter(_FullTicksFormatter())
     return fig, axes
 
 

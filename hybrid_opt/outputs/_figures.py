@@ -2,8 +2,9 @@
 
 Each figure is a job, its name and its plain data (:func:`figure_jobs`: numbers, arrays and
 text), drawn by :mod:`hybrid_opt.outputs._figure_draw` (matplotlib's Agg canvas): by the
-command's drawing process where :func:`~hybrid_opt.outputs.start_drawer` started one, else by
-this process and a forked child, two figures each (:func:`plot_results`).
+command's drawing process and a child of its own where
+:func:`~hybrid_opt.outputs.start_drawer` started one, else by this process and a forked child
+(:func:`plot_results`).
 """
 
 from __future__ import annotations
@@ -17,15 +18,13 @@ import numpy as np
 from hybrid_opt._runtime import forked
 from hybrid_opt.certify import check_poses, dense_u
 from hybrid_opt.outputs import _drawer
+from hybrid_opt.outputs._drawer import THEIRS
 
 if TYPE_CHECKING:
     from hybrid_opt.problem import Problem
 
 #: the figures' files in the order :func:`plot_results` returns them
 ORDER = ("platforms.png", "delta.png", "measures.png", "profiles.png", "forces.png")
-#: the jobs a forked child draws (about half the drawing: on the paper's example 0.42 +
-#: 0.10 s of CPU, against 0.35 + 0.20 s for platforms and measures)
-THEIRS = ("delta", "profiles", "forces")
 
 
 def platform_centres(robot, poses, deltas) -> tuple[np.ndarray, np.ndarray]:
@@ -159,12 +158,13 @@ def plot_results(
 
     Where the command started its drawing process (:func:`~hybrid_opt.outputs.start_drawer`:
     matplotlib imported while the command planned), this process computes every figure's
-    data and hands them to it; it draws them, two at a time. Otherwise, with two processors
-    or more, a forked child draws the profiles and delta figures (:data:`THEIRS`) while
-    this process draws the other two. A drawing process or child that fails or hangs leaves
-    its figures to this process.
+    data and hands them to it: it draws platforms and measures, and a forked child of its own
+    the rest (:data:`~hybrid_opt.outputs._drawer.THEIRS`: delta, profiles, forces).
+    Otherwise, with two processors or more, a forked child of this process draws those
+    while this process draws platforms and measures. A drawing process or child that fails
+    or hangs leaves its figures to this process.
 
-    ``meanwhile`` (a callable, or None) is called in this process once the drawing has
+    ``meanwhile`` (a callable, or None) is called once in this process, once the drawing has
     started elsewhere (before this process's own figures), so that its work overlaps it
     (:func:`hybrid_opt.runs.write`: the CSV files, 0.05-0.09 s on the paper's example); what
     it raises is raised here, the drawing stopped first.
@@ -173,8 +173,12 @@ def plot_results(
     jobs = figure_jobs(problem, results, profiles)
     drawer = _drawer.claim()
     if drawer is not None:
-        directory.mkdir(parents=True, exist_ok=True)
-        computed = _computed(jobs)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            computed = _computed(jobs)
+        except BaseException:  # the drawing process goes with the error
+            drawer.stop()
+            raise
         drawn = drawer.draw(computed, directory, meanwhile)
         if drawn is None:  # it failed: drawn here
             drawn = _draw_here(directory, computed)
@@ -261,7 +265,11 @@ def plot_task(directory, outcome, profiles: dict) -> list[Path]:
     drawer = _drawer.claim()
     drawn = None
     if drawer is not None:
-        directory.mkdir(parents=True, exist_ok=True)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except BaseException:
+            drawer.stop()
+            raise
         drawn = drawer.draw(jobs, directory)
     if drawn is None:  # no drawing process, or it failed: drawn here
         drawn = _draw_here(directory, jobs)

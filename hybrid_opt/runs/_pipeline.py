@@ -221,7 +221,7 @@ def run(
     the outputs there too (:func:`write`, ``plots`` for the figures).
 
     With ``children`` (and two processors, :func:`hybrid_opt._runtime.forked.enabled`) the work is
-    shared with forked children (:func:`plan_and_time`, and two of the figures, see
+    shared with forked children (:func:`plan_and_time`, and the figures, see
     :func:`write`); with ``children=False`` it is all done in this process.
 
     Raises
@@ -261,9 +261,9 @@ def write(
     """Write a run's files into ``out``: ``summary.json``, each method's path
     (``<method>_path.csv``, or ``<method>_path_uncertified.csv`` when it is not certified),
     ``<method>_profile.csv`` of each timed (so certified) method and (``plots``) the figures
-    (two processors: delta.png and profiles.png drawn by a forked child,
-    :func:`hybrid_opt.outputs.plot_results`, while this process writes the CSV files and
-    draws the other two) and the views. ``summary.json`` records the
+    (two processors: drawn by the command's drawing process, or partly by a forked child,
+    :func:`hybrid_opt.outputs.plot_results`, while this process writes the CSV files) and the
+    views. ``summary.json`` records the
     file each method's path and profile went to (``path_file``, ``profile_file``) and what
     became of each view (``views``).
 
@@ -309,7 +309,7 @@ def _write_into(directory: Path, outcome: RunResult, plots: bool) -> None:
     if plots:
         from hybrid_opt.outputs import plot_results
 
-        # the CSV files are written while a forked child draws two of the figures
+        # the CSV files are written while other processes draw the figures
         plot_results(directory, problem, outcome.results, outcome.profiles, meanwhile=tables)
     if not written:  # no figures (or a plot_results that did not call it back)
         tables()

@@ -40,13 +40,40 @@ def way(request, monkeypatch):
     class Way:
         name = request.param
 
+        def __init__(self):
+            self.drawn = []  # what each Drawer.draw returned (None: it failed)
+
         def ready(self):
             monkeypatch.setattr(forked, "processors", lambda: 2)
             if self.name == "drawer":
+                real = drawer.Drawer.draw
+
+                def draw(d, *args, **kwargs):
+                    out = real(d, *args, **kwargs)
+                    self.drawn.append(out)
+                    return out
+
+                monkeypatch.setattr(drawer.Drawer, "draw", draw)
                 drawer.start_drawer()
                 assert drawer._prepared is not None
 
+        def drew_there(self) -> bool:
+            """The drawing process drew (or there was none to ask)."""
+            return self.name == "child" or (len(self.drawn) == 1 and self.drawn[0] is not None)
+
     return Way()
+
+
+@pytest.fixture
+def no_leftovers():
+    """No folder of a child's left in the temporary folder by the test."""
+    import glob
+    import tempfile
+
+    pattern = os.path.join(tempfile.gettempdir(), "hybrid_opt-*")
+    before = set(glob.glob(pattern))
+    yield
+    assert set(glob.glob(pattern)) - before == set()
 
 
 def _draw(outcome, folder, meanwhile=None):
@@ -84,6 +111,7 @@ def test_two_processes_draw_what_one_draws(drawn, way, tmp_path, monkeypatch):
     for name in FIGURES:  # the same pixels (PNG bytes) however they were drawn
         assert (tmp_path / "two" / name).read_bytes() == (tmp_path / "one" / name).read_bytes()
     assert not [p for p in (tmp_path / "two").iterdir() if p.name.startswith(".")]
+    assert way.drew_there()
 
 
 def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, way, tmp_path, monkeypatch):
@@ -102,7 +130,9 @@ def test_a_failing_child_leaves_the_figure_to_the_parent(drawn, way, tmp_path, m
     assert (tmp_path / "profiles.png").stat().st_size > 10_000
 
 
-def test_a_hanging_child_is_killed_and_its_figure_drawn_here(drawn, way, tmp_path, monkeypatch):
+def test_a_hanging_child_is_killed_and_its_figure_drawn_here(
+    drawn, way, tmp_path, monkeypatch, no_leftovers
+):
     parent = os.getpid()
     real = draw_module.DRAW["profiles"]
 
@@ -127,6 +157,7 @@ def test_nothing_to_draw_in_the_child_is_no_figure(drawn, way, tmp_path):
     paths = plotting.plot_results(tmp_path, outcome.problem, outcome.results, {})
     assert "profiles.png" not in [p.name for p in paths]
     assert not (tmp_path / "profiles.png").exists()
+    assert way.drew_there()
 
 
 def test_meanwhile_runs_here_once_while_the_child_draws(drawn, way, tmp_path, monkeypatch):
@@ -149,6 +180,7 @@ def test_meanwhile_runs_here_once_while_the_child_draws(drawn, way, tmp_path, mo
     started = ["child started"] if way.name == "child" else []  # the drawer was, before
     assert calls == [*started, ("meanwhile", parent, False)]
     assert sorted(p.name for p in paths) == FIGURES
+    assert way.drew_there()
 
 
 def test_an_error_in_meanwhile_kills_the_child_and_is_raised(drawn, way, tmp_path, monkeypatch):
@@ -326,3 +358,110 @@ def test_a_drawing_process_gone_before_its_jobs_leaves_them_here(drawn, tmp_path
     assert calls == [os.getpid()]
     assert sorted(p.name for p in paths) == FIGURES
     assert drawer._prepared is None
+
+
+def test_near_constant_axes_keep_matplotlibs_labels():
+    """Data constant but for rounding: the labels' decimals come from all of MaxNLocator's
+    ticks (those beyond the view too), so the pixels are those of matplotlib's own locator
+    and formatter (without that, the first four of these were drawn otherwise)."""
+    import io
+
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator, ScalarFormatter
+
+    def png(locator, formatter, y) -> bytes:
+        fig = Figure(figsize=(3, 2))
+        FigureCanvasAgg(fig)
+        ax = fig.subplots()
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(locator(draw_module.TICK_BINS, steps=[1, 2, 2.5, 5, 10]))
+            axis.set_major_formatter(formatter())
+        ax.plot(np.linspace(0, 1, len(y)), y)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=50)
+        return buf.getvalue()
+
+    spans = [  # near-constant data (the ends of random series that broke it)
+        (8.887632939974486, 8.887632939974887),
+        (1.2963489732759206, 1.2963489732760425),
+        (871.9186795105445, 871.9186795106392),
+        (-52.27652644440168, -52.276526444392836),
+        (3.0, 3.0 + 2e-15),
+    ]
+    for lo, hi in spans:
+        y = np.linspace(lo, hi, 50)
+        ours = png(draw_module._InViewLocator, draw_module._FullTicksFormatter, y)
+        assert ours == png(MaxNLocator, ScalarFormatter, y), (lo, hi)
+
+
+def test_the_drawing_process_draws_what_its_child_cannot(drawn, tmp_path, monkeypatch):
+    """The drawing process's own child fails: the drawing process draws its figures, and
+    the command gets them all from it."""
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    here = os.getpid()
+    real = draw_module.DRAW["profiles"]
+
+    def fails_in_its_child(*args, **kwargs):
+        if os.getpid() != here and os.getppid() != here:  # the drawing process's child
+            raise RuntimeError("the drawing process's child cannot draw")
+        return real(*args, **kwargs)
+
+    monkeypatch.setitem(draw_module.DRAW, "profiles", fails_in_its_child)
+    results = []
+    real_draw = drawer.Drawer.draw
+
+    def draw(d, *args, **kwargs):
+        results.append(real_draw(d, *args, **kwargs))
+        return results[-1]
+
+    monkeypatch.setattr(drawer.Drawer, "draw", draw)
+    drawer.start_drawer()
+    paths = _draw(drawn, tmp_path / "out")
+    assert len(results) == 1 and results[0] is not None  # all four from the drawing process
+    assert sorted(p.name for p in paths) == FIGURES
+    assert (tmp_path / "out" / "profiles.png").stat().st_size > 10_000
+
+
+def test_a_killed_drawing_process_leaves_no_folder(drawn, tmp_path, monkeypatch, no_leftovers):
+    """The drawing process is killed while its own child still draws (both hang): the
+    child's folder, inside the drawing process's, goes with it; the figures are drawn here."""
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    monkeypatch.setattr(drawer, "DRAW_TIMEOUT_S", 1.0)
+    here = os.getpid()
+    for name in ("platforms", "profiles"):  # one of each process's
+        real = draw_module.DRAW[name]
+
+        def hangs_elsewhere(*args, _real=real, **kwargs):
+            if os.getpid() != here:
+                time.sleep(60)
+            return _real(*args, **kwargs)
+
+        monkeypatch.setitem(draw_module.DRAW, name, hangs_elsewhere)
+    drawer.start_drawer()
+    t0 = time.monotonic()
+    paths = _draw(drawn, tmp_path)
+    assert time.monotonic() - t0 < 30
+    assert sorted(p.name for p in paths) == FIGURES
+    time.sleep(0.3)  # the drawing process's child dies with it (PDEATHSIG)
+
+
+def test_a_forked_child_of_the_command_has_no_drawing_process(monkeypatch):
+    """A planning child (any child the command forks) does not inherit the drawing process:
+    it could neither claim nor stop it, and holds no end of its pipe."""
+    monkeypatch.setattr(forked, "processors", lambda: 2)
+    drawer.start_drawer()
+    fd = drawer._prepared._fd
+    child = forked.call(lambda: (drawer.claim() is None, _fd_open(fd)))
+    assert child is not None
+    assert child.result() == (True, False)
+    assert drawer._prepared is not None and _fd_open(fd)  # the command's own, still waiting
+
+
+def _fd_open(fd: int) -> bool:
+    try:
+        os.fstat(fd)
+    except OSError:
+        return False
+    return True
