@@ -141,28 +141,17 @@ def draw_profiles(directory: Path, data: dict) -> Path:
         rows, len(columns), figsize=(5 * len(columns), 2.8 * rows), squeeze=False, sharey="row"
     )
     for c, col in enumerate(columns):
-        t = col["t"]
-        for i in range(9):
-            axes[0, c].plot(t, col["legs"][:, i], label=f"l{i + 1}")
-            axes[1, c].plot(t, col["speeds"][:, i])
-            axes[2, c].plot(t, col["accels"][:, i])
-        for row, lim in ((0, None), (1, data["v_max"]), (2, data["a_max"])):
-            if lim is None:
-                axes[row, c].axhline(data["legs"][0], color="red", linewidth=1)
-                axes[row, c].axhline(data["legs"][1], color="red", linewidth=1)
-            else:
-                axes[row, c].axhline(lim, color="red", linewidth=1)
-                axes[row, c].axhline(-lim, color="red", linewidth=1)
+        _leg_rows(axes[:, c], col)
+        _limits(axes[0, c], *data["legs"])
+        _limits(axes[1, c], data["v_max"], -data["v_max"])
+        _limits(axes[2, c], data["a_max"], -data["a_max"])
         _title(axes[0, c], f"{col['method']}: {col['duration_s']:.2f} s")
         if jerk and col["jerks"] is not None:
-            axes[3, c].plot(t, col["jerks"])
+            axes[3, c].plot(col["t"], col["jerks"])
             if data["j_max"] is not None:
-                axes[3, c].axhline(data["j_max"], color="red", linewidth=1)
-                axes[3, c].axhline(-data["j_max"], color="red", linewidth=1)
+                _limits(axes[3, c], data["j_max"], -data["j_max"])
         axes[rows - 1, c].set_xlabel("t (s)")
-    axes[0, 0].set_ylabel("length (mm)")
-    axes[1, 0].set_ylabel("speed (mm/s)")
-    axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+    _leg_labels(axes[:, 0])
     if jerk:
         axes[3, 0].set_ylabel("jerk (mm/s^3)")
     axes[0, 0].legend(ncol=3, fontsize=7)
@@ -227,27 +216,42 @@ def draw_task_profiles(directory: Path, data: dict) -> Path:
     columns = data["columns"]
     fig, axes = _subplots(3, len(columns), figsize=(5 * len(columns), 8.5), squeeze=False)
     for c, col in enumerate(columns):
-        t = col["t"]
-        for i in range(9):
-            axes[0, c].plot(t, col["legs"][:, i], label=f"l{i + 1}")
-            axes[1, c].plot(t, col["speeds"][:, i])
-            axes[2, c].plot(t, col["accels"][:, i])
-        for row, lim in ((1, data["v_max"]), (2, data["a_max"])):
-            axes[row, c].axhline(lim, color="red", linewidth=1)
-            axes[row, c].axhline(-lim, color="red", linewidth=1)
+        _leg_rows(axes[:, c], col)
+        _limits(axes[1, c], data["v_max"], -data["v_max"])
+        _limits(axes[2, c], data["a_max"], -data["a_max"])
         for x in col["starts"]:
             axes[0, c].axvline(x, color="0.8", linewidth=0.8)
-        _title(axes[0, c], f"{col['method']}: {t[-1]:.2f} s (dwells included)")
+        _title(axes[0, c], f"{col['method']}: {col['t'][-1]:.2f} s (dwells included)")
         axes[2, c].set_xlabel("t (s)")
-    axes[0, 0].set_ylabel("length (mm)")
-    axes[1, 0].set_ylabel("speed (mm/s)")
-    axes[2, 0].set_ylabel("acceleration (mm/s^2)")
+    _leg_labels(axes[:, 0])
     axes[0, 0].legend(ncol=3, fontsize=7)
     return _save(
         fig,
         directory / "profiles.png",
         f"{data['name']}: actuator profiles of the whole task (limits in red)",
     )
+
+
+def _leg_rows(column, col: dict) -> None:
+    """The nine legs' lengths, speeds and accelerations against t in a column's first three
+    axes (the lengths labelled l1 .. l9)."""
+    t = col["t"]
+    for i in range(9):
+        column[0].plot(t, col["legs"][:, i], label=f"l{i + 1}")
+        column[1].plot(t, col["speeds"][:, i])
+        column[2].plot(t, col["accels"][:, i])
+
+
+def _leg_labels(column) -> None:
+    column[0].set_ylabel("length (mm)")
+    column[1].set_ylabel("speed (mm/s)")
+    column[2].set_ylabel("acceleration (mm/s^2)")
+
+
+def _limits(ax, *values: float) -> None:
+    """Limits as red lines, in the order given."""
+    for v in values:
+        ax.axhline(v, color="red", linewidth=1)
 
 
 #: each figure's drawing, by the name of its job

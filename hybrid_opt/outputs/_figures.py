@@ -171,17 +171,8 @@ def plot_results(
     """
     directory = Path(directory)
     jobs = figure_jobs(problem, results, profiles)
-    drawer = _drawer.claim()
-    if drawer is not None:
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-            computed = _computed(jobs)
-        except BaseException:  # the drawing process goes with the error
-            drawer.stop()
-            raise
-        drawn = drawer.draw(computed, directory, meanwhile)
-        if drawn is None:  # it failed: drawn here
-            drawn = _draw_here(directory, computed)
+    drawn = _by_the_drawer(directory, lambda: _computed(jobs), meanwhile)
+    if drawn is not None:
         return sorted(drawn, key=lambda p: ORDER.index(p.name))
     theirs = [j for j in jobs if j[0] in THEIRS]
     child = forked.start(lambda folder: _draw_here(folder, _computed(theirs)))
@@ -197,6 +188,24 @@ def plot_results(
     if drawn is None:  # no child, or it failed: drawn here
         drawn = _draw_here(directory, _computed(theirs))
     return sorted(ours + drawn, key=lambda p: ORDER.index(p.name))
+
+
+def _by_the_drawer(directory: Path, compute, meanwhile=None) -> list[Path] | None:
+    """The figures of ``compute()`` (jobs with their data) drawn by the command's waiting
+    drawing process, or here where it fails, ``meanwhile`` called once in between; None
+    when no drawing process waits (nothing done). An error computing the jobs stops the
+    drawing process and is raised."""
+    drawer = _drawer.claim()
+    if drawer is None:
+        return None
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        jobs = compute()
+    except BaseException:  # the drawing process goes with the error
+        drawer.stop()
+        raise
+    drawn = drawer.draw(jobs, directory, meanwhile)
+    return _draw_here(directory, jobs) if drawn is None else drawn
 
 
 def _draw_here(directory: Path, jobs: list[tuple[str, dict]]) -> list[Path]:
@@ -261,16 +270,7 @@ def plot_task(directory, outcome, profiles: dict) -> list[Path]:
     CSV, segment first) or None when it was not timed. Drawn by the command's drawing
     process where one waits (:func:`plot_results`), else here."""
     directory = Path(directory)
-    jobs = task_jobs(outcome, profiles)
-    drawer = _drawer.claim()
-    drawn = None
-    if drawer is not None:
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-        except BaseException:
-            drawer.stop()
-            raise
-        drawn = drawer.draw(jobs, directory)
-    if drawn is None:  # no drawing process, or it failed: drawn here
-        drawn = _draw_here(directory, jobs)
+    drawn = _by_the_drawer(directory, lambda: task_jobs(outcome, profiles))
+    if drawn is None:  # no drawing process: drawn here
+        drawn = _draw_here(directory, task_jobs(outcome, profiles))
     return sorted(drawn, key=lambda p: p.name != "task.png")
